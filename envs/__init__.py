@@ -1,0 +1,14 @@
+"""harc-marl environments: every task as a PettingZoo parallel env with agents "arm" and "gripper" (DESIGN §2).
+
+`envs.make(env_id, **kwargs)` builds a registered task; `envs.make_expert(env)` its scripted expert.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering unless the user chose a backend
+
+from envs.registry import ENV_IDS, make, make_aec, make_expert  # noqa: E402
+
+__all__ = ["ENV_IDS", "make", "make_aec", "make_expert"]

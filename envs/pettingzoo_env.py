@@ -1,0 +1,325 @@
+"""The PettingZoo parallel env that exposes any task as the agents "arm" and "gripper" (DESIGN §2.2-2.3).
+
+Both agents act every 10 Hz step: the arm with a 6-D delta pose, the gripper with open / stay / close.
+The team reward is r_task + r_grasp, with its parts and the grasp potentials in `infos` from `reset()` on.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Mapping
+
+import gymnasium
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from envs.sim.geometry import euler_xyz_to_mat, mat_to_euler_xyz, rot6d
+from envs.sim.robot import SimRobot
+from envs.tasks.base import Task
+
+logger = logging.getLogger(__name__)
+
+ARM, GRIPPER = "arm", "gripper"
+OPEN, STAY, CLOSE = 0, 1, 2
+OBS_MODES = ("pixels", "state")
+RENDER_MODES = ("human", "rgb_array")
+HOME_MAT = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # tool z pointing down
+INFO_KEYS = ("reward_task", "reward_grasp", "potential", "next_potential", "switch_penalty", "is_success",
+             "progress", "object_in_workspace")
+
+
+class HarcParallelEnv(ParallelEnv):
+    """A manipulation task as a two-agent PettingZoo `ParallelEnv` (DESIGN §2.2)."""
+
+    metadata = {"render_modes": list(RENDER_MODES), "name": "harc_env", "render_fps": 10, "is_parallelizable": True}
+
+    def __init__(self, task: Task, obs_mode: str = "pixels", image_size: int = 128,
+                 visual_randomization: bool = False, image_noise_std: float = 0.0, max_cycles: int | None = None,
+                 render_mode: str | None = None, shaping_gamma: float = 0.97, switch_penalty: float = -0.02,
+                 render_size: tuple[int, int] = (480, 640)):
+        if obs_mode not in OBS_MODES:
+            raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {obs_mode!r}")
+        if isinstance(image_size, bool) or not isinstance(image_size, (int, np.integer)) or not 16 <= image_size <= 480:
+            raise ValueError(f"image_size must be an int in [16, 480], got {image_size!r}")
+        if not isinstance(visual_randomization, (bool, np.bool_)):
+            raise ValueError(f"visual_randomization must be a bool, got {visual_randomization!r}")
+        if not np.isfinite(image_noise_std) or image_noise_std < 0:
+            raise ValueError(f"image_noise_std must be a finite number >= 0, got {image_noise_std!r}")
+        if max_cycles is not None and (isinstance(max_cycles, bool) or not isinstance(max_cycles, (int, np.integer))
+                                       or max_cycles < 1):
+            raise ValueError(f"max_cycles must be a positive int, got {max_cycles!r}")
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
+        if not 0.0 < shaping_gamma <= 1.0:
+            raise ValueError(f"shaping_gamma must be in (0, 1], got {shaping_gamma!r}")
+        if not np.isfinite(switch_penalty) or switch_penalty > 0:
+            raise ValueError(f"switch_penalty must be a finite number <= 0, got {switch_penalty!r}")
+
+        self.task = task
+        cfg = task.config
+        self.obs_mode, self.image_size = obs_mode, int(image_size)
+        self.visual_randomization, self.image_noise_std = bool(visual_randomization), float(image_noise_std)
+        self.max_cycles = int(max_cycles) if max_cycles is not None else cfg.max_cycles
+        self.render_mode, self.render_size = render_mode, tuple(render_size)
+        self.shaping_gamma, self.switch_penalty = float(shaping_gamma), float(switch_penalty)
+        self.metadata = {**self.metadata, "name": f"{task.name}_v0"}
+
+        root, arm, gripper = task.build_scene()
+        self.robot = SimRobot(root, arm, gripper, control_hz=cfg.control_hz)
+        task.bind(self.robot)
+        self.home_pos, self.home_mat = np.array(cfg.home_tcp_pos), HOME_MAT
+        self.home_q = self.robot.solve_ik(self.home_pos, self.home_mat, arm.home_qpos)
+        self.robot.controller.home = self.home_q
+        self._ws_low, self._ws_high = np.array(cfg.workspace_low), np.array(cfg.workspace_high)
+        self._scene_cams = list(cfg.scene_cameras)
+        self._nominal_visuals = self._visual_state()
+
+        self.possible_agents = [ARM, GRIPPER]
+        self.agents: list[str] = []
+        self._rng = np.random.default_rng()
+        self.gripper_closed = False
+        self.num_cycles = 0
+        self._viewer = None
+        self._human_warned = False
+        self._reset_sim(self._rng)
+        obs = self._observations()
+        self._obs_spaces = {a: spaces.Dict({k: self._space_for(v) for k, v in obs[a].items()})
+                            for a in self.possible_agents}
+        self._act_spaces = {ARM: spaces.Box(-1.0, 1.0, (6,), np.float32), GRIPPER: spaces.Discrete(3)}
+        n_state = self.state().shape[0]
+        self.state_space = spaces.Box(-np.inf, np.inf, (n_state,), np.float32)
+
+    # ------------------------------------------------------------------ spaces
+    @staticmethod
+    def _space_for(value: np.ndarray) -> spaces.Box:
+        if value.dtype == np.uint8:
+            return spaces.Box(0, 255, value.shape, np.uint8)
+        return spaces.Box(-np.inf, np.inf, value.shape, np.float32)
+
+    def observation_space(self, agent: str) -> gymnasium.Space:
+        return self._obs_spaces[agent]
+
+    def action_space(self, agent: str) -> gymnasium.Space:
+        return self._act_spaces[agent]
+
+    # ------------------------------------------------------------------ reset / step
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self._reset_sim(self._rng)
+        self.agents = list(self.possible_agents)
+        phi = self._potential()
+        info = self._info(0.0, 0.0, phi, phi, 0.0, False)
+        return self._observations(), {a: dict(info) for a in self.agents}
+
+    def _reset_sim(self, rng: np.random.Generator) -> None:
+        robot, cfg = self.robot, self.task.config
+        mujoco.mj_resetData(robot.model, robot.data)
+        self._apply_visuals(rng)
+        self.task.reset_objects(rng)
+        offset = rng.uniform(-cfg.ee_xy_range, cfg.ee_xy_range, size=2)
+        yaw = rng.uniform(-cfg.ee_yaw_range, cfg.ee_yaw_range)
+        pos = self.home_pos + np.array([offset[0], offset[1], 0.0])
+        mat = euler_xyz_to_mat((0.0, 0.0, yaw)) @ self.home_mat
+        robot.set_gripper_open()
+        robot.set_arm_configuration(robot.solve_ik(pos, mat, self.home_q))
+        robot.step(pos, mat, n_substeps=25)  # let contacts and the controller settle
+        self.gripper_closed = False
+        self.num_cycles = 0
+        self._noise_rng = np.random.default_rng(rng.integers(2**63))
+
+    def step(self, actions):
+        if not self.agents:
+            raise ValueError("step() called on a finished episode: call reset() first")
+        arm_action, grip_action = self._validate(actions)
+        cfg, robot = self.task.config, self.robot
+        phi = self._potential()
+        flip = (grip_action == CLOSE and not self.gripper_closed) or (grip_action == OPEN and self.gripper_closed)
+        if grip_action != STAY:
+            self.gripper_closed = grip_action == CLOSE
+        robot.command_gripper(self.gripper_closed)
+        target_pos, target_mat = self._clip_target(robot.tcp_pos + arm_action[:3] * cfg.action_pos_scale,
+                                                   euler_xyz_to_mat(arm_action[3:] * cfg.action_rot_scale)
+                                                   @ robot.tcp_mat)
+        robot.step(target_pos, target_mat)
+        self.num_cycles += 1
+        phi_next = self._potential()
+        success = self.task.is_success()
+        penalty = self.switch_penalty if flip else 0.0
+        r_task = 1.0 if success else 0.0
+        r_grasp = self.shaping_gamma * phi_next - phi + penalty
+        truncated = (not success) and self.num_cycles >= self.max_cycles
+        info = self._info(r_task, r_grasp, phi, phi_next, penalty, success)
+        agents = self.agents
+        obs = self._observations()
+        rewards = {a: r_task + r_grasp for a in agents}
+        terminations = {a: success for a in agents}
+        truncations = {a: truncated for a in agents}
+        infos = {a: dict(info) for a in agents}
+        if success or truncated:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terminations, truncations, infos
+
+    def _validate(self, actions) -> tuple[np.ndarray, int]:
+        """Check a joint action before anything is simulated (DESIGN §2.2)."""
+        if not isinstance(actions, Mapping):
+            raise ValueError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
+        for agent in self.agents:
+            if agent not in actions or actions[agent] is None:
+                raise ValueError(f"missing action for agent {agent!r}")
+        unknown = set(actions) - set(self.possible_agents)
+        if unknown:
+            raise ValueError(f"actions for unknown agents {sorted(map(str, unknown))}; agents are {self.agents}")
+        arm = np.asarray(actions[ARM])
+        if arm.shape != (6,):
+            raise ValueError(f"agent 'arm': action must have shape (6,), got {arm.shape}")
+        if not np.issubdtype(arm.dtype, np.floating):
+            raise ValueError(f"agent 'arm': action dtype must be floating, got {arm.dtype}")
+        if not np.all(np.isfinite(arm)):
+            raise ValueError(f"agent 'arm': action contains NaN or inf: {arm.tolist()}")
+        grip = np.asarray(actions[GRIPPER])
+        if grip.shape not in ((), (1,)):
+            raise ValueError(f"agent 'gripper': action must be a scalar, got shape {grip.shape}")
+        if not np.issubdtype(grip.dtype, np.integer):
+            raise ValueError(f"agent 'gripper': action dtype must be an integer, got {grip.dtype}")
+        g = int(grip.reshape(()))
+        if g not in (OPEN, STAY, CLOSE):
+            raise ValueError(f"agent 'gripper': action must be 0 (open), 1 (stay) or 2 (close), got {g}")
+        return np.clip(arm.astype(np.float64), -1.0, 1.0), g
+
+    def _clip_target(self, pos: np.ndarray, mat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Clip the commanded TCP pose to the workspace box, the reach radius and the tilt/yaw limits."""
+        cfg = self.task.config
+        pos = np.clip(pos, self._ws_low, self._ws_high)
+        r = np.linalg.norm(pos[:2])
+        if r > cfg.max_reach:
+            pos[:2] *= cfg.max_reach / r
+        roll, pitch, yaw = mat_to_euler_xyz(mat @ self.home_mat.T)
+        rpy = np.clip([roll, pitch, yaw], [-cfg.max_tilt, -cfg.max_tilt, -cfg.max_yaw],
+                      [cfg.max_tilt, cfg.max_tilt, cfg.max_yaw])
+        return pos, euler_xyz_to_mat(rpy) @ self.home_mat
+
+    # ------------------------------------------------------------------ rewards
+    def _potential(self) -> float:
+        """Phi(s) = clip((x - x_min) / (x_max - x_min), 0, 1) (DESIGN §2.3)."""
+        g = self.robot.gripper
+        x = self.robot.gripper_force() if g.force_sensor else g.width_open - self.robot.gripper_width()
+        lo, hi = g.potential_bounds
+        return float(np.clip((x - lo) / (hi - lo), 0.0, 1.0))
+
+    def _info(self, r_task, r_grasp, phi, phi_next, penalty, success) -> dict:
+        return {"reward_task": float(r_task), "reward_grasp": float(r_grasp), "potential": float(phi),
+                "next_potential": float(phi_next), "switch_penalty": float(penalty), "is_success": float(success),
+                "progress": float(self.task.progress()), "object_in_workspace": float(self.task.object_in_workspace())}
+
+    # ------------------------------------------------------------------ observations
+    def proprio(self) -> np.ndarray:
+        """TCP pos (3), 6-D rotation (6), linear and angular velocity (6), opening (1), force (1, optional)."""
+        r = self.robot
+        parts = [r.tcp_pos, rot6d(r.tcp_mat), r.tcp_velocity(), [r.gripper_opening()]]
+        if self.task.config.gripper_force_in_proprio:
+            parts.append([r.gripper_force()])
+        return np.concatenate(parts).astype(np.float32)
+
+    def _state_features(self) -> tuple[np.ndarray, np.ndarray]:
+        """Privileged features: object poses + target in the base frame; object poses in the TCP frame."""
+        tcp, tcp_mat = self.robot.tcp_pos, self.robot.tcp_mat
+        scene, wrist = [], []
+        for i in range(len(self.task.object_ids)):
+            p, m = self.task.object_pos(i), self.task.object_mat(i)
+            scene += [p, rot6d(m)]
+            wrist += [tcp_mat.T @ (p - tcp), rot6d(tcp_mat.T @ m)]
+        scene.append(self.task.target_pos())
+        return np.concatenate(scene).astype(np.float32), np.concatenate(wrist).astype(np.float32)
+
+    def _camera_image(self, camera: str) -> np.ndarray:
+        img = self.robot.render(camera, self.image_size, self.image_size)
+        if self.image_noise_std > 0:
+            noise = self._noise_rng.normal(0.0, self.image_noise_std, img.shape)
+            img = np.clip(img + noise, 0, 255).astype(np.uint8)
+        return img
+
+    def _observations(self) -> dict:
+        proprio = self.proprio()
+        if self.obs_mode == "pixels":
+            wrist = self._camera_image(self.robot.wrist_camera)
+            arm = {cam: self._camera_image(cam) for cam in self._scene_cams}
+            arm.update(wrist=wrist, proprio=proprio)
+            return {ARM: arm, GRIPPER: {"wrist": wrist, "proprio": proprio}}
+        scene, wrist = self._state_features()
+        return {ARM: {"scene_state": scene, "wrist_state": wrist, "proprio": proprio},
+                GRIPPER: {"wrist_state": wrist, "proprio": proprio}}
+
+    def state(self) -> np.ndarray:
+        """Flat privileged state: TCP pose and velocity, gripper, every object's pose and velocity, target."""
+        r, t = self.robot, self.task
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, r.tcp_mat.reshape(-1))
+        parts = [r.tcp_pos, quat, r.tcp_velocity(), [r.gripper_opening(), r.gripper_force(), float(self.gripper_closed)]]
+        for i, b in enumerate(t.object_ids):
+            q = r.data.xquat[b]
+            parts += [t.object_pos(i), q, r.data.qvel[t.object_dofs[i]:t.object_dofs[i] + 6]]
+        parts.append(t.target_pos())
+        return np.concatenate(parts).astype(np.float32)
+
+    # ------------------------------------------------------------------ visual randomization
+    def _visual_state(self) -> dict:
+        m = self.robot.model
+        return {"light_diffuse": m.light_diffuse.copy(), "light_pos": m.light_pos.copy(),
+                "geom_rgba": m.geom_rgba.copy(), "mat_rgba": m.mat_rgba.copy(),
+                "cam_pos": m.cam_pos.copy(), "cam_quat": m.cam_quat.copy()}
+
+    def _apply_visuals(self, rng: np.random.Generator) -> None:
+        """Restore nominal visuals, then jitter lights, colours and policy-camera poses (DESIGN §2.1)."""
+        m, nominal = self.robot.model, self._nominal_visuals
+        for key, value in nominal.items():
+            getattr(m, key)[:] = value
+        if not self.visual_randomization:
+            return
+        m.light_diffuse[:] = np.clip(nominal["light_diffuse"] * rng.uniform(0.6, 1.4, (m.nlight, 1)), 0, 1)
+        m.light_pos[:] = nominal["light_pos"] + rng.uniform(-0.3, 0.3, m.light_pos.shape)
+        m.geom_rgba[:, :3] = np.clip(nominal["geom_rgba"][:, :3] + rng.uniform(-0.08, 0.08, (m.ngeom, 3)), 0, 1)
+        m.mat_rgba[:, :3] = np.clip(nominal["mat_rgba"][:, :3] + rng.uniform(-0.1, 0.1, (m.nmat, 3)), 0, 1)
+        render_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "render")
+        for cam in range(m.ncam):
+            if cam == render_id:
+                continue
+            m.cam_pos[cam] = nominal["cam_pos"][cam] + rng.uniform(-0.01, 0.01, 3)
+            axis = rng.normal(size=3)
+            dq = np.zeros(4)
+            mujoco.mju_axisAngle2Quat(dq, axis / np.linalg.norm(axis), np.deg2rad(rng.uniform(0, 2.0)))
+            mujoco.mju_mulQuat(m.cam_quat[cam], nominal["cam_quat"][cam], dq)
+
+    # ------------------------------------------------------------------ rendering
+    def render(self):
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called with render_mode=None")
+            return None
+        if self.render_mode == "rgb_array":
+            h, w = self.render_size
+            return self.robot.render("render", h, w, fast=False)
+        self._render_human()
+        return None
+
+    def _render_human(self) -> None:
+        if self._viewer is None:
+            if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+                if not self._human_warned:
+                    logger.warning("render_mode='human' needs a display; none found, so nothing is shown")
+                    self._human_warned = True
+                return
+            import mujoco.viewer
+
+            self._viewer = mujoco.viewer.launch_passive(self.robot.model, self.robot.data)
+        self._viewer.sync()
+
+    def close(self) -> None:
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+        self.robot.close()

@@ -1,0 +1,85 @@
+"""The env id registry: `make(env_id, backend, **kwargs)` and PettingZoo registration (DESIGN §2.1, §8)."""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+
+from pettingzoo.utils import parallel_to_aec, wrappers
+
+from envs.pettingzoo_env import HarcParallelEnv
+from envs.tasks.base import Task
+
+# id -> "module:TaskClass"; one module per task under envs/tasks/.
+_TASKS: dict[str, str] = {
+    "tennis_ball_pnp_v0": "envs.tasks.tennis_ball_pnp:TennisBallPnP",
+}
+ENV_IDS: tuple[str, ...] = tuple(_TASKS)
+BACKENDS = ("sim",)
+
+
+def task_class(env_id: str) -> type[Task]:
+    if not isinstance(env_id, str) or env_id not in _TASKS:
+        raise ValueError(f"unknown env id {env_id!r}; known ids: {', '.join(ENV_IDS)}")
+    module, cls = _TASKS[env_id].split(":")
+    return getattr(importlib.import_module(module), cls)
+
+
+def make(env_id: str, backend: str = "sim", **kwargs) -> HarcParallelEnv:
+    """Build the parallel env of a registered task; `kwargs` go to `HarcParallelEnv`."""
+    task_cls = task_class(env_id)
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; available backends: {', '.join(BACKENDS)} "
+                         "(the real-hardware backend of DESIGN §6 is not implemented yet)")
+    return HarcParallelEnv(task_cls(), **kwargs)
+
+
+def make_aec(env_id: str, **kwargs):
+    """The AEC form of an env, wrapped like PettingZoo's own envs."""
+    env = parallel_to_aec(make(env_id, **kwargs))
+    return wrappers.OrderEnforcingWrapper(env)
+
+
+def make_expert(env):
+    """The scripted expert of an env made by `make` (DESIGN §2.4); call `reset()` after each `env.reset`."""
+    base = getattr(env, "unwrapped", env)
+    if not isinstance(base, HarcParallelEnv):
+        raise ValueError(f"make_expert needs an env made by envs.make, got {type(env).__name__}")
+    return base.task.make_expert(base)
+
+
+def module_functions(env_id: str) -> tuple[Callable, Callable, type]:
+    """`parallel_env`, `env` and `raw_env` for a PettingZoo-style `<task>_v0` module."""
+
+    def parallel_env(**kwargs) -> HarcParallelEnv:
+        return make(env_id, **kwargs)
+
+    def env(**kwargs):
+        return make_aec(env_id, **kwargs)
+
+    class raw_env(HarcParallelEnv):  # noqa: N801 (PettingZoo's name)
+        def __init__(self, **kwargs):
+            super().__init__(task_class(env_id)(), **kwargs)
+
+    parallel_env.__doc__ = f"`{env_id}` as a PettingZoo ParallelEnv."
+    env.__doc__ = f"`{env_id}` as a PettingZoo AECEnv."
+    raw_env.__name__ = raw_env.__qualname__ = "raw_env"
+    return parallel_env, env, raw_env
+
+
+def _register_with_pettingzoo() -> None:
+    """Make `pettingzoo.make("parallel", "harc/<id>")` work where PettingZoo has a registry (>= 1.27)."""
+    try:
+        import pettingzoo
+    except ImportError:  # pragma: no cover
+        return
+    register = getattr(pettingzoo, "register", None)
+    if register is None:  # pragma: no cover - older PettingZoo
+        return
+    for env_id in ENV_IDS:
+        module = f"envs.{env_id}"
+        register("parallel", f"harc/{env_id}", entry_point=f"{module}:parallel_env")
+        register("aec", f"harc/{env_id}", entry_point=f"{module}:env")
+
+
+_register_with_pettingzoo()

@@ -1,0 +1,115 @@
+"""The task interface every env is built on, and the numbers a task declares (DESIGN §2.1, §8).
+
+A task owns its scene (arena, robot, props), how an episode is randomized, its success test and
+progress measure, and its scripted expert. `envs.pettingzoo_env.HarcParallelEnv` does the rest.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from dm_control import mjcf
+
+from envs.sim.arms import ArmSpec
+from envs.sim.grippers import GripperSpec
+from envs.sim.robot import SimRobot
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """One task's numbers, in one place (DESIGN §2.1). Lengths in metres, angles in radians."""
+
+    max_cycles: int = 200  # episode length in 10 Hz control steps
+    control_hz: float = 10.0  # policy rate
+    home_tcp_pos: tuple[float, float, float] = (0.45, 0.0, 0.22)  # nominal start of the TCP
+    ee_xy_range: float = 0.03  # initial TCP offset uniform in +-this (6 x 6 cm)
+    ee_yaw_range: float = np.deg2rad(10.0)  # initial TCP yaw uniform in +-this
+    workspace_low: tuple[float, float, float] = (0.2, -0.35, 0.025)  # TCP target box
+    workspace_high: tuple[float, float, float] = (0.8, 0.45, 0.40)
+    max_reach: float = 0.82  # TCP targets are also clipped to this horizontal radius from the base
+    max_tilt: float = 0.5  # |roll|, |pitch| of the target relative to the home orientation
+    max_yaw: float = np.pi / 2  # |yaw| of the target relative to the home orientation
+    action_pos_scale: float = 0.02  # metres per unit of arm action
+    action_rot_scale: float = 0.1  # radians per unit of arm action
+    scene_cameras: tuple[str, ...] = ("side",)  # the arm's scene camera(s)
+    gripper_force_in_proprio: bool = True  # False where the task excludes torque (DESIGN §2.1)
+    object_leave_margin: float = 0.05  # the object "left the workspace" beyond the box by this
+
+
+class Task:
+    """Base class of a task; subclasses fill in the scene, the randomization and the success test."""
+
+    config: TaskConfig
+    name: str = "task"
+
+    def __init__(self, config: TaskConfig | None = None):
+        self.config = config or type(self).default_config()
+
+    @classmethod
+    def default_config(cls) -> TaskConfig:
+        return TaskConfig()
+
+    # --- scene
+    def build_scene(self) -> tuple[mjcf.RootElement, ArmSpec, GripperSpec]:
+        """The composed MJCF world, the arm and the gripper in it."""
+        raise NotImplementedError
+
+    def bind(self, robot: SimRobot) -> None:
+        """Look up ids of the task's bodies in the compiled model."""
+        self.robot = robot
+        m = robot.model
+        self.object_ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in self.object_names()]
+        self.object_qpos = [m.jnt_qposadr[m.body_jntadr[b]] for b in self.object_ids]
+        self.object_dofs = [m.jnt_dofadr[m.body_jntadr[b]] for b in self.object_ids]
+
+    def object_names(self) -> list[str]:
+        """Full names of the free bodies whose poses are privileged state, main object first."""
+        raise NotImplementedError
+
+    def target_pos(self) -> np.ndarray:
+        raise NotImplementedError
+
+    # --- episode
+    def reset_objects(self, rng: np.random.Generator) -> None:
+        """Place the objects for a new episode (qpos of their free joints)."""
+        raise NotImplementedError
+
+    def is_success(self) -> bool:
+        raise NotImplementedError
+
+    def is_grasped(self) -> bool:
+        """Is the main object held between the fingers (privileged)?"""
+        raise NotImplementedError
+
+    def progress(self) -> float:
+        """A scalar that rises as the task advances (the operator's stuck rule, DESIGN §2.4)."""
+        raise NotImplementedError
+
+    def make_expert(self, env):
+        raise NotImplementedError
+
+    # --- helpers shared by tasks
+    def object_pos(self, i: int = 0) -> np.ndarray:
+        return self.robot.data.xpos[self.object_ids[i]].copy()
+
+    def object_mat(self, i: int = 0) -> np.ndarray:
+        return self.robot.data.xmat[self.object_ids[i]].reshape(3, 3).copy()
+
+    def object_speed(self, i: int = 0) -> float:
+        d = self.robot.data.qvel
+        return float(np.linalg.norm(d[self.object_dofs[i]:self.object_dofs[i] + 3]))
+
+    def set_object_pose(self, i: int, pos, yaw: float = 0.0) -> None:
+        a = self.object_qpos[i]
+        q = self.robot.data.qpos
+        q[a:a + 3] = pos
+        q[a + 3:a + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+        self.robot.data.qvel[self.object_dofs[i]:self.object_dofs[i] + 6] = 0.0
+
+    def object_in_workspace(self) -> bool:
+        c, p = self.config, self.object_pos(0)
+        lo = np.array(c.workspace_low[:2]) - c.object_leave_margin
+        hi = np.array(c.workspace_high[:2]) + c.object_leave_margin
+        return bool(np.all(p[:2] >= lo) and np.all(p[:2] <= hi) and p[2] > -0.05)

@@ -27,8 +27,16 @@ OPEN, STAY, CLOSE = 0, 1, 2
 OBS_MODES = ("pixels", "state")
 RENDER_MODES = ("human", "rgb_array")
 HOME_MAT = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # tool z pointing down
-INFO_KEYS = ("reward_task", "reward_grasp", "potential", "next_potential", "switch_penalty", "is_success",
-             "progress", "object_in_workspace")
+INFO_KEYS = (
+    "reward_task",
+    "reward_grasp",
+    "potential",
+    "next_potential",
+    "switch_penalty",
+    "is_success",
+    "progress",
+    "object_in_workspace",
+)
 
 
 class HarcParallelEnv(ParallelEnv):
@@ -36,10 +44,19 @@ class HarcParallelEnv(ParallelEnv):
 
     metadata = {"render_modes": list(RENDER_MODES), "name": "harc_env", "render_fps": 10, "is_parallelizable": True}
 
-    def __init__(self, task: Task, obs_mode: str = "pixels", image_size: int = 128,
-                 visual_randomization: bool = False, image_noise_std: float = 0.0, max_cycles: int | None = None,
-                 render_mode: str | None = None, shaping_gamma: float = 0.97, switch_penalty: float = -0.02,
-                 render_size: tuple[int, int] = (480, 640)):
+    def __init__(
+        self,
+        task: Task,
+        obs_mode: str = "pixels",
+        image_size: int = 128,
+        visual_randomization: bool = False,
+        image_noise_std: float = 0.0,
+        max_cycles: int | None = None,
+        render_mode: str | None = None,
+        shaping_gamma: float = 0.97,
+        switch_penalty: float = -0.02,
+        render_size: tuple[int, int] = (480, 640),
+    ):
         if obs_mode not in OBS_MODES:
             raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {obs_mode!r}")
         if isinstance(image_size, bool) or not isinstance(image_size, (int, np.integer)) or not 16 <= image_size <= 480:
@@ -48,8 +65,9 @@ class HarcParallelEnv(ParallelEnv):
             raise ValueError(f"visual_randomization must be a bool, got {visual_randomization!r}")
         if not np.isfinite(image_noise_std) or image_noise_std < 0:
             raise ValueError(f"image_noise_std must be a finite number >= 0, got {image_noise_std!r}")
-        if max_cycles is not None and (isinstance(max_cycles, bool) or not isinstance(max_cycles, (int, np.integer))
-                                       or max_cycles < 1):
+        if max_cycles is not None and (
+            isinstance(max_cycles, bool) or not isinstance(max_cycles, (int, np.integer)) or max_cycles < 1
+        ):
             raise ValueError(f"max_cycles must be a positive int, got {max_cycles!r}")
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
@@ -86,8 +104,9 @@ class HarcParallelEnv(ParallelEnv):
         self._human_warned = False
         self._reset_sim(self._rng)
         obs = self._observations()
-        self._obs_spaces = {a: spaces.Dict({k: self._space_for(v) for k, v in obs[a].items()})
-                            for a in self.possible_agents}
+        self._obs_spaces = {
+            a: spaces.Dict({k: self._space_for(v) for k, v in obs[a].items()}) for a in self.possible_agents
+        }
         self._act_spaces = {ARM: spaces.Box(-1.0, 1.0, (6,), np.float32), GRIPPER: spaces.Discrete(3)}
         n_state = self.state().shape[0]
         self.state_space = spaces.Box(-np.inf, np.inf, (n_state,), np.float32)
@@ -141,9 +160,10 @@ class HarcParallelEnv(ParallelEnv):
         if grip_action != STAY:
             self.gripper_closed = grip_action == CLOSE
         robot.command_gripper(self.gripper_closed)
-        target_pos, target_mat = self._clip_target(robot.tcp_pos + arm_action[:3] * cfg.action_pos_scale,
-                                                   euler_xyz_to_mat(arm_action[3:] * cfg.action_rot_scale)
-                                                   @ robot.tcp_mat)
+        target_pos, target_mat = self._clip_target(
+            robot.tcp_pos + arm_action[:3] * cfg.action_pos_scale,
+            euler_xyz_to_mat(arm_action[3:] * cfg.action_rot_scale) @ robot.tcp_mat,
+        )
         robot.step(target_pos, target_mat)
         self.num_cycles += 1
         phi_next = self._potential()
@@ -200,8 +220,9 @@ class HarcParallelEnv(ParallelEnv):
         if r > cfg.max_reach:
             pos[:2] *= cfg.max_reach / r
         roll, pitch, yaw = mat_to_euler_xyz(mat @ self.home_mat.T)
-        rpy = np.clip([roll, pitch, yaw], [-cfg.max_tilt, -cfg.max_tilt, -cfg.max_yaw],
-                      [cfg.max_tilt, cfg.max_tilt, cfg.max_yaw])
+        rpy = np.clip(
+            [roll, pitch, yaw], [-cfg.max_tilt, -cfg.max_tilt, -cfg.max_yaw], [cfg.max_tilt, cfg.max_tilt, cfg.max_yaw]
+        )
         return pos, euler_xyz_to_mat(rpy) @ self.home_mat
 
     # ------------------------------------------------------------------ rewards
@@ -213,9 +234,16 @@ class HarcParallelEnv(ParallelEnv):
         return float(np.clip((x - lo) / (hi - lo), 0.0, 1.0))
 
     def _info(self, r_task, r_grasp, phi, phi_next, penalty, success) -> dict:
-        return {"reward_task": float(r_task), "reward_grasp": float(r_grasp), "potential": float(phi),
-                "next_potential": float(phi_next), "switch_penalty": float(penalty), "is_success": float(success),
-                "progress": float(self.task.progress()), "object_in_workspace": float(self.task.object_in_workspace())}
+        return {
+            "reward_task": float(r_task),
+            "reward_grasp": float(r_grasp),
+            "potential": float(phi),
+            "next_potential": float(phi_next),
+            "switch_penalty": float(penalty),
+            "is_success": float(success),
+            "progress": float(self.task.progress()),
+            "object_in_workspace": float(self.task.object_in_workspace()),
+        }
 
     # ------------------------------------------------------------------ observations
     def proprio(self) -> np.ndarray:
@@ -252,27 +280,35 @@ class HarcParallelEnv(ParallelEnv):
             arm.update(wrist=wrist, proprio=proprio)
             return {ARM: arm, GRIPPER: {"wrist": wrist, "proprio": proprio}}
         scene, wrist = self._state_features()
-        return {ARM: {"scene_state": scene, "wrist_state": wrist, "proprio": proprio},
-                GRIPPER: {"wrist_state": wrist, "proprio": proprio}}
+        return {
+            ARM: {"scene_state": scene, "wrist_state": wrist, "proprio": proprio},
+            GRIPPER: {"wrist_state": wrist, "proprio": proprio},
+        }
 
     def state(self) -> np.ndarray:
         """Flat privileged state: TCP pose and velocity, gripper, every object's pose and velocity, target."""
         r, t = self.robot, self.task
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, r.tcp_mat.reshape(-1))
-        parts = [r.tcp_pos, quat, r.tcp_velocity(), [r.gripper_opening(), r.gripper_force(), float(self.gripper_closed)]]
+        gripper = [r.gripper_opening(), r.gripper_force(), float(self.gripper_closed)]
+        parts = [r.tcp_pos, quat, r.tcp_velocity(), gripper]
         for i, b in enumerate(t.object_ids):
             q = r.data.xquat[b]
-            parts += [t.object_pos(i), q, r.data.qvel[t.object_dofs[i]:t.object_dofs[i] + 6]]
+            parts += [t.object_pos(i), q, r.data.qvel[t.object_dofs[i] : t.object_dofs[i] + 6]]
         parts.append(t.target_pos())
         return np.concatenate(parts).astype(np.float32)
 
     # ------------------------------------------------------------------ visual randomization
     def _visual_state(self) -> dict:
         m = self.robot.model
-        return {"light_diffuse": m.light_diffuse.copy(), "light_pos": m.light_pos.copy(),
-                "geom_rgba": m.geom_rgba.copy(), "mat_rgba": m.mat_rgba.copy(),
-                "cam_pos": m.cam_pos.copy(), "cam_quat": m.cam_quat.copy()}
+        return {
+            "light_diffuse": m.light_diffuse.copy(),
+            "light_pos": m.light_pos.copy(),
+            "geom_rgba": m.geom_rgba.copy(),
+            "mat_rgba": m.mat_rgba.copy(),
+            "cam_pos": m.cam_pos.copy(),
+            "cam_quat": m.cam_quat.copy(),
+        }
 
     def _apply_visuals(self, rng: np.random.Generator) -> None:
         """Restore nominal visuals, then jitter lights, colours and policy-camera poses (DESIGN §2.1)."""

@@ -29,8 +29,10 @@ def make(env_id: str, backend: str = "sim", **kwargs) -> HarcParallelEnv:
     """Build the parallel env of a registered task; `kwargs` go to `HarcParallelEnv`."""
     task_cls = task_class(env_id)
     if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}; available backends: {', '.join(BACKENDS)} "
-                         "(the real-hardware backend of DESIGN §6 is not implemented yet)")
+        raise ValueError(
+            f"unknown backend {backend!r}; available backends: {', '.join(BACKENDS)} "
+            "(the real-hardware backend of DESIGN §6 is not implemented yet)"
+        )
     return HarcParallelEnv(task_cls(), **kwargs)
 
 

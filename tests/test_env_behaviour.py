@@ -27,21 +27,23 @@ def _rollout(env_id, seed, steps, **kw):
     return trace, rewards, state
 
 
-@pytest.mark.parametrize("kw", [{"obs_mode": "state"},
-                                {"obs_mode": "pixels", "visual_randomization": True, "image_noise_std": 4.0, **SMALL}])
+@pytest.mark.parametrize(
+    "kw", [{"obs_mode": "state"}, {"obs_mode": "pixels", "visual_randomization": True, "image_noise_std": 4.0, **SMALL}]
+)
 def test_same_seed_same_trajectory(env_id, kw):
     a_obs, a_rew, a_state = _rollout(env_id, 7, 60, **kw)
     b_obs, b_rew, b_state = _rollout(env_id, 7, 60, **kw)
     assert len(a_obs) >= 51
     assert a_rew == b_rew
     np.testing.assert_array_equal(a_state, b_state)
-    for oa, ob in zip(a_obs, b_obs):
+    for oa, ob in zip(a_obs, b_obs, strict=True):
         for agent in oa:
             for key in oa[agent]:
                 np.testing.assert_array_equal(oa[agent][key], ob[agent][key])
     c_obs, _, _ = _rollout(env_id, 8, 1, **kw)
     assert not np.array_equal(a_obs[0]["arm"]["proprio"], c_obs[0]["arm"]["proprio"]) or not np.array_equal(
-        a_obs[0]["arm"].get("scene_state", 0), c_obs[0]["arm"].get("scene_state", 0))
+        a_obs[0]["arm"].get("scene_state", 0), c_obs[0]["arm"].get("scene_state", 0)
+    )
 
 
 def test_reset_without_seed_continues_the_stream(env_id):
@@ -95,9 +97,17 @@ def test_arm_action_is_clipped_not_rejected():
 
 
 BAD_KWARGS = [
-    ("obs_mode", "rgbd"), ("image_size", 0), ("image_size", 64.0), ("image_size", True),
-    ("visual_randomization", "yes"), ("image_noise_std", -1.0), ("image_noise_std", float("nan")),
-    ("max_cycles", 0), ("max_cycles", 2.5), ("render_mode", "ansi"), ("shaping_gamma", 1.5),
+    ("obs_mode", "rgbd"),
+    ("image_size", 0),
+    ("image_size", 64.0),
+    ("image_size", True),
+    ("visual_randomization", "yes"),
+    ("image_noise_std", -1.0),
+    ("image_noise_std", float("nan")),
+    ("max_cycles", 0),
+    ("max_cycles", 2.5),
+    ("render_mode", "ansi"),
+    ("shaping_gamma", 1.5),
     ("switch_penalty", 0.5),
 ]
 

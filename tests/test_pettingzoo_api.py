@@ -38,8 +38,9 @@ def test_render(env_id):
 
 def test_max_cycles(env_id):
     module = importlib.import_module(f"envs.{env_id}")
-    small = SimpleNamespace(parallel_env=partial(module.parallel_env, obs_mode="state"),
-                            env=partial(module.env, obs_mode="state"))
+    small = SimpleNamespace(
+        parallel_env=partial(module.parallel_env, obs_mode="state"), env=partial(module.env, obs_mode="state")
+    )
     max_cycles_test(small)
 
 

@@ -17,13 +17,15 @@ def test_torchrl_wrapper(env_id, obs_mode):
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        env = PettingZooWrapper(envs.make(env_id, obs_mode=obs_mode, max_cycles=20, **SMALL), return_state=True,
-                                use_mask=True)
+        env = PettingZooWrapper(
+            envs.make(env_id, obs_mode=obs_mode, max_cycles=20, **SMALL), return_state=True, use_mask=True
+        )
     assert set(env.group_map) == {"arm", "gripper"}
     check_env_specs(env, seed=0)
     rollout = env.rollout(10)
     assert rollout.batch_size[0] == 10
     assert ("arm", "observation", "proprio") in rollout.keys(include_nested=True)
     assert ("gripper", "observation", "wrist" if obs_mode == "pixels" else "wrist_state") in rollout.keys(
-        include_nested=True)
+        include_nested=True
+    )
     env.close()

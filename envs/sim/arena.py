@@ -52,29 +52,64 @@ def build_arena(cameras: list[CameraSpec], table: TableSpec = TableSpec(), name:
     vis.headlight.diffuse = (0.4, 0.4, 0.4)
     vis.headlight.specular = (0.1, 0.1, 0.1)
 
-    root.asset.add("texture", name="grid", type="2d", builtin="checker", width=256, height=256,
-                   rgb1=(0.32, 0.34, 0.38), rgb2=(0.28, 0.30, 0.34))
+    root.asset.add(
+        "texture",
+        name="grid",
+        type="2d",
+        builtin="checker",
+        width=256,
+        height=256,
+        rgb1=(0.32, 0.34, 0.38),
+        rgb2=(0.28, 0.30, 0.34),
+    )
     root.asset.add("material", name="floor", texture="grid", texrepeat=(8, 8), reflectance=0.0)
     root.asset.add("material", name="table", rgba=(0.62, 0.52, 0.42, 1.0), specular=0.1)
 
     wb = root.worldbody
-    wb.add("light", name="key", pos=(0.6, -0.6, 1.8), dir=(-0.2, 0.3, -1.0), diffuse=(0.55, 0.55, 0.55),
-           castshadow=True)
-    wb.add("light", name="fill", pos=(-0.4, 0.8, 1.6), dir=(0.4, -0.4, -1.0), diffuse=(0.25, 0.25, 0.25),
-           castshadow=False)
+    wb.add(
+        "light", name="key", pos=(0.6, -0.6, 1.8), dir=(-0.2, 0.3, -1.0), diffuse=(0.55, 0.55, 0.55), castshadow=True
+    )
+    wb.add(
+        "light", name="fill", pos=(-0.4, 0.8, 1.6), dir=(0.4, -0.4, -1.0), diffuse=(0.25, 0.25, 0.25), castshadow=False
+    )
     floor_z = -0.75
-    wb.add("geom", name="floor", type="plane", size=(3, 3, 0.1), pos=(0, 0, floor_z), material="floor",
-           contype=WORLD_CONTYPE, conaffinity=WORLD_CONAFFINITY)
+    wb.add(
+        "geom",
+        name="floor",
+        type="plane",
+        size=(3, 3, 0.1),
+        pos=(0, 0, floor_z),
+        material="floor",
+        contype=WORLD_CONTYPE,
+        conaffinity=WORLD_CONAFFINITY,
+    )
     cx, cy = table.center_xy
     hx, hy = table.half_size_xy
-    wb.add("geom", name="table_top", type="box", size=(hx, hy, table.thickness / 2),
-           pos=(cx, cy, -table.thickness / 2), material="table", friction=(0.8, 0.005, 0.0001),
-           contype=WORLD_CONTYPE, conaffinity=WORLD_CONAFFINITY, solref=STIFF_SOLREF, solimp=STIFF_SOLIMP)
+    wb.add(
+        "geom",
+        name="table_top",
+        type="box",
+        size=(hx, hy, table.thickness / 2),
+        pos=(cx, cy, -table.thickness / 2),
+        material="table",
+        friction=(0.8, 0.005, 0.0001),
+        contype=WORLD_CONTYPE,
+        conaffinity=WORLD_CONAFFINITY,
+        solref=STIFF_SOLREF,
+        solimp=STIFF_SOLIMP,
+    )
     leg_h = (-floor_z - table.thickness) / 2
     for i, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
-        wb.add("geom", name=f"table_leg{i}", type="box", size=(0.03, 0.03, leg_h),
-               pos=(cx + sx * (hx - 0.05), cy + sy * (hy - 0.05), floor_z + leg_h), material="table",
-               contype=0, conaffinity=0)
+        wb.add(
+            "geom",
+            name=f"table_leg{i}",
+            type="box",
+            size=(0.03, 0.03, leg_h),
+            pos=(cx + sx * (hx - 0.05), cy + sy * (hy - 0.05), floor_z + leg_h),
+            material="table",
+            contype=0,
+            conaffinity=0,
+        )
     for cam in cameras:
         wb.add("camera", name=cam.name, pos=cam.pos, xyaxes=look_at_xyaxes(cam.pos, cam.target), fovy=cam.fovy)
     return root

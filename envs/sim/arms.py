@@ -56,22 +56,27 @@ def ur5e_like(name: str = "arm") -> ArmSpec:
     upper = shoulder.add("body", name="upper_arm_link", pos=(0, 0.138, 0), quat=(1, 0, 1, 0))
     upper.add("inertial", pos=(0, 0, 0.2125), mass=8.393, diaginertia=(0.1339, 0.1339, 0.0151))
     upper.add("joint", name="shoulder_lift", axis=(0, 1, 0), range=(-np.pi, 0.0))
-    upper.add("geom", name="shoulder_cap", type="cylinder", size=(0.06, 0.06), quat=(1, 1, 0, 0),
-              material="joint_cap")
+    upper.add("geom", name="shoulder_cap", type="cylinder", size=(0.06, 0.06), quat=(1, 1, 0, 0), material="joint_cap")
     upper.add("geom", name="upper_arm", type="capsule", fromto=(0, 0, 0.06, 0, 0, 0.425), size=(0.05,))
 
     forearm = upper.add("body", name="forearm_link", pos=(0, -0.131, 0.425))
     forearm.add("inertial", pos=(0, 0, 0.196), mass=2.275, diaginertia=(0.0312, 0.0312, 0.0041))
     forearm.add("joint", name="elbow", axis=(0, 1, 0), range=(-2.8, 2.8))
-    forearm.add("geom", name="elbow_cap", type="cylinder", size=(0.05, 0.055), quat=(1, 1, 0, 0),
-                material="joint_cap")
+    forearm.add("geom", name="elbow_cap", type="cylinder", size=(0.05, 0.055), quat=(1, 1, 0, 0), material="joint_cap")
     forearm.add("geom", name="forearm", type="capsule", fromto=(0, 0, 0.05, 0, 0, 0.392), size=(0.038,))
 
     wrist1 = forearm.add("body", name="wrist_1_link", pos=(0, 0, 0.3922), quat=(1, 0, 1, 0))
     wrist1.add("inertial", pos=(0, 0.127, 0), mass=1.219, diaginertia=(0.0025, 0.0025, 0.0022))
     wrist1.add("joint", name="wrist_1", axis=(0, 1, 0), range=(-2 * np.pi, 2 * np.pi))
-    wrist1.add("geom", name="wrist_1", type="cylinder", size=(0.04, 0.05), quat=(1, 1, 0, 0),
-               pos=(0, 0.07, 0), material="joint_cap")
+    wrist1.add(
+        "geom",
+        name="wrist_1",
+        type="cylinder",
+        size=(0.04, 0.05),
+        quat=(1, 1, 0, 0),
+        pos=(0, 0.07, 0),
+        material="joint_cap",
+    )
 
     wrist2 = wrist1.add("body", name="wrist_2_link", pos=(0, 0.1333, 0))
     wrist2.add("inertial", pos=(0, 0, 0.1), mass=1.219, diaginertia=(0.0025, 0.0025, 0.0022))
@@ -86,7 +91,7 @@ def ur5e_like(name: str = "arm") -> ArmSpec:
 
     joints = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
     limits = np.array([big, big, big, small, small, small])
-    for j, lim in zip(joints, limits):
+    for j, lim in zip(joints, limits, strict=True):
         root.actuator.add("motor", name=f"{j}_motor", joint=j, ctrlrange=(-lim, lim), ctrllimited=True)
     return ArmSpec(
         model=root,

@@ -3,7 +3,8 @@
 tau = J^T Lambda (Kp e - Kd v) + (I - J^T Jbar^T) M (Kp_n (q_home - q) - Kd_n qdot) + c(q, qdot),
 with Lambda = (J M^-1 J^T)^-1, Jbar = M^-1 J^T Lambda and c the gravity and Coriolis torques.
 It runs at every physics substep, between `mj_step1` and `mj_step2`; J and Lambda are refreshed every
-`refresh_every` substeps (DESIGN §7: unchanged tracking at a fraction of the cost).
+`refresh_every` substeps (DESIGN §7: unchanged tracking at a fraction of the cost). The posture term
+is computed only for redundant arms (more than 6 joints): for a 6-DoF arm the projector is zero.
 """
 
 from __future__ import annotations
@@ -11,16 +12,27 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from envs.sim.geometry import rotation_error, wrap_angle
+from envs.sim.geometry import wrap_angle
 
 
 class OperationalSpaceController:
     """Tracks a TCP pose target with torque commands on the arm's motors."""
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, dof_ids: np.ndarray, site_id: int,
-                 home_qpos: np.ndarray, torque_limits: np.ndarray, kp_pos: float = 900.0,
-                 kp_rot: float = 500.0, damping_ratio: float = 1.0, kp_null: float = 10.0,
-                 refresh_every: int = 5, singular_damping: float = 1e-3):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        dof_ids: np.ndarray,
+        site_id: int,
+        home_qpos: np.ndarray,
+        torque_limits: np.ndarray,
+        kp_pos: float = 900.0,
+        kp_rot: float = 500.0,
+        damping_ratio: float = 1.0,
+        kp_null: float = 10.0,
+        refresh_every: int = 10,
+        singular_damping: float = 1e-3,
+    ):
         self.model, self.data = model, data
         self.dofs = np.asarray(dof_ids)
         self.qpos_ids = np.array([model.jnt_qposadr[model.dof_jntid[d]] for d in self.dofs])
@@ -42,6 +54,9 @@ class OperationalSpaceController:
         self._null = np.zeros((n, n))
         self._mass = np.eye(n)
         self._count = 0
+        self._has_nullspace = n > 6  # a square, full-rank J leaves no nullspace to shape
+        self._err, self._quat, self._rotvec = np.zeros(6), np.zeros(4), np.zeros(3)
+        self._target_pos, self._target_quat = np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
 
     def invalidate(self) -> None:
         """Force a refresh of J and Lambda at the next call (after a reset or teleport)."""
@@ -60,19 +75,29 @@ class OperationalSpaceController:
         jbar = m_inv @ self._J.T @ self._lam
         self._null = np.eye(len(self.dofs)) - self._J.T @ jbar.T
 
-    def compute(self, target_pos: np.ndarray, target_mat: np.ndarray) -> np.ndarray:
+    def set_target(self, target_pos: np.ndarray, target_mat: np.ndarray) -> None:
+        """Set the pose to track (held for the following substeps)."""
+        self._target_pos = np.asarray(target_pos, dtype=float)
+        mujoco.mju_mat2Quat(self._target_quat, np.ascontiguousarray(target_mat, dtype=float).reshape(-1))
+
+    def compute(self) -> np.ndarray:
         """Motor torques for this substep; call after `mj_step1`."""
         if self._count % self.refresh_every == 0:
             self._refresh()
         self._count += 1
         d = self.data
         qvel = d.qvel[self.dofs]
-        err = np.empty(6)
-        err[:3] = target_pos - d.site_xpos[self.site_id]
-        err[3:] = rotation_error(target_mat, d.site_xmat[self.site_id])
-        vel = self._J @ qvel
-        force = self._lam @ (self.kp * err - self.kd * vel)
-        q = d.qpos[self.qpos_ids]
-        posture = self._mass @ (self.kp_null * wrap_angle(self.home - q) - self.kd_null * qvel)
-        tau = self._J.T @ force + self._null @ posture + d.qfrc_bias[self.dofs]
-        return np.clip(tau, -self.torque_limits, self.torque_limits)
+        err = self._err
+        err[:3] = self._target_pos - d.site_xpos[self.site_id]
+        # orientation error as a base-frame rotation vector of q_target * q_current^-1
+        mujoco.mju_mat2Quat(self._quat, d.site_xmat[self.site_id])
+        mujoco.mju_negQuat(self._quat, self._quat)
+        mujoco.mju_mulQuat(self._quat, self._target_quat, self._quat)
+        mujoco.mju_quat2Vel(self._rotvec, self._quat, 1.0)
+        err[3:] = self._rotvec
+        force = self._lam @ (self.kp * err - self.kd * (self._J @ qvel))
+        tau = self._J.T @ force + d.qfrc_bias[self.dofs]
+        if self._has_nullspace:
+            q = d.qpos[self.qpos_ids]
+            tau += self._null @ (self._mass @ (self.kp_null * wrap_angle(self.home - q) - self.kd_null * qvel))
+        return np.minimum(np.maximum(tau, -self.torque_limits), self.torque_limits)

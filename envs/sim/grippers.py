@@ -45,34 +45,67 @@ def revolute_jaw_gripper(name: str = "gripper") -> GripperSpec:
 
     palm = root.worldbody.add("body", name="palm")
     palm.add("inertial", pos=(0, 0, 0.05), mass=0.6, diaginertia=(0.0012, 0.0012, 0.0008))
-    palm.add("geom", name="coupling", type="cylinder", size=(0.04, 0.02), pos=(0, 0, 0.02), material="dark",
-             contype=0, conaffinity=0)
+    palm.add(
+        "geom",
+        name="coupling",
+        type="cylinder",
+        size=(0.04, 0.02),
+        pos=(0, 0, 0.02),
+        material="dark",
+        contype=0,
+        conaffinity=0,
+    )
     palm.add("geom", name="palm", type="box", size=(0.07, 0.03, 0.02), pos=(0, 0, 0.06), material="dark")
     cam_pos = (0.0, -0.06, 0.065)
-    palm.add("camera", name="wrist", pos=cam_pos, xyaxes=look_at_xyaxes(cam_pos, (0, 0, 0.2), up=(0, 1, 0)),
-             fovy=75)
+    palm.add("camera", name="wrist", pos=cam_pos, xyaxes=look_at_xyaxes(cam_pos, (0, 0, 0.2), up=(0, 1, 0)), fovy=75)
     palm.add("site", name="tcp", pos=(0, 0, 0.155), size=(0.004,), group=5)
 
     hinge_x, hinge_z, q_closed = 0.058, 0.08, 0.7
     for side, sign in (("left", -1.0), ("right", 1.0)):
         jaw = palm.add("body", name=f"jaw_{side}", pos=(sign * hinge_x, 0, hinge_z))
         jaw.add("inertial", pos=(0, 0, 0.045), mass=0.05, diaginertia=(4e-5, 4e-5, 5e-6))
-        jaw.add("joint", name=f"jaw_{side}", axis=(0, -sign, 0), range=(0.0, q_closed), damping=0.1,
-                armature=0.002)
-        jaw.add("geom", name=f"finger_{side}", type="capsule", fromto=(0, 0, 0, 0, 0, 0.085), size=(0.007,),
-                material="dark")
-        jaw.add("geom", name=f"pad_{side}", type="box", size=(0.004, 0.02, 0.022),
-                pos=(-sign * 0.006, 0, 0.075), material="pad", friction=(1.2, 0.01, 0.0002), condim=4,
-                solref=STIFF_SOLREF, solimp=STIFF_SOLIMP)
+        jaw.add("joint", name=f"jaw_{side}", axis=(0, -sign, 0), range=(0.0, q_closed), damping=0.1, armature=0.002)
+        jaw.add(
+            "geom", name=f"finger_{side}", type="capsule", fromto=(0, 0, 0, 0, 0, 0.085), size=(0.007,), material="dark"
+        )
+        jaw.add(
+            "geom",
+            name=f"pad_{side}",
+            type="box",
+            size=(0.004, 0.02, 0.022),
+            pos=(-sign * 0.006, 0, 0.075),
+            material="pad",
+            friction=(1.2, 0.01, 0.0002),
+            condim=4,
+            solref=STIFF_SOLREF,
+            solimp=STIFF_SOLIMP,
+        )
     root.contact.add("exclude", body1="jaw_left", body2="jaw_right")
-    root.equality.add("joint", joint1="jaw_right", joint2="jaw_left", polycoef=(0, 1, 0, 0, 0),
-                      solref="0.005 1")
+    root.equality.add("joint", joint1="jaw_right", joint2="jaw_left", polycoef=(0, 1, 0, 0, 0), solref="0.005 1")
     force_limit = 2.0
-    root.actuator.add("position", name="grip", joint="jaw_left", kp=10.0, ctrlrange=(0.0, q_closed),
-                      ctrllimited=True, forcerange=(-force_limit, force_limit), forcelimited=True)
+    root.actuator.add(
+        "position",
+        name="grip",
+        joint="jaw_left",
+        kp=10.0,
+        ctrlrange=(0.0, q_closed),
+        ctrllimited=True,
+        forcerange=(-force_limit, force_limit),
+        forcelimited=True,
+    )
     root.sensor.add("actuatorfrc", name="grip_torque", actuator="grip")
     return GripperSpec(
-        model=root, actuator="grip", joint="jaw_left", q_open=0.0, q_closed=q_closed, close_time=0.4,
-        tcp_site="tcp", wrist_camera="wrist", force_sensor="grip_torque", force_limit=force_limit,
-        potential_bounds=(0.25, 0.75), finger_bodies=("jaw_left", "jaw_right"), width_open=0.096,
+        model=root,
+        actuator="grip",
+        joint="jaw_left",
+        q_open=0.0,
+        q_closed=q_closed,
+        close_time=0.4,
+        tcp_site="tcp",
+        wrist_camera="wrist",
+        force_sensor="grip_torque",
+        force_limit=force_limit,
+        potential_bounds=(0.25, 0.75),
+        finger_bodies=("jaw_left", "jaw_right"),
+        width_open=0.096,
     )

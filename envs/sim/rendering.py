@@ -6,6 +6,8 @@ multisampling: ~2 ms a 64 px frame); the third-person view keeps the pretty defa
 
 from __future__ import annotations
 
+import os
+
 import mujoco
 import numpy as np
 
@@ -19,6 +21,12 @@ class CameraRenderer:
             model.vis.quality.offsamples = 0  # read when the GL context is made
         try:
             self._renderer = mujoco.Renderer(model, height=height, width=width)
+        except (mujoco.FatalError, AttributeError, RuntimeError) as err:
+            raise RuntimeError(
+                f"offscreen rendering failed ({err}); MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r}. Headless "
+                "machines need MUJOCO_GL=egl (libegl1) or MUJOCO_GL=osmesa (libosmesa6), set before mujoco is "
+                "first imported (importing `envs` first does that)"
+            ) from err
         finally:
             model.vis.quality.offsamples = saved
         if fast:

@@ -37,24 +37,29 @@ class SimRobot:
         jid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, full("joint", arm.model, j)) for j in arm.joints]
         self.arm_dofs = np.array([m.jnt_dofadr[j] for j in jid])
         self.arm_qpos = np.array([m.jnt_qposadr[j] for j in jid])
-        self.arm_motors = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, full("actuator", arm.model, a))
-                                    for a in arm.motors])
+        self.arm_motors = np.array(
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, full("actuator", arm.model, a)) for a in arm.motors]
+        )
         self.tcp_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, full("site", gripper.model, gripper.tcp_site))
-        self.grip_act = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR,
-                                          full("actuator", gripper.model, gripper.actuator))
+        self.grip_act = mujoco.mj_name2id(
+            m, mujoco.mjtObj.mjOBJ_ACTUATOR, full("actuator", gripper.model, gripper.actuator)
+        )
         gj = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, full("joint", gripper.model, gripper.joint))
         self.grip_qpos = m.jnt_qposadr[gj]
         self.grip_sensor = None
         if gripper.force_sensor is not None:
             sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, full("sensor", gripper.model, gripper.force_sensor))
             self.grip_sensor = m.sensor_adr[sid]
-        self.finger_bodies = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, full("body", gripper.model, b))
-                              for b in gripper.finger_bodies}
+        self.finger_bodies = {
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, full("body", gripper.model, b))
+            for b in gripper.finger_bodies
+        }
         self.wrist_camera = full("camera", gripper.model, gripper.wrist_camera)
         self.n_substeps = int(round(1.0 / (control_hz * m.opt.timestep)))
         self.grip_rate = (gripper.q_closed - gripper.q_open) / gripper.close_time * m.opt.timestep
-        self.controller = OperationalSpaceController(m, self.data, self.arm_dofs, self.tcp_site, arm.home_qpos,
-                                                     arm.torque_limits)
+        self.controller = OperationalSpaceController(
+            m, self.data, self.arm_dofs, self.tcp_site, arm.home_qpos, arm.torque_limits
+        )
         self.grip_target = gripper.q_open
         self.target_pos = np.zeros(3)
         self.target_mat = np.eye(3)
@@ -113,8 +118,9 @@ class SimRobot:
         self.target_pos, self.target_mat = self.tcp_pos, self.tcp_mat
         self.controller.invalidate()
 
-    def solve_ik(self, pos: np.ndarray, mat: np.ndarray, seed: np.ndarray, iters: int = 200,
-                 tol: float = 1e-5) -> np.ndarray:
+    def solve_ik(
+        self, pos: np.ndarray, mat: np.ndarray, seed: np.ndarray, iters: int = 200, tol: float = 1e-5
+    ) -> np.ndarray:
         """Damped least-squares IK of the TCP site on the arm joints (kinematics only, data restored)."""
         m, d = self.model, self.data
         saved = d.qpos.copy()
@@ -147,11 +153,13 @@ class SimRobot:
         """Hold the TCP target for one control period (all substeps)."""
         m, d = self.model, self.data
         self.target_pos, self.target_mat = np.asarray(target_pos, float), np.asarray(target_mat, float)
+        self.controller.set_target(self.target_pos, self.target_mat)
+        motors, grip, rate, goal = self.arm_motors, self.grip_act, self.grip_rate, self.grip_target
         for _ in range(self.n_substeps if n_substeps is None else n_substeps):
             mujoco.mj_step1(m, d)
-            d.ctrl[self.arm_motors] = self.controller.compute(self.target_pos, self.target_mat)
-            c = d.ctrl[self.grip_act]
-            d.ctrl[self.grip_act] = c + np.clip(self.grip_target - c, -self.grip_rate, self.grip_rate)
+            d.ctrl[motors] = self.controller.compute()
+            c = d.ctrl[grip]
+            d.ctrl[grip] = c + min(max(goal - c, -rate), rate)
             mujoco.mj_step2(m, d)
 
     # ---------------------------------------------------------------- rendering

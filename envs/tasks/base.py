@@ -99,14 +99,14 @@ class Task:
 
     def object_speed(self, i: int = 0) -> float:
         d = self.robot.data.qvel
-        return float(np.linalg.norm(d[self.object_dofs[i]:self.object_dofs[i] + 3]))
+        return float(np.linalg.norm(d[self.object_dofs[i] : self.object_dofs[i] + 3]))
 
     def set_object_pose(self, i: int, pos, yaw: float = 0.0) -> None:
         a = self.object_qpos[i]
         q = self.robot.data.qpos
-        q[a:a + 3] = pos
-        q[a + 3:a + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
-        self.robot.data.qvel[self.object_dofs[i]:self.object_dofs[i] + 6] = 0.0
+        q[a : a + 3] = pos
+        q[a + 3 : a + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+        self.robot.data.qvel[self.object_dofs[i] : self.object_dofs[i] + 6] = 0.0
 
     def object_in_workspace(self) -> bool:
         c, p = self.config, self.object_pos(0)

@@ -16,8 +16,16 @@ OPEN, STAY, CLOSE = 0, 1, 2
 class PickPlaceExpert:
     """Approach from above, grasp, lift, carry over the target, lower, release, retreat."""
 
-    def __init__(self, env, hover: float = 0.10, carry_height: float = 0.12, place_clearance: float = 0.006,
-                 grasp_tol: float = 0.006, align_tol: float = 0.008, yaw_tol: float = 0.08):
+    def __init__(
+        self,
+        env,
+        hover: float = 0.10,
+        carry_height: float = 0.12,
+        place_clearance: float = 0.006,
+        grasp_tol: float = 0.006,
+        align_tol: float = 0.008,
+        yaw_tol: float = 0.08,
+    ):
         self.env = env
         self.hover, self.carry_height = hover, carry_height
         self.place_clearance, self.grasp_tol = place_clearance, grasp_tol
@@ -83,4 +91,3 @@ class PickPlaceExpert:
         if tcp[2] - grasp_pos[2] > self.grasp_tol:
             return self._act(self._arm_action(grasp_pos, grasp_yaw), STAY)
         return self._act(self._arm_action(grasp_pos, grasp_yaw), CLOSE, wait=4)
-

@@ -49,9 +49,11 @@ class TennisBallPnP(Task):
         arm.model.find("site", arm.flange_site).attach(gripper.model)
         arena.worldbody.add("site", name="robot_base", pos=(0, 0, 0), group=5).attach(arm.model)
         arena.worldbody.add("site", name="marker_site", pos=(*c.marker_pos, 0), group=5).attach(
-            flat_marker(radius=c.marker_radius))
+            flat_marker(radius=c.marker_radius)
+        )
         ball_frame = arena.worldbody.add("site", name="ball_site", pos=(0.5, 0.0, c.ball_radius), group=5).attach(
-            tennis_ball(radius=c.ball_radius))
+            tennis_ball(radius=c.ball_radius)
+        )
         ball_frame.add("freejoint")
         return arena, arm, gripper
 
@@ -76,13 +78,15 @@ class TennisBallPnP(Task):
     def object_placed(self) -> bool:
         c = self.config
         p = self.object_pos(0)
-        return bool(np.linalg.norm(p[:2] - np.array(c.marker_pos)) < c.success_radius
-                    and p[2] < c.ball_radius + 0.01)
+        return bool(np.linalg.norm(p[:2] - np.array(c.marker_pos)) < c.success_radius and p[2] < c.ball_radius + 0.01)
 
     def is_success(self) -> bool:
-        return (self.object_placed() and self.object_speed(0) < self.config.rest_speed
-                and not self.env_gripper_closed()
-                and self.robot.contacts_with_fingers(self.object_ids[0]) == 0)
+        return (
+            self.object_placed()
+            and self.object_speed(0) < self.config.rest_speed
+            and not self.env_gripper_closed()
+            and self.robot.contacts_with_fingers(self.object_ids[0]) == 0
+        )
 
     def progress(self) -> float:
         tcp, ball = self.robot.tcp_pos, self.object_pos(0)

@@ -1,0 +1,59 @@
+"""Success rate of each task's scripted expert over seeded episodes (DESIGN §2.4: >= 95%).
+
+python benchmarks/expert_success.py [--env ID ...] [--episodes 100] [--obs state]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import envs
+
+
+def expert_rate(env_id: str, episodes: int, obs_mode: str, image_size: int) -> dict:
+    env = envs.make(env_id, obs_mode=obs_mode, image_size=image_size)
+    expert = envs.make_expert(env)
+    successes, lengths, failed = 0, [], []
+    start = time.perf_counter()
+    for seed in range(episodes):
+        env.reset(seed=seed)
+        expert.reset()
+        info = {}
+        while env.agents:
+            _, _, _, _, info = env.step(expert.act())
+        ok = bool(info["arm"]["is_success"])
+        successes += ok
+        lengths.append(env.num_cycles)
+        if not ok:
+            failed.append(seed)
+    env.close()
+    return {
+        "env": env_id,
+        "episodes": episodes,
+        "success_rate": successes / episodes,
+        "mean_steps": float(np.mean(lengths)),
+        "failed_seeds": failed,
+        "seconds": time.perf_counter() - start,
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env", nargs="*", default=list(envs.ENV_IDS), help="env ids (default: all)")
+    p.add_argument("--episodes", type=int, default=100, help="seeded episodes per env (seeds 0..N-1)")
+    p.add_argument("--obs", default="state", choices=["state", "pixels"], help="observation mode")
+    p.add_argument("--image-size", type=int, default=64, help="camera size in pixels mode")
+    args = p.parse_args()
+    print(f"{'env':24s} {'success':>8s} {'mean steps':>10s} {'time (s)':>9s}  failed seeds")
+    for env_id in args.env:
+        r = expert_rate(env_id, args.episodes, args.obs, args.image_size)
+        print(
+            f"{r['env']:24s} {r['success_rate']:8.2%} {r['mean_steps']:10.1f} {r['seconds']:9.1f}  {r['failed_seeds']}"
+        )
+
+
+if __name__ == "__main__":
+    main()

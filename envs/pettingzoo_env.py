@@ -171,8 +171,9 @@ class HarcParallelEnv(ParallelEnv):
         penalty = self.switch_penalty if flip else 0.0
         r_task = 1.0 if success else 0.0
         r_grasp = self.shaping_gamma * phi_next - phi + penalty
-        truncated = (not success) and self.num_cycles >= self.max_cycles
         info = self._info(r_task, r_grasp, phi, phi_next, penalty, success)
+        # the time limit, or the object out of the arm's reach (nothing left to do in this episode)
+        truncated = (not success) and (self.num_cycles >= self.max_cycles or info["object_in_workspace"] < 0.5)
         agents = self.agents
         obs = self._observations()
         rewards = {a: r_task + r_grasp for a in agents}
@@ -255,13 +256,20 @@ class HarcParallelEnv(ParallelEnv):
         return np.concatenate(parts).astype(np.float32)
 
     def _state_features(self) -> tuple[np.ndarray, np.ndarray]:
-        """Privileged features: object poses + target in the base frame; object poses in the TCP frame."""
+        """Privileged features: object poses + target in the base frame; object poses in the TCP frame.
+
+        Rotations are left out for objects whose orientation carries no task information (a ball).
+        """
         tcp, tcp_mat = self.robot.tcp_pos, self.robot.tcp_mat
         scene, wrist = [], []
+        with_rotation = self.task.config.object_orientation_in_state
         for i in range(len(self.task.object_ids)):
             p, m = self.task.object_pos(i), self.task.object_mat(i)
-            scene += [p, rot6d(m)]
-            wrist += [tcp_mat.T @ (p - tcp), rot6d(tcp_mat.T @ m)]
+            scene.append(p)
+            wrist.append(tcp_mat.T @ (p - tcp))
+            if with_rotation[i]:
+                scene.append(rot6d(m))
+                wrist.append(rot6d(tcp_mat.T @ m))
         scene.append(self.task.target_pos())
         return np.concatenate(scene).astype(np.float32), np.concatenate(wrist).astype(np.float32)
 
@@ -297,6 +305,32 @@ class HarcParallelEnv(ParallelEnv):
             parts += [t.object_pos(i), q, r.data.qvel[t.object_dofs[i] : t.object_dofs[i] + 6]]
         parts.append(t.target_pos())
         return np.concatenate(parts).astype(np.float32)
+
+    # ------------------------------------------------------------------ snapshots (exact resume)
+    def snapshot(self) -> dict:
+        """The env's full state (physics, controller, episode counters, random streams, visuals)."""
+        m = self.robot.model
+        return {
+            "robot": self.robot.snapshot(),
+            "gripper_closed": self.gripper_closed,
+            "num_cycles": self.num_cycles,
+            "agents": list(self.agents),
+            "rng": self._rng.bit_generator.state,
+            "noise_rng": self._noise_rng.bit_generator.state,
+            "visuals": {k: getattr(m, k).copy() for k in self._nominal_visuals},
+        }
+
+    def restore(self, snap: dict) -> None:
+        """Continue exactly from a `snapshot()` of an env built with the same arguments."""
+        m = self.robot.model
+        for k, v in snap["visuals"].items():
+            getattr(m, k)[:] = v
+        self.robot.restore(snap["robot"])
+        self.gripper_closed = bool(snap["gripper_closed"])
+        self.num_cycles = int(snap["num_cycles"])
+        self.agents = list(snap["agents"])
+        self._rng.bit_generator.state = snap["rng"]
+        self._noise_rng.bit_generator.state = snap["noise_rng"]
 
     # ------------------------------------------------------------------ visual randomization
     def _visual_state(self) -> dict:

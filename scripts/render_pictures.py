@@ -1,6 +1,6 @@
 """Render one frame per task (third-person, scene camera(s) and wrist view) into docs/<env_id>.png.
 
-    .venv/bin/python scripts/render_pictures.py [--steps 14] [--out docs]
+.venv/bin/python scripts/render_pictures.py [--steps 14] [--out docs]
 """
 
 from __future__ import annotations

@@ -1,0 +1,1 @@
+"""Thin command-line trainers joining `envs` and `harc_marl` (DESIGN §1)."""

@@ -58,6 +58,24 @@ class OperationalSpaceController:
         self._err, self._quat, self._rotvec = np.zeros(6), np.zeros(4), np.zeros(3)
         self._target_pos, self._target_quat = np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
 
+    def snapshot(self) -> dict:
+        return {
+            "J": self._J.copy(),
+            "lam": self._lam.copy(),
+            "null": self._null.copy(),
+            "mass": self._mass.copy(),
+            "count": self._count,
+            "target_pos": self._target_pos.copy(),
+            "target_quat": self._target_quat.copy(),
+        }
+
+    def restore(self, snap: dict) -> None:
+        self._J[:], self._lam[:], self._null[:] = snap["J"], snap["lam"], snap["null"]
+        self._mass = np.array(snap["mass"], dtype=float)
+        self._count = int(snap["count"])
+        self._target_pos = np.array(snap["target_pos"], dtype=float)
+        self._target_quat[:] = snap["target_quat"]
+
     def invalidate(self) -> None:
         """Force a refresh of J and Lambda at the next call (after a reset or teleport)."""
         self._count = 0

@@ -161,6 +161,35 @@ class SimRobot:
             c = d.ctrl[grip]
             d.ctrl[grip] = c + min(max(goal - c, -rate), rate)
             mujoco.mj_step2(m, d)
+        mujoco.mj_forward(m, d)  # derived quantities (poses, sensors) of the state just reached
+
+    # ---------------------------------------------------------------- snapshots
+    _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+
+    def snapshot(self) -> dict:
+        """Everything needed to continue bit-identically: physics integration state, servo and controller."""
+        m, d = self.model, self.data
+        physics = np.empty(mujoco.mj_stateSize(m, self._STATE))
+        mujoco.mj_getState(m, d, physics, self._STATE)
+        return {
+            "physics": physics,
+            "grip_target": float(self.grip_target),
+            "target_pos": self.target_pos.copy(),
+            "target_mat": self.target_mat.copy(),
+            "controller": self.controller.snapshot(),
+        }
+
+    def restore(self, snap: dict) -> None:
+        m, d = self.model, self.data
+        physics = np.asarray(snap["physics"], dtype=np.float64)
+        if physics.shape != (mujoco.mj_stateSize(m, self._STATE),):
+            raise ValueError("snapshot does not match this model")
+        mujoco.mj_setState(m, d, physics, self._STATE)
+        mujoco.mj_forward(m, d)
+        self.grip_target = float(snap["grip_target"])
+        self.target_pos = np.array(snap["target_pos"], dtype=float)
+        self.target_mat = np.array(snap["target_mat"], dtype=float)
+        self.controller.restore(snap["controller"])
 
     # ---------------------------------------------------------------- rendering
     def render(self, camera: int | str, height: int, width: int, fast: bool = True) -> np.ndarray:

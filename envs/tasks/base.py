@@ -36,6 +36,7 @@ class TaskConfig:
     scene_cameras: tuple[str, ...] = ("side",)  # the arm's scene camera(s)
     gripper_force_in_proprio: bool = True  # False where the task excludes torque (DESIGN §2.1)
     object_leave_margin: float = 0.05  # the object "left the workspace" beyond the box by this
+    object_orientation_in_state: tuple[bool, ...] = (True,)  # per object: is its rotation a state feature?
 
 
 class Task:

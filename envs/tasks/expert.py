@@ -35,6 +35,12 @@ class PickPlaceExpert:
     def reset(self) -> None:
         self._wait = 0
 
+    def state_dict(self) -> dict:
+        return {"wait": self._wait}
+
+    def load_state_dict(self, state: dict) -> None:
+        self._wait = int(state["wait"])
+
     # ------------------------------------------------------------ helpers
     def _arm_action(self, tcp_target: np.ndarray, yaw: float | None = None) -> np.ndarray:
         env = self.env

@@ -29,6 +29,7 @@ class TennisBallConfig(TaskConfig):
     marker_radius: float = 0.045
     success_radius: float = 0.04  # ball centre within this of the marker centre (xy)
     rest_speed: float = 0.05  # m/s: "resting"
+    object_orientation_in_state: tuple[bool, ...] = (False,)  # a ball's spin says nothing about the task
 
 
 SIDE_CAMERA = CameraSpec("side", pos=(1.05, -0.3, 0.7), target=(0.45, 0.06, 0.0), fovy=55.0)

@@ -1,0 +1,5 @@
+"""One shared agent core; the methods differ only in their losses (DESIGN §3, §4)."""
+
+from harc_marl.agents.core import AgentCore, AgentSpec, NonFiniteLossError, Policy
+
+__all__ = ["AgentCore", "AgentSpec", "NonFiniteLossError", "Policy"]

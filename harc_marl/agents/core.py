@@ -1,0 +1,305 @@
+"""The shared agent core: encoders, critic, actors, targets, optimizers and the update schedule (DESIGN §3.4).
+
+A `Method` (HARC, an ablation or the HIL-SERL baseline) builds the critic and gripper modules and
+supplies the losses; everything else — batches, augmentation, Polyak targets, the 2-critic-steps /
+actor-every-4th schedule, NaN checks, checkpoint state — lives here, once.
+"""
+
+from __future__ import annotations
+
+import copy
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from harc_marl.augment import random_shift
+from harc_marl.config import AgentConfig
+from harc_marl.nets import ArmActor, ObservationEncoder, Temperature
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """What the agent knows of the env: observation keys and shapes of both agents, action sizes."""
+
+    obs_shapes: dict[str, tuple[int, ...]]  # union of the arm's and the gripper's keys
+    arm_keys: tuple[str, ...]
+    gripper_keys: tuple[str, ...]
+    action_dim: int = 6
+    num_gripper_actions: int = 3
+
+    def __post_init__(self):
+        for k in (*self.arm_keys, *self.gripper_keys):
+            if k not in self.obs_shapes:
+                raise ValueError(f"agent key {k!r} missing from obs_shapes")
+
+    @property
+    def all_keys(self) -> tuple[str, ...]:
+        return tuple(sorted(self.obs_shapes))
+
+    @property
+    def image_keys(self) -> tuple[str, ...]:
+        return tuple(k for k in self.all_keys if len(self.obs_shapes[k]) == 3)
+
+    def to_dict(self) -> dict:
+        return {
+            "obs_shapes": {k: list(v) for k, v in self.obs_shapes.items()},
+            "arm_keys": list(self.arm_keys),
+            "gripper_keys": list(self.gripper_keys),
+            "action_dim": self.action_dim,
+            "num_gripper_actions": self.num_gripper_actions,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> AgentSpec:
+        return cls(
+            {k: tuple(v) for k, v in d["obs_shapes"].items()},
+            tuple(d["arm_keys"]),
+            tuple(d["gripper_keys"]),
+            d["action_dim"],
+            d["num_gripper_actions"],
+        )
+
+
+class NonFiniteLossError(RuntimeError):
+    """A loss became NaN or inf; training stops with the critic step number."""
+
+
+@contextmanager
+def frozen(module: nn.Module):
+    """Parameters of `module` take no gradient inside the block (inputs still do)."""
+    params = [p for p in module.parameters() if p.requires_grad]
+    for p in params:
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p in params:
+            p.requires_grad_(True)
+
+
+def resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device 'cuda' requested but torch sees no CUDA device")
+    return torch.device(name)
+
+
+def to_torch(batch: dict, device: torch.device) -> dict:
+    """numpy batch -> tensors on `device` (uint8 images stay uint8 until the encoder)."""
+    out = {}
+    for k, v in batch.items():
+        if isinstance(v, dict):
+            out[k] = {
+                kk: torch.from_numpy(np.ascontiguousarray(vv)).to(device, non_blocking=True) for kk, vv in v.items()
+            }
+        else:
+            t = torch.from_numpy(np.ascontiguousarray(v)).to(device, non_blocking=True)
+            out[k] = t.float() if t.dtype == torch.bool else t
+    return out
+
+
+def build_actor_side(spec: AgentSpec, cfg: AgentConfig, method) -> nn.ModuleDict:
+    """The modules an actor needs to act: encoder, arm actor, gripper module (method-specific)."""
+    enc = ObservationEncoder(
+        spec.obs_shapes,
+        cfg.image_encoder,
+        cfg.image_features,
+        cfg.vector_features,
+        cfg.norm,
+        channels_last=cfg.bf16_autocast,
+    )
+    arm = ArmActor(enc.dim(spec.arm_keys), spec.action_dim, cfg.hidden_dim, cfg.norm, cfg.log_std_min, cfg.log_std_max)
+    return nn.ModuleDict({"encoder": enc, "arm_actor": arm, "gripper": method.build_gripper(spec, cfg, enc)})
+
+
+class AgentCore(nn.Module):
+    """Learner-side agent: all networks, their targets and optimizers, and `update()` (DESIGN §3.4)."""
+
+    def __init__(self, spec: AgentSpec, cfg: AgentConfig, device: torch.device | str = "cpu"):
+        super().__init__()
+        from harc_marl.agents.methods import make_method
+
+        self.spec, self.cfg = spec, cfg
+        self.method = make_method(cfg)
+        actor_side = build_actor_side(spec, cfg, self.method)
+        self.encoder, self.arm_actor, self.gripper = (
+            actor_side["encoder"],
+            actor_side["arm_actor"],
+            actor_side["gripper"],
+        )
+        self.critics = self.method.build_critics(spec, cfg, self.encoder)  # ModuleDict
+        self.alpha_c = Temperature(cfg.init_alpha_c)
+        self.alpha_d = Temperature(cfg.init_alpha_d)
+        self.target_encoder = copy.deepcopy(self.encoder).requires_grad_(False)
+        self.target_critics = copy.deepcopy(self.critics).requires_grad_(False)
+        self.device = torch.device(device)
+        self.to(self.device)
+        self._online = list(self.encoder.parameters()) + list(self.critics.parameters())
+        self._target = list(self.target_encoder.parameters()) + list(self.target_critics.parameters())
+        critic_params = list(self.encoder.parameters()) + list(self.critics.parameters())
+        critic_params += self.method.extra_critic_params(self)
+        self.opt_critic = torch.optim.Adam(critic_params, lr=cfg.critic_lr)
+        self.opt_arm = torch.optim.Adam(self.arm_actor.parameters(), lr=cfg.actor_lr)
+        grip_params = self.method.gripper_actor_params(self)
+        self.opt_gripper = torch.optim.Adam(grip_params, lr=cfg.gripper_lr) if grip_params else None
+        self.opt_temp = torch.optim.Adam(
+            [*self.alpha_c.parameters(), *self.alpha_d.parameters()], lr=cfg.temperature_lr
+        )
+        self.critic_steps = 0
+        self.actor_steps = 0
+        self.iterations = 0
+
+    # ---------------------------------------------------------------- features
+    def encode(self, obs: dict, target: bool = False) -> dict:
+        enc = self.target_encoder if target else self.encoder
+        with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.cfg.bf16_autocast):
+            feats = enc(obs)
+        return {k: v.float() for k, v in feats.items()}
+
+    def cat(self, feats: dict, keys) -> torch.Tensor:
+        return ObservationEncoder.concat(feats, keys)
+
+    def augment(self, batch: dict) -> dict:
+        if self.cfg.drq_pad <= 0 or not self.spec.image_keys:
+            return batch
+        for part in ("obs", "next_obs"):
+            batch[part] = {
+                k: random_shift(v, self.cfg.drq_pad) if k in self.spec.image_keys else v for k, v in batch[part].items()
+            }
+        return batch
+
+    def grasp_reward(self, b: dict) -> torch.Tensor:
+        """r_grasp = c_g (gamma Phi' - Phi) + P, recomputed with the learner's gamma (DESIGN §3.5)."""
+        phi_next = b["next_potential"]
+        if self.cfg.terminal_potential_zero:
+            phi_next = phi_next * (1.0 - b["terminated"])
+        return self.cfg.grasp_reward_coef * (self.cfg.gamma * phi_next - b["potential"]) + b["switch_penalty"]
+
+    def bootstrap_mask(self, b: dict) -> torch.Tensor:
+        done = b["terminated"] if self.cfg.bootstrap_truncation else torch.clamp(b["terminated"] + b["truncated"], 0, 1)
+        return 1.0 - done
+
+    # ---------------------------------------------------------------- updates
+    @torch.no_grad()
+    def polyak(self) -> None:
+        torch._foreach_lerp_(self._target, self._online, self.cfg.tau)
+
+    def _check(self, losses: dict[str, torch.Tensor]) -> None:
+        total = sum(losses.values())
+        if not torch.isfinite(total).item():
+            bad = [k for k, v in losses.items() if not torch.isfinite(v).item()]
+            raise NonFiniteLossError(f"non-finite loss {bad} at critic step {self.critic_steps}")
+
+    def critic_step(self, b: dict) -> dict:
+        losses, metrics = self.method.critic_loss(self, b)
+        self._check(losses)
+        self.opt_critic.zero_grad(set_to_none=True)
+        sum(losses.values()).backward()
+        self.opt_critic.step()
+        self.polyak()
+        self.critic_steps += 1
+        return {**{f"loss/{k}": v.detach() for k, v in losses.items()}, **metrics}
+
+    def actor_step(self, b: dict) -> dict:
+        losses, metrics = self.method.actor_losses(self, b)
+        self._check(losses)
+        opts = [o for o in (self.opt_arm, self.opt_gripper, self.opt_temp) if o is not None]
+        for o in opts:
+            o.zero_grad(set_to_none=True)
+        sum(losses.values()).backward()
+        for o in opts:
+            o.step()
+        self.actor_steps += 1
+        return {**{f"loss/{k}": v.detach() for k, v in losses.items()}, **metrics}
+
+    def update(self, sample) -> dict:
+        """One learner iteration: `utd` critic steps on fresh batches, actors every `actor_update_every`-th."""
+        metrics: dict = {}
+        for _ in range(self.cfg.utd):
+            b = self.augment(to_torch(sample(), self.device))
+            metrics.update(self.critic_step(b))
+            if self.critic_steps % self.cfg.actor_update_every == 0:
+                metrics.update(self.actor_step(b))
+        self.iterations += 1
+        return metrics
+
+    # ---------------------------------------------------------------- weights and state
+    def actor_weights(self) -> dict[str, torch.Tensor]:
+        """What the actor side needs (encoder, arm actor, gripper module), detached CPU copies."""
+        mods = {"encoder": self.encoder, "arm_actor": self.arm_actor, "gripper": self.gripper}
+        return {
+            f"{name}.{k}": v.detach().to("cpu", copy=True)
+            for name, m in mods.items()
+            for k, v in m.state_dict().items()
+        }
+
+    def training_state(self) -> dict:
+        return {
+            "model": self.state_dict(),
+            "opt_critic": self.opt_critic.state_dict(),
+            "opt_arm": self.opt_arm.state_dict(),
+            "opt_gripper": self.opt_gripper.state_dict() if self.opt_gripper else {},
+            "opt_temp": self.opt_temp.state_dict(),
+            "counters": [self.critic_steps, self.actor_steps, self.iterations],
+        }
+
+    def load_training_state(self, state: dict) -> None:
+        self.load_state_dict(state["model"])
+        self.opt_critic.load_state_dict(state["opt_critic"])
+        self.opt_arm.load_state_dict(state["opt_arm"])
+        if self.opt_gripper:
+            self.opt_gripper.load_state_dict(state["opt_gripper"])
+        self.opt_temp.load_state_dict(state["opt_temp"])
+        self.critic_steps, self.actor_steps, self.iterations = (int(x) for x in state["counters"])
+
+
+class Policy(nn.Module):
+    """Actor side: decentralized execution, each actor reads only its own agent's keys (DESIGN §3.1)."""
+
+    def __init__(self, spec: AgentSpec, cfg: AgentConfig, device: torch.device | str = "cpu"):
+        super().__init__()
+        from harc_marl.agents.methods import make_method
+
+        self.spec, self.cfg = spec, cfg
+        self.method = make_method(cfg)
+        self.modules_ = build_actor_side(spec, cfg, self.method)
+        self.device = torch.device(device)
+        self.to(self.device)
+        self.version = -1
+        self.gripper_keys = self.method.gripper_input_keys(spec)
+        self.generator = torch.Generator(device=self.device)  # acting noise, apart from the learner's
+
+    def seed(self, seed: int) -> None:
+        self.generator.manual_seed(int(seed))
+
+    def load_weights(self, weights: dict[str, torch.Tensor], version: int) -> None:
+        self.modules_.load_state_dict(weights)
+        self.version = version
+
+    @torch.no_grad()
+    def act(
+        self, arm_obs: dict, gripper_obs: dict, deterministic_arm: bool = False, greedy_gripper: bool = False
+    ) -> tuple[np.ndarray, int]:
+        """One joint action from the two agents' own observations (numpy, unbatched)."""
+        enc = self.modules_["encoder"]
+
+        def batch(obs: dict, keys) -> dict:
+            return {k: torch.as_tensor(np.asarray(obs[k])[None]).to(self.device) for k in keys}
+
+        arm_in = ObservationEncoder.concat(
+            {k: enc.encoders[k](v) for k, v in batch(arm_obs, self.spec.arm_keys).items()}, self.spec.arm_keys
+        )
+        a_c, _ = self.modules_["arm_actor"].sample(arm_in, deterministic=deterministic_arm, generator=self.generator)
+        joint = {**arm_obs, **gripper_obs}
+        g_obs = joint if set(self.gripper_keys) - set(gripper_obs) else gripper_obs
+        g_in = ObservationEncoder.concat(
+            {k: enc.encoders[k](v) for k, v in batch(g_obs, self.gripper_keys).items()}, self.gripper_keys
+        )
+        a_d = self.method.gripper_action(
+            self.modules_["gripper"], g_in, greedy=greedy_gripper, generator=self.generator
+        )
+        return a_c[0].cpu().numpy().astype(np.float32), int(a_d[0])

@@ -1,0 +1,19 @@
+"""Method registry: `make_method(cfg)` returns the loss set named by `cfg.method` (DESIGN §3, §4)."""
+
+from __future__ import annotations
+
+from harc_marl.config import AgentConfig
+
+
+def make_method(cfg: AgentConfig):
+    from harc_marl.agents.harc import HARC
+
+    if cfg.method == "harc":
+        return HARC(decomposed=True)
+    if cfg.method == "harc_no_hra":
+        return HARC(decomposed=False)
+    if cfg.method == "harc_layernorm":
+        if cfg.norm != "layer":
+            raise ValueError("method 'harc_layernorm' needs norm='layer' (the trainer sets it)")
+        return HARC(decomposed=True)
+    raise ValueError(f"method {cfg.method!r} is not implemented yet")

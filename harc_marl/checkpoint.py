@@ -1,0 +1,52 @@
+"""Checkpoints: written atomically, loaded with `torch.load(..., weights_only=True)` (no unpickling of code).
+
+numpy arrays (env snapshots, observations) are stored as tensors and come back as numpy arrays.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+
+_ND = "__ndarray__"
+
+
+def to_saveable(obj):
+    if isinstance(obj, np.ndarray):
+        return {_ND: torch.from_numpy(np.ascontiguousarray(obj).copy())}
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, dict):
+        return {k: to_saveable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_saveable(v) for v in obj]
+    return obj
+
+
+def from_saveable(obj):
+    if isinstance(obj, dict):
+        if set(obj) == {_ND}:
+            return obj[_ND].numpy()
+        return {k: from_saveable(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [from_saveable(v) for v in obj]
+    return obj
+
+
+def save(path: str | os.PathLike, payload: dict) -> None:
+    """torch.save to a temp file in the same folder, fsync, then rename over `path`."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        torch.save(payload, f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def load(path: str | os.PathLike, map_location="cpu") -> dict:
+    return torch.load(path, map_location=map_location, weights_only=True)

@@ -1,0 +1,167 @@
+"""Dataclass configs with the Table I defaults (DESIGN §3.4) and every open choice as a named flag.
+
+Each field carries a one-line `help`; the trainers' CLI flags and `--help` are generated from them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+
+def _f(default: Any, help: str, choices: tuple | None = None):  # noqa: A002 - mirrors argparse
+    meta = {"help": help}
+    if choices is not None:
+        meta["choices"] = choices
+    return field(default=default, metadata=meta)
+
+
+METHODS = ("harc", "hilserl", "harc_no_hra", "harc_independent", "harc_layernorm")
+
+
+@dataclass
+class AgentConfig:
+    """Networks, losses and the update schedule (DESIGN §3.1-3.4, Table I)."""
+
+    method: str = _f("harc", "which losses: HARC or a baseline/ablation", METHODS)
+    gamma: float = _f(0.97, "discount")
+    ensemble_size: int = _f(2, "critic ensemble members E per head")
+    hidden_dim: int = _f(256, "width of the two hidden layers of critic, heads and actors")
+    image_encoder: str = _f("small_cnn", "image encoder", ("small_cnn", "resnet10"))
+    image_features: int = _f(256, "image encoder output size")
+    vector_features: int = _f(64, "proprio / privileged-state encoder output size")
+    norm: str = _f("rms", "normalization in encoders and MLPs", ("rms", "layer"))
+    batch_size: int = _f(256, "transitions per critic step")
+    demo_fraction: float = _f(0.5, "share of each batch drawn from the demo buffer (RLPD 50/50)")
+    utd: int = _f(2, "critic steps per learner iteration (update-to-data ratio)")
+    actor_update_every: int = _f(4, "actors and temperatures update every N-th critic step (2 = HIL-SERL)")
+    tau: float = _f(0.005, "Polyak rate of the target critic, after every critic step")
+    critic_lr: float = _f(3e-4, "Adam learning rate of critic and encoder")
+    actor_lr: float = _f(3e-4, "Adam learning rate of the arm actor")
+    gripper_lr: float = _f(3e-4, "Adam learning rate of the gripper actor")
+    temperature_lr: float = _f(3e-4, "Adam learning rate of both temperatures")
+    init_alpha_c: float = _f(0.01, "initial arm temperature alpha_c")
+    init_alpha_d: float = _f(0.01, "initial gripper temperature alpha_d")
+    target_entropy_c: float = _f(-3.0, "arm target entropy Hbar_c (nats)")
+    target_entropy_d: float = _f(0.1, "gripper target entropy Hbar_d (nats; max ln 3)")
+    grasp_value_coef: float = _f(1.0, "lambda_g: weight of the grasp head in the actors' Q_mix")
+    grasp_reward_coef: float = _f(1.0, "c_g: r_grasp = c_g (gamma Phi' - Phi) + P")
+    entropy_backup: bool = _f(False, "add the arm's entropy to the critic target (Table I: False)")
+    actor_ensemble_agg: str = _f("mean", "how actors aggregate the ensemble", ("mean", "min"))
+    terminal_potential_zero: bool = _f(False, "treat Phi(s') as 0 on terminal transitions")
+    grasp_head_input: str = _f("all", "features the grasp head sees", ("all", "wrist"))
+    bootstrap_truncation: bool = _f(True, "bootstrap through time-limit truncation (False: HIL-SERL)")
+    log_std_min: float = _f(-11.5129, "arm actor log-std lower clip (std 1e-5)")
+    log_std_max: float = _f(1.6094, "arm actor log-std upper clip (std 5)")
+    drq_pad: int = _f(4, "DrQ random-shift padding in pixels (0 disables)")
+    bf16_autocast: bool = _f(False, "bfloat16 autocast + channels-last for the encoders (fast on AMX CPUs, GPUs)")
+
+
+@dataclass
+class OperatorConfig:
+    """The scripted operator's stuck rule (DESIGN §2.4)."""
+
+    patience: int = _f(20, "take over when progress has not improved for this many steps")
+    takeover: int = _f(20, "steps the operator keeps control once it takes over")
+    min_improvement: float = _f(0.01, "progress must rise by this much to count as an improvement")
+    budget: int = _f(-1, "max intervened steps per episode (-1: unlimited)")
+
+
+@dataclass
+class TrainConfig:
+    """A training run: env, budget, data, logging (DESIGN §3.5, §5)."""
+
+    env: str = _f("tennis_ball_pnp_v0", "env id")
+    obs: str = _f("state", "observation mode", ("state", "pixels"))
+    image_size: int = _f(64, "camera size in pixels mode")
+    steps: int = _f(30000, "env steps of training")
+    seed: int = _f(0, "seed of env, networks, sampling")
+    device: str = _f("auto", "torch device", ("auto", "cpu", "cuda"))
+    operator: str = _f("scripted", "intervention source", ("scripted", "none"))
+    out: str = _f("", "run directory (default runs/<env>-<method>-<obs>-s<seed>)")
+    demos: str = _f("", "demo file; empty: record num_demos expert episodes into the run directory")
+    num_demos: int = _f(20, "expert demonstrations to record when no demo file is given")
+    buffer_capacity: int = _f(100_000, "transitions per buffer (demo and policy)")
+    training_starts: int = _f(100, "env steps before the first learner iteration")
+    sync_every: int = _f(10, "learner iterations between weight syncs to the actor")
+    log_every: int = _f(1000, "env steps between learner-metric log lines")
+    eval_every: int = _f(5000, "env steps between evaluations (0: only at the end)")
+    eval_episodes: int = _f(20, "episodes per evaluation (no interventions)")
+    checkpoint_every: int = _f(5000, "env steps between checkpoints")
+    threads: int = _f(0, "torch CPU threads (0: torch's default)")
+    progress: bool = _f(True, "show a progress bar")
+
+
+@dataclass
+class RunConfig:
+    train: TrainConfig = field(default_factory=TrainConfig)
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    operator: OperatorConfig = field(default_factory=OperatorConfig)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> RunConfig:
+        return cls(
+            train=TrainConfig(**d["train"]), agent=AgentConfig(**d["agent"]), operator=OperatorConfig(**d["operator"])
+        )
+
+
+def validate(cfg: RunConfig) -> None:
+    """Raise ValueError naming the first bad field."""
+    for section in (cfg.train, cfg.agent, cfg.operator):
+        for f in dataclasses.fields(section):
+            value = getattr(section, f.name)
+            choices = f.metadata.get("choices")
+            if choices is not None and value not in choices:
+                raise ValueError(f"{f.name} must be one of {choices}, got {value!r}")
+            if isinstance(f.default, bool) and not isinstance(value, bool):
+                raise ValueError(f"{f.name} must be a bool, got {value!r}")
+            if isinstance(f.default, (int, float)) and not isinstance(f.default, bool):
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value:
+                    raise ValueError(f"{f.name} must be a number, got {value!r}")
+    a, t, o = cfg.agent, cfg.train, cfg.operator
+    positive = {
+        "ensemble_size": a.ensemble_size,
+        "hidden_dim": a.hidden_dim,
+        "batch_size": a.batch_size,
+        "utd": a.utd,
+        "actor_update_every": a.actor_update_every,
+        "image_features": a.image_features,
+        "vector_features": a.vector_features,
+        "buffer_capacity": t.buffer_capacity,
+        "sync_every": t.sync_every,
+        "image_size": t.image_size,
+        "eval_episodes": t.eval_episodes,
+        "takeover": o.takeover,
+        "patience": o.patience,
+    }
+    for name, value in positive.items():
+        if value < 1:
+            raise ValueError(f"{name} must be >= 1, got {value}")
+    for name in (
+        "steps",
+        "training_starts",
+        "num_demos",
+        "log_every",
+        "eval_every",
+        "checkpoint_every",
+        "threads",
+        "drq_pad",
+    ):
+        section = a if hasattr(a, name) else t
+        if getattr(section, name) < 0:
+            raise ValueError(f"{name} must be >= 0, got {getattr(section, name)}")
+    if not 0.0 <= a.demo_fraction <= 1.0:
+        raise ValueError(f"demo_fraction must be in [0, 1], got {a.demo_fraction}")
+    if not 0.0 < a.gamma < 1.0:
+        raise ValueError(f"gamma must be in (0, 1), got {a.gamma}")
+    if not 0.0 < a.tau <= 1.0:
+        raise ValueError(f"tau must be in (0, 1], got {a.tau}")
+    for name in ("critic_lr", "actor_lr", "gripper_lr", "temperature_lr", "init_alpha_c", "init_alpha_d"):
+        if getattr(a, name) <= 0:
+            raise ValueError(f"{name} must be > 0, got {getattr(a, name)}")
+    if a.log_std_min >= a.log_std_max:
+        raise ValueError("log_std_min must be below log_std_max")

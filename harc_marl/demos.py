@@ -1,0 +1,111 @@
+"""The demonstration file format, `harc-demos` v1 (DESIGN §3.5).
+
+One `.npz` (loaded with `allow_pickle=False`) holding:
+- `header`: UTF-8 JSON as uint8 — format, version, env_id, obs_mode, image_size, obs_spec
+  {key: [shape, dtype]}, arm_keys, gripper_keys, episodes, transitions;
+- `frame/<key>`: every observation of every episode, episode after episode (T + 1 frames each);
+- `field/<name>`: per-transition arrays of `harc_marl.replay.FIELDS`, episodes concatenated;
+- `episode_lengths`: int64, transitions per episode.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from harc_marl.replay import FIELDS, ReplayBuffer
+
+FORMAT, VERSION = "harc-demos", 1
+
+
+class DemoWriter:
+    """Collects episodes (observation dicts + transition fields) and writes one demo file."""
+
+    def __init__(self, env_id: str, obs_mode: str, image_size: int, obs_spec: dict, arm_keys, gripper_keys):
+        self.meta = {
+            "env_id": env_id,
+            "obs_mode": obs_mode,
+            "image_size": int(image_size),
+            "obs_spec": {k: [list(s), np.dtype(d).str] for k, (s, d) in sorted(obs_spec.items())},
+            "arm_keys": list(arm_keys),
+            "gripper_keys": list(gripper_keys),
+        }
+        self.frames: dict[str, list] = {k: [] for k in self.meta["obs_spec"]}
+        self.fields: dict[str, list] = {k: [] for k in FIELDS}
+        self.lengths: list[int] = []
+
+    def add_episode(self, observations: list[dict], transitions: list[dict]) -> None:
+        if len(observations) != len(transitions) + 1 or not transitions:
+            raise ValueError("an episode needs T >= 1 transitions and T + 1 observations")
+        for k in self.frames:
+            self.frames[k].extend(np.asarray(o[k]) for o in observations)
+        for k in FIELDS:
+            self.fields[k].extend(np.asarray(t[k], dtype=FIELDS[k][0]) for t in transitions)
+        self.lengths.append(len(transitions))
+
+    def save(self, path: str | os.PathLike) -> None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        header = {
+            "format": FORMAT,
+            "version": VERSION,
+            **self.meta,
+            "episodes": len(self.lengths),
+            "transitions": int(sum(self.lengths)),
+        }
+        arrays = {f"frame/{k}": np.stack(v) for k, v in self.frames.items()}
+        arrays.update({f"field/{k}": np.stack(v) for k, v in self.fields.items()})
+        arrays["episode_lengths"] = np.asarray(self.lengths, np.int64)
+        arrays["header"] = np.frombuffer(json.dumps(header).encode(), np.uint8)
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "wb") as f:
+            np.savez_compressed(f, **arrays)
+        os.replace(tmp, path)
+
+
+def read_header(path: str | os.PathLike) -> dict:
+    with np.load(path, allow_pickle=False) as z:
+        if "header" not in z:
+            raise ValueError(f"{path}: not a {FORMAT} file (no header)")
+        header = json.loads(z["header"].tobytes().decode())
+    if header.get("format") != FORMAT:
+        raise ValueError(f"{path}: not a {FORMAT} file (format {header.get('format')!r})")
+    if header.get("version") != VERSION:
+        raise ValueError(f"{path}: {FORMAT} version {header.get('version')} is not supported (need {VERSION})")
+    return header
+
+
+def load_demos(path: str | os.PathLike, buffer: ReplayBuffer, env_id: str, obs_mode: str) -> dict:
+    """Fill `buffer` with the file's episodes after checking it belongs to this env and these shapes."""
+    header = read_header(path)
+    if header["env_id"] != env_id:
+        raise ValueError(f"{path}: demos were recorded on {header['env_id']!r}, not {env_id!r}")
+    if header["obs_mode"] != obs_mode:
+        raise ValueError(f"{path}: demos have obs_mode {header['obs_mode']!r}, the run uses {obs_mode!r}")
+    spec = {k: (tuple(s), np.dtype(d)) for k, (s, d) in header["obs_spec"].items()}
+    if spec != buffer.obs_spec:
+        theirs = {k: v[0] for k, v in spec.items()}
+        ours = {k: v[0] for k, v in buffer.obs_spec.items()}
+        raise ValueError(f"{path}: observation shapes {theirs} do not match the env's {ours}")
+    with np.load(path, allow_pickle=False) as z:
+        frames = {k: z[f"frame/{k}"] for k in spec}
+        fields = {k: z[f"field/{k}"] for k in FIELDS}
+        lengths = z["episode_lengths"]
+        n_frames = int(lengths.sum() + len(lengths))
+        for k, v in frames.items():
+            if v.shape != (n_frames, *spec[k][0]):
+                raise ValueError(f"{path}: frame/{k} has shape {v.shape}, expected {(n_frames, *spec[k][0])}")
+        for k, (_, shape) in FIELDS.items():
+            if fields[k].shape != (int(lengths.sum()), *shape):
+                raise ValueError(f"{path}: field/{k} has shape {fields[k].shape}")
+        f = t = 0
+        for n in lengths:
+            buffer.start_episode({k: frames[k][f] for k in spec})
+            for i in range(int(n)):
+                buffer.add({k: frames[k][f + i + 1] for k in spec}, **{k: fields[k][t + i] for k in FIELDS})
+            f += int(n) + 1
+            t += int(n)
+    return header

@@ -1,0 +1,81 @@
+"""Running averages, JSONL + TensorBoard logging and the progress display (DESIGN §5)."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import deque
+from pathlib import Path
+
+
+class RunningAverage:
+    """Mean of the last `window` values (20-episode running averages of DESIGN §5)."""
+
+    def __init__(self, window: int = 20):
+        self.values: deque[float] = deque(maxlen=window)
+
+    def add(self, v: float) -> None:
+        self.values.append(float(v))
+
+    @property
+    def mean(self) -> float:
+        return sum(self.values) / len(self.values) if self.values else float("nan")
+
+    def state_dict(self) -> list:
+        return list(self.values)
+
+    def load_state_dict(self, values: list) -> None:
+        self.values.clear()
+        self.values.extend(float(v) for v in values)
+
+
+def expert_episodes(demo_transitions: int, intervened_transitions: int, num_demos: int = 20) -> float:
+    """20 * (demo + intervened transitions) / demo transitions (DESIGN §5)."""
+    if demo_transitions <= 0:
+        return float("nan")
+    return num_demos * (demo_transitions + intervened_transitions) / demo_transitions
+
+
+class MetricsLogger:
+    """Appends records to metrics.jsonl and mirrors scalars to TensorBoard (if installed)."""
+
+    def __init__(self, run_dir: Path, tensorboard: bool = True):
+        self.path = Path(run_dir) / "metrics.jsonl"
+        self._file = open(self.path, "a", buffering=1)
+        self._tb = None
+        if tensorboard:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+
+                self._tb = SummaryWriter(str(Path(run_dir) / "tb"))
+            except ImportError:  # pragma: no cover - tensorboard is a core dependency
+                self._tb = None
+
+    def log(self, kind: str, step: int, values: dict) -> None:
+        clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in values.items()}
+        self._file.write(json.dumps({"kind": kind, "step": int(step), **clean}) + "\n")
+        if self._tb is not None:
+            for k, v in values.items():
+                if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
+                    self._tb.add_scalar(f"{kind}/{k}", v, step)
+
+    def flush(self) -> None:
+        self._file.flush()
+        if self._tb is not None:
+            self._tb.flush()
+
+    def close(self) -> None:
+        self._file.close()
+        if self._tb is not None:
+            self._tb.close()
+
+
+def truncate_jsonl(path: Path, max_step: int) -> None:
+    """Drop records logged after `max_step` (a resumed run re-logs them), atomically."""
+    path = Path(path)
+    if not path.exists():
+        return
+    kept = [line for line in path.read_text().splitlines() if line and json.loads(line)["step"] <= max_step]
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text("".join(line + "\n" for line in kept))
+    tmp.replace(path)

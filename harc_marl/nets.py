@@ -1,0 +1,316 @@
+"""Encoders, normalized MLPs, vectorized critic ensembles and the two actors (DESIGN §3.1).
+
+Ensembles are vectorized: the members of all critic heads are one `EnsembleMLP` whose weights carry
+a leading member axis, so a critic forward is one batched matmul per layer, whatever E and the
+number of heads.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F  # noqa: N812
+from torch import nn
+
+
+def make_norm(kind: str, dim: int) -> nn.Module:
+    if kind == "rms":
+        return nn.RMSNorm(dim, eps=1e-6)
+    if kind == "layer":
+        return nn.LayerNorm(dim)
+    raise ValueError(f"norm must be 'rms' or 'layer', got {kind!r}")
+
+
+def mlp(in_dim: int, hidden: int, out_dim: int, norm: str, layers: int = 2) -> nn.Sequential:
+    """(Linear -> Norm -> tanh) x layers -> Linear."""
+    mods: list[nn.Module] = []
+    d = in_dim
+    for _ in range(layers):
+        mods += [nn.Linear(d, hidden), make_norm(norm, hidden), nn.Tanh()]
+        d = hidden
+    mods.append(nn.Linear(d, out_dim))
+    return nn.Sequential(*mods)
+
+
+# ----------------------------------------------------------------------------- encoders
+class VectorEncoder(nn.Module):
+    """Linear(64) -> Norm -> tanh for proprio and privileged-state vectors."""
+
+    def __init__(self, in_dim: int, out_dim: int, norm: str):
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(in_dim, out_dim), make_norm(norm, out_dim), nn.Tanh())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
+class SpatialEmbedding(nn.Module):
+    """Learned spatial pooling: each channel is summed against K learned H x W maps (keeps 'where')."""
+
+    def __init__(self, channels: int, height: int, width: int, num_maps: int = 8):
+        super().__init__()
+        self.maps = nn.Parameter(torch.randn(channels, height * width, num_maps) / math.sqrt(height * width))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        b, c, h, w = x.shape
+        out = torch.einsum("bcp,cpk->bck", x.reshape(b, c, h * w), self.maps)
+        return out.reshape(b, -1)
+
+
+class SmallCNN(nn.Module):
+    """Four 3x3 conv layers (strides 2, 2, 2, 1), 32 channels: 64 px -> 8 x 8, 128 px -> 16 x 16."""
+
+    def __init__(self, channels: int = 32):
+        super().__init__()
+        self.out_channels = channels
+        self.net = nn.Sequential(
+            nn.Conv2d(3, channels, 3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(channels, channels, 3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(channels, channels, 3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(channels, channels, 3, stride=1, padding=1),
+            nn.ReLU(),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
+class _BasicBlock(nn.Module):
+    def __init__(self, c_in: int, c_out: int, stride: int):
+        super().__init__()
+        self.conv1 = nn.Conv2d(c_in, c_out, 3, stride=stride, padding=1, bias=False)
+        self.n1 = nn.GroupNorm(8, c_out)
+        self.conv2 = nn.Conv2d(c_out, c_out, 3, padding=1, bias=False)
+        self.n2 = nn.GroupNorm(8, c_out)
+        self.skip = (
+            nn.Sequential(nn.Conv2d(c_in, c_out, 1, stride=stride, bias=False), nn.GroupNorm(8, c_out))
+            if stride != 1 or c_in != c_out
+            else nn.Identity()
+        )
+
+    def forward(self, x):
+        y = F.relu(self.n1(self.conv1(x)))
+        return F.relu(self.n2(self.conv2(y)) + self.skip(x))
+
+
+class ResNet10(nn.Module):
+    """ResNet-10 (one basic block per stage, GroupNorm), trained from scratch: stride 32 overall."""
+
+    def __init__(self, widths: tuple[int, ...] = (64, 128, 256, 512)):
+        super().__init__()
+        self.stem = nn.Sequential(
+            nn.Conv2d(3, widths[0], 7, stride=2, padding=3, bias=False),
+            nn.GroupNorm(8, widths[0]),
+            nn.ReLU(),
+            nn.MaxPool2d(3, 2, 1),
+        )
+        blocks, c = [], widths[0]
+        for i, w in enumerate(widths):
+            blocks.append(_BasicBlock(c, w, 1 if i == 0 else 2))
+            c = w
+        self.blocks = nn.Sequential(*blocks)
+        self.out_channels = c
+
+    def forward(self, x):
+        return self.blocks(self.stem(x))
+
+
+class ImageEncoder(nn.Module):
+    """CNN -> spatial pooling -> Linear(256) -> Norm -> tanh; input uint8 (B, H, W, 3)."""
+
+    def __init__(self, image_size: int, kind: str, out_dim: int, norm: str, channels_last: bool = False):
+        super().__init__()
+        self.cnn = SmallCNN() if kind == "small_cnn" else ResNet10()
+        with torch.no_grad():
+            h = self.cnn(torch.zeros(1, 3, image_size, image_size)).shape[-1]
+        self.pool = SpatialEmbedding(self.cnn.out_channels, h, h)
+        self.head = nn.Sequential(nn.Linear(self.cnn.out_channels * 8, out_dim), make_norm(norm, out_dim), nn.Tanh())
+        self.channels_last = channels_last
+        if channels_last:
+            self.cnn.to(memory_format=torch.channels_last)
+
+    def forward(self, img: torch.Tensor) -> torch.Tensor:
+        x = img.permute(0, 3, 1, 2).float().div_(255.0)
+        if self.channels_last:
+            x = x.contiguous(memory_format=torch.channels_last)
+        return self.head(self.pool(self.cnn(x)).float())
+
+
+class ObservationEncoder(nn.Module):
+    """One encoder per observation key of the two agents (shared keys encoded once), DESIGN §3.1."""
+
+    def __init__(
+        self,
+        obs_shapes: dict[str, tuple[int, ...]],
+        image_kind: str,
+        image_features: int,
+        vector_features: int,
+        norm: str,
+        channels_last: bool = False,
+    ):
+        super().__init__()
+        self.keys = sorted(obs_shapes)
+        self.encoders = nn.ModuleDict()
+        self.dims: dict[str, int] = {}
+        for k in self.keys:
+            shape = tuple(obs_shapes[k])
+            if len(shape) == 3:
+                if shape[0] != shape[1] or shape[2] != 3:
+                    raise ValueError(f"image key {k!r} must be square HxWx3, got {shape}")
+                self.encoders[k] = ImageEncoder(shape[0], image_kind, image_features, norm, channels_last)
+                self.dims[k] = image_features
+            elif len(shape) == 1:
+                self.encoders[k] = VectorEncoder(shape[0], vector_features, norm)
+                self.dims[k] = vector_features
+            else:
+                raise ValueError(f"observation key {k!r} has unsupported shape {shape}")
+
+    def forward(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        return {k: self.encoders[k](obs[k]) for k in self.keys}
+
+    def dim(self, keys) -> int:
+        return sum(self.dims[k] for k in keys)
+
+    @staticmethod
+    def concat(features: dict[str, torch.Tensor], keys) -> torch.Tensor:
+        return torch.cat([features[k] for k in sorted(keys)], dim=-1)
+
+
+# ----------------------------------------------------------------------------- ensembles
+class EnsembleLinear(nn.Module):
+    """M independent Linear layers applied at once: x (M, B, in) or (B, in) -> (M, B, out)."""
+
+    def __init__(self, members: int, in_dim: int, out_dim: int):
+        super().__init__()
+        bound = 1.0 / math.sqrt(in_dim)
+        self.weight = nn.Parameter(torch.empty(members, in_dim, out_dim).uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(members, 1, out_dim).uniform_(-bound, bound))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.dim() == 2:
+            x = x.unsqueeze(0).expand(self.weight.shape[0], -1, -1)
+        return torch.baddbmm(self.bias, x, self.weight)
+
+
+class EnsembleNorm(nn.Module):
+    """RMSNorm / LayerNorm over the last axis with a separate affine scale (and shift) per member."""
+
+    def __init__(self, members: int, dim: int, kind: str):
+        super().__init__()
+        if kind not in ("rms", "layer"):
+            raise ValueError(f"norm must be 'rms' or 'layer', got {kind!r}")
+        self.kind = kind
+        self.weight = nn.Parameter(torch.ones(members, 1, dim))
+        self.bias = nn.Parameter(torch.zeros(members, 1, dim)) if kind == "layer" else None
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.kind == "rms":
+            return x * torch.rsqrt(x.pow(2).mean(-1, keepdim=True) + 1e-6) * self.weight
+        return F.layer_norm(x, x.shape[-1:], eps=1e-5) * self.weight + self.bias
+
+
+class EnsembleMLP(nn.Module):
+    """M MLPs (Linear -> Norm -> tanh) x 2 -> Linear, with an optional per-member input mask."""
+
+    def __init__(
+        self, members: int, in_dim: int, hidden: int, out_dim: int, norm: str, input_mask: torch.Tensor | None = None
+    ):
+        super().__init__()
+        self.l1 = EnsembleLinear(members, in_dim, hidden)
+        self.n1 = EnsembleNorm(members, hidden, norm)
+        self.l2 = EnsembleLinear(members, hidden, hidden)
+        self.n2 = EnsembleNorm(members, hidden, norm)
+        self.out = EnsembleLinear(members, hidden, out_dim)
+        self.register_buffer("input_mask", input_mask if input_mask is not None else torch.ones(members, 1, in_dim))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = x.unsqueeze(0) * self.input_mask  # (M, B, in)
+        x = torch.tanh(self.n1(self.l1(x)))
+        x = torch.tanh(self.n2(self.l2(x)))
+        return self.out(x)
+
+
+class Critic(nn.Module):
+    """Heads x ensemble members on [z, a_c], each with `num_outputs` values (DESIGN §3.1, §4).
+
+    forward(z, a_c) -> (heads, E, B, num_outputs). HARC: heads (task, grasp), 3 outputs (one per
+    gripper action); HIL-SERL's arm critic: one head, 1 output.
+    """
+
+    def __init__(
+        self,
+        feature_dim: int,
+        action_dim: int,
+        heads: tuple[str, ...],
+        ensemble: int,
+        hidden: int,
+        num_outputs: int,
+        norm: str,
+        head_feature_masks: dict[str, torch.Tensor] | None = None,
+    ):
+        super().__init__()
+        self.heads, self.ensemble, self.num_outputs = tuple(heads), ensemble, num_outputs
+        in_dim = feature_dim + action_dim
+        mask = torch.ones(len(heads) * ensemble, 1, in_dim)
+        for h, name in enumerate(heads):
+            if head_feature_masks and name in head_feature_masks:
+                mask[h * ensemble : (h + 1) * ensemble, 0, :feature_dim] = head_feature_masks[name]
+        self.net = EnsembleMLP(len(heads) * ensemble, in_dim, hidden, num_outputs, norm, mask)
+
+    def forward(self, z: torch.Tensor, a_c: torch.Tensor) -> torch.Tensor:
+        q = self.net(torch.cat([z, a_c], dim=-1))
+        return q.reshape(len(self.heads), self.ensemble, z.shape[0], self.num_outputs)
+
+
+# ----------------------------------------------------------------------------- actors
+class ArmActor(nn.Module):
+    """MLP(256, 256) -> tanh-squashed Gaussian over the 6-D arm action (DESIGN §3.1)."""
+
+    def __init__(self, in_dim: int, action_dim: int, hidden: int, norm: str, log_std_min: float, log_std_max: float):
+        super().__init__()
+        self.net = mlp(in_dim, hidden, 2 * action_dim, norm)
+        self.log_std_min, self.log_std_max = log_std_min, log_std_max
+
+    def distribution(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        mean, log_std = self.net(x).chunk(2, dim=-1)
+        return mean, log_std.clamp(self.log_std_min, self.log_std_max)
+
+    def sample(
+        self, x: torch.Tensor, deterministic: bool = False, generator: torch.Generator | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Reparameterised action in (-1, 1) and its log-probability (with the tanh correction)."""
+        mean, log_std = self.distribution(x)
+        if deterministic:
+            return torch.tanh(mean), torch.zeros(mean.shape[:-1], device=mean.device)
+        std = log_std.exp()
+        noise = torch.randn(mean.shape, generator=generator, device=mean.device, dtype=mean.dtype)
+        u = mean + std * noise
+        log_prob = (-0.5 * ((u - mean) / std).pow(2) - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+        log_prob = log_prob - (2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))).sum(-1)
+        return torch.tanh(u), log_prob
+
+
+class GripperActor(nn.Module):
+    """MLP(256, 256) -> 3 logits; pi_d = softmax (DESIGN §3.1)."""
+
+    def __init__(self, in_dim: int, hidden: int, norm: str, num_actions: int = 3):
+        super().__init__()
+        self.net = mlp(in_dim, hidden, num_actions, norm)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
+class Temperature(nn.Module):
+    """alpha = softplus(p), initialised to `init` (DESIGN §3.1)."""
+
+    def __init__(self, init: float):
+        super().__init__()
+        self.raw = nn.Parameter(torch.tensor(math.log(math.expm1(init))))
+
+    def forward(self) -> torch.Tensor:
+        return F.softplus(self.raw)

@@ -1,0 +1,72 @@
+"""Learning curves from run directories: 20-episode running averages vs env steps, mean and spread (DESIGN §5)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+CURVES = (
+    ("avg20/success", "success (20-ep avg)"),
+    ("avg20/intervention_rate", "intervention rate (20-ep avg)"),
+    ("avg20/episode_steps", "episode steps (20-ep avg)"),
+)
+
+
+def read_metrics(run_dir: Path) -> list[dict]:
+    path = Path(run_dir) / "metrics.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def curve(records: list[dict], key: str, grid: np.ndarray) -> np.ndarray:
+    """A per-episode metric resampled on `grid` (env steps), holding the last value (NaN before the first)."""
+    steps = np.array([r["step"] for r in records if r["kind"] == "episode"], float)
+    values = np.array([r[key] if r.get(key) is not None else np.nan for r in records if r["kind"] == "episode"], float)
+    idx = np.searchsorted(steps, grid, side="right") - 1
+    out = np.where(idx >= 0, values[np.clip(idx, 0, None)] if len(values) else np.nan, np.nan)
+    return out
+
+
+def eval_points(records: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+    ev = [r for r in records if r["kind"] == "eval"]
+    return np.array([r["step"] for r in ev], float), np.array([r["success_rate"] for r in ev], float)
+
+
+def plot_runs(groups: dict[str, list[Path]], out: Path, title: str = "", points: int = 200) -> Path:
+    """One figure: training curves (mean +- std over seeds) per group, plus evaluation success."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(CURVES) + 1, figsize=(4.2 * (len(CURVES) + 1), 3.4))
+    for gi, (label, runs) in enumerate(groups.items()):
+        color = f"C{gi}"
+        recs = [read_metrics(r) for r in runs]
+        max_step = max(r[-1]["step"] for r in recs)
+        grid = np.linspace(0, max_step, points)
+        for ax, (key, name) in zip(axes, CURVES, strict=False):
+            ys = np.stack([curve(r, key, grid) for r in recs])
+            mean, std = np.nanmean(ys, 0), np.nanstd(ys, 0)
+            ax.plot(grid, mean, color=color, label=f"{label} (n={len(runs)})")
+            ax.fill_between(grid, mean - std, mean + std, color=color, alpha=0.2)
+            ax.set_title(name)
+            ax.set_xlabel("env steps")
+        evs = [eval_points(r) for r in recs]
+        steps = sorted(set(np.concatenate([e[0] for e in evs]).tolist()))
+        ys = np.array([[e[1][list(e[0]).index(s)] if s in e[0] else np.nan for s in steps] for e in evs])
+        mean, std = np.nanmean(ys, 0), np.nanstd(ys, 0)
+        axes[-1].errorbar(steps, mean, yerr=std, color=color, marker="o", capsize=3, label=label)
+        axes[-1].set_title("eval success (20 ep, no interventions)")
+        axes[-1].set_xlabel("env steps")
+        axes[-1].set_ylim(-0.05, 1.05)
+    axes[0].legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

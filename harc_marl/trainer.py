@@ -1,0 +1,269 @@
+"""A training run end to end: buffers, demos, agent, actor/learner loop, logging, evaluation, checkpoints.
+
+Env-agnostic: the caller passes factories for the training env, the evaluation env and the operator
+(DESIGN §1: harc_marl never imports envs). Default schedule (DESIGN §3.5): one actor step, then one
+learner iteration once `training_starts` steps are collected, deterministically for a given seed.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from harc_marl import checkpoint
+from harc_marl.agents.core import AgentCore, AgentSpec, NonFiniteLossError, Policy, resolve_device
+from harc_marl.config import RunConfig, validate
+from harc_marl.demos import load_demos
+from harc_marl.loop import ActorWorker, InProcessTransport, Learner
+from harc_marl.metrics import MetricsLogger, RunningAverage, expert_episodes, truncate_jsonl
+from harc_marl.operator import NoOperator, ScriptedOperator
+from harc_marl.replay import MixedSampler, ReplayBuffer
+
+CKPT, DEMO_BUF, POLICY_BUF = "checkpoint.pt", "demo_buffer.npz", "policy_buffer.npz"
+
+
+def spec_from_env(env) -> tuple[AgentSpec, dict]:
+    """Agent keys and shapes from the env's per-agent Dict spaces; the replay obs spec (shape, dtype)."""
+    arm, grip = env.observation_space("arm"), env.observation_space("gripper")
+    obs_spec = {}
+    for space in (arm, grip):
+        for k, s in space.spaces.items():
+            obs_spec[k] = (tuple(s.shape), np.dtype(s.dtype))
+    spec = AgentSpec(
+        {k: v[0] for k, v in obs_spec.items()},
+        tuple(sorted(arm.spaces)),
+        tuple(sorted(grip.spaces)),
+        action_dim=int(env.action_space("arm").shape[0]),
+        num_gripper_actions=int(env.action_space("gripper").n),
+    )
+    return spec, obs_spec
+
+
+def evaluate(policy: Policy, env, episodes: int, seed: int, deterministic_arm: bool = False) -> dict:
+    """Success over `episodes` episodes without interventions; arm sampled (or its mean), gripper greedy (§5)."""
+    successes, steps = 0, []
+    saved = policy.generator.get_state()
+    policy.seed(seed)
+    for i in range(episodes):
+        obs, _ = env.reset(seed=seed + i)
+        info = {}
+        while env.agents:
+            a_c, a_d = policy.act(obs["arm"], obs["gripper"], deterministic_arm=deterministic_arm, greedy_gripper=True)
+            obs, _, _, _, infos = env.step({"arm": a_c, "gripper": a_d})
+            info = infos["arm"]
+        successes += int(info.get("is_success", 0.0) > 0.5)
+        steps.append(env.num_cycles if hasattr(env, "num_cycles") else 0)
+    policy.generator.set_state(saved)
+    return {"success_rate": successes / episodes, "episodes": episodes, "mean_steps": float(np.mean(steps))}
+
+
+class Trainer:
+    def __init__(
+        self,
+        cfg: RunConfig,
+        run_dir: Path,
+        make_env: Callable[[], object],
+        make_eval_env: Callable[[], object],
+        make_expert: Callable[[object], object],
+        demo_path: Path | None,
+        resume: bool = False,
+    ):
+        validate(cfg)
+        self.cfg, self.run_dir, self.resume = cfg, Path(run_dir), resume
+        t, a = cfg.train, cfg.agent
+        if t.threads:
+            torch.set_num_threads(t.threads)
+        self.device = resolve_device(t.device)
+        torch.manual_seed(t.seed)
+        self.env = make_env()
+        self.eval_env_factory = make_eval_env
+        self.spec, obs_spec = spec_from_env(self.env)
+        self.demo_buf = ReplayBuffer(t.buffer_capacity, obs_spec)
+        self.policy_buf = ReplayBuffer(t.buffer_capacity, obs_spec)
+        self.demo_header = None
+        if demo_path is not None and not resume:
+            self.demo_header = load_demos(demo_path, self.demo_buf, t.env, t.obs)
+        self.demo_transitions = len(self.demo_buf)
+        self.core = AgentCore(self.spec, a, self.device)
+        self.policy = Policy(self.spec, a, self.device)
+        self.policy.seed(t.seed + 1)
+        self.transport = InProcessTransport()
+        operator = ScriptedOperator(make_expert(self.env), cfg.operator) if t.operator == "scripted" else NoOperator()
+        self.actor = ActorWorker(self.env, self.policy, operator, self.transport, seed=t.seed)
+        sampler = MixedSampler(
+            self.demo_buf, self.policy_buf, a.batch_size, a.demo_fraction, np.random.default_rng(t.seed + 2)
+        )
+        self.learner = Learner(self.core, self.demo_buf, self.policy_buf, sampler, self.transport, t.sync_every)
+        self.learner.publish()
+        self.averages = {k: RunningAverage(20) for k in ("success", "intervention_rate", "episode_steps")}
+        self.env_step = 0
+        self.episodes_done = 0
+
+    # ------------------------------------------------------------------ checkpoints
+    def save_checkpoint(self) -> None:
+        self.demo_buf.save(self.run_dir / DEMO_BUF)
+        self.policy_buf.save(self.run_dir / POLICY_BUF)
+        payload = {
+            "format": "harc-checkpoint",
+            "version": 1,
+            "env_step": self.env_step,
+            "config": self.cfg.to_dict(),
+            "spec": self.spec.to_dict(),
+            "core": self.core.training_state(),
+            "actor": checkpoint.to_saveable(self.actor.state_dict()),
+            "learner": checkpoint.to_saveable(self.learner.state_dict()),
+            "averages": {k: v.state_dict() for k, v in self.averages.items()},
+            "torch_rng": torch.get_rng_state(),
+            "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
+            "demo_transitions": self.demo_transitions,
+            "episodes_done": self.episodes_done,
+        }
+        checkpoint.save(self.run_dir / CKPT, payload)
+
+    def load_checkpoint(self) -> None:
+        ck = checkpoint.load(self.run_dir / CKPT, map_location=self.device)
+        if ck.get("format") != "harc-checkpoint":
+            raise ValueError(f"{self.run_dir / CKPT} is not a harc checkpoint")
+        if AgentSpec.from_dict(ck["spec"]) != self.spec:
+            raise ValueError("checkpoint was made for different observation shapes than this env's")
+        self.demo_buf = ReplayBuffer.load(self.run_dir / DEMO_BUF)
+        self.policy_buf = ReplayBuffer.load(self.run_dir / POLICY_BUF)
+        self.learner.demo, self.learner.policy = self.demo_buf, self.policy_buf
+        self.learner.sampler.demo, self.learner.sampler.policy = self.demo_buf, self.policy_buf
+        self.core.load_training_state(ck["core"])
+        self.actor.load_state_dict(checkpoint.from_saveable(ck["actor"]))
+        self.learner.load_state_dict(checkpoint.from_saveable(ck["learner"]))
+        for k, v in ck["averages"].items():
+            self.averages[k].load_state_dict(v)
+        torch.set_rng_state(ck["torch_rng"].cpu())
+        if ck["cuda_rng"] and torch.cuda.is_available():
+            torch.cuda.set_rng_state_all([s.cpu() for s in ck["cuda_rng"]])
+        self.env_step = int(ck["env_step"])
+        self.demo_transitions = int(ck["demo_transitions"])
+        self.episodes_done = int(ck["episodes_done"])
+        # the weight slot as it was: published this step (newer than the actor's copy) or the actor's copy
+        if self.core.iterations % self.cfg.train.sync_every == 0 and self.core.iterations > self.policy.version:
+            self.learner.publish()
+        else:
+            self.transport.publish(dict(self.policy.modules_.state_dict()), self.policy.version)
+
+    # ------------------------------------------------------------------ run
+    def run(self) -> dict:
+        t = self.cfg.train
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        if self.resume:
+            self.load_checkpoint()
+            truncate_jsonl(self.run_dir / "metrics.jsonl", self.env_step)
+        (self.run_dir / "config.json").write_text(json.dumps(self.cfg.to_dict(), indent=2))
+        logger = MetricsLogger(self.run_dir)
+        bar = None
+        if t.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(
+                total=t.steps,
+                initial=self.env_step,
+                desc=f"{self.cfg.agent.method} {t.env}",
+                unit="step",
+                dynamic_ncols=True,
+            )
+        sums: dict = {}
+        n_metrics, t_log, it_log = 0, time.perf_counter(), self.core.iterations
+        try:
+            while self.env_step < t.steps:
+                summary = self.actor.step()
+                self.learner.ingest()
+                self.env_step += 1
+                if self.env_step > t.training_starts:
+                    m = self.learner.iterate()
+                    for k, v in m.items():
+                        sums[k] = sums.get(k, 0.0) + v
+                    n_metrics += 1
+                if summary is not None:
+                    self.episodes_done += 1
+                    for k in self.averages:
+                        self.averages[k].add(summary[k])
+                    record = {
+                        **summary,
+                        **{f"avg20/{k}": v.mean for k, v in self.averages.items()},
+                        "expert_episodes": expert_episodes(self.demo_transitions, self.learner.intervened_transitions),
+                    }
+                    logger.log("episode", self.env_step, record)
+                    if bar is not None:
+                        bar.set_postfix(
+                            success=f"{self.averages['success'].mean:.2f}",
+                            intervention=f"{self.averages['intervention_rate'].mean:.2f}",
+                        )
+                if t.log_every and self.env_step % t.log_every == 0 and n_metrics:
+                    now = time.perf_counter()
+                    values = {k: float(v / n_metrics) for k, v in sums.items()}
+                    values["updates_per_s"] = (self.core.iterations - it_log) / max(now - t_log, 1e-9)
+                    values["critic_steps"] = self.core.critic_steps
+                    values["demo_buffer"], values["policy_buffer"] = len(self.demo_buf), len(self.policy_buf)
+                    logger.log("learner", self.env_step, values)
+                    sums, n_metrics, t_log, it_log = {}, 0, now, self.core.iterations
+                if t.checkpoint_every and self.env_step % t.checkpoint_every == 0:
+                    self.save_checkpoint()
+                if t.eval_every and self.env_step % t.eval_every == 0 and self.env_step < t.steps:
+                    logger.log("eval", self.env_step, self._evaluate())
+                if bar is not None:
+                    bar.update(1)
+        except NonFiniteLossError as err:
+            logger.log("error", self.env_step, {"message": str(err)})
+            logger.close()
+            raise SystemExit(
+                f"training stopped at env step {self.env_step}: {err}; the last checkpoint "
+                f"({self.run_dir / CKPT}) is intact"
+            ) from err
+        finally:
+            if bar is not None:
+                bar.close()
+        self.save_checkpoint()
+        result = self._evaluate()
+        logger.log("eval", self.env_step, result)
+        result.update(
+            env=t.env,
+            method=self.cfg.agent.method,
+            seed=t.seed,
+            env_steps=self.env_step,
+            episodes=self.episodes_done,
+            demo_transitions=self.demo_transitions,
+            intervened_transitions=self.learner.intervened_transitions,
+            expert_episodes=expert_episodes(self.demo_transitions, self.learner.intervened_transitions),
+        )
+        (self.run_dir / "eval.json").write_text(json.dumps(result, indent=2))
+        logger.close()
+        return result
+
+    def _evaluate(self) -> dict:
+        t = self.cfg.train
+        env = self.eval_env_factory()
+        devices = [self.device.index or 0] if self.device.type == "cuda" else []
+        with torch.random.fork_rng(devices=devices):  # evaluation never shifts the training random streams
+            return self._evaluate_on(env, t)
+
+    def _evaluate_on(self, env, t) -> dict:
+        try:
+            sampled = evaluate(self.policy_for_eval(), env, t.eval_episodes, seed=10_000 + t.seed * 1000)
+            det = evaluate(
+                self.policy_for_eval(), env, t.eval_episodes, seed=10_000 + t.seed * 1000, deterministic_arm=True
+            )
+        finally:
+            env.close()
+        return {
+            "success_rate": sampled["success_rate"],
+            "success_rate_deterministic_arm": det["success_rate"],
+            "mean_steps": sampled["mean_steps"],
+            "eval_episodes": t.eval_episodes,
+        }
+
+    def policy_for_eval(self) -> Policy:
+        """A policy with the learner's newest weights (the actor's copy may lag by < sync_every)."""
+        p = Policy(self.spec, self.cfg.agent, self.device)
+        p.load_weights(self.core.actor_weights(), self.core.iterations)
+        return p

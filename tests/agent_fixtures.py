@@ -1,0 +1,63 @@
+"""Tiny hand-made agents and batches for the learner tests."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from harc_marl.agents import AgentCore, AgentSpec
+from harc_marl.config import AgentConfig
+
+STATE_SPEC = AgentSpec(
+    {"scene_state": (5,), "wrist_state": (4,), "proprio": (3,)},
+    ("proprio", "scene_state", "wrist_state"),
+    ("proprio", "wrist_state"),
+)
+PIXEL_SPEC = AgentSpec(
+    {"side": (16, 16, 3), "wrist": (16, 16, 3), "proprio": (3,)}, ("proprio", "side", "wrist"), ("proprio", "wrist")
+)
+
+
+def tiny_config(**kw) -> AgentConfig:
+    base = dict(
+        hidden_dim=8, vector_features=4, image_features=8, batch_size=6, init_alpha_c=0.3, init_alpha_d=0.2, drq_pad=0
+    )
+    base.update(kw)
+    return AgentConfig(**base)
+
+
+def tiny_core(spec=STATE_SPEC, seed=0, **kw) -> AgentCore:
+    torch.manual_seed(seed)
+    core = AgentCore(spec, tiny_config(**kw))
+    # make online and target critics differ so the test sees which one is used
+    with torch.no_grad():
+        for p in core.target_critics.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    return core
+
+
+def random_obs(spec: AgentSpec, n: int, rng: np.random.Generator) -> dict:
+    out = {}
+    for k, shape in spec.obs_shapes.items():
+        if len(shape) == 3:
+            out[k] = rng.integers(0, 256, size=(n, *shape), dtype=np.uint8)
+        else:
+            out[k] = rng.normal(size=(n, *shape)).astype(np.float32)
+    return out
+
+
+def hand_batch(spec=STATE_SPEC, n=6, seed=0) -> dict:
+    rng = np.random.default_rng(seed)
+    return {
+        "obs": random_obs(spec, n, rng),
+        "next_obs": random_obs(spec, n, rng),
+        "a_c": rng.uniform(-1, 1, (n, 6)).astype(np.float32),
+        "a_d": np.array([0, 1, 2, 2, 1, 0][:n], np.int64),
+        "r_task": np.array([0, 0, 1, 0, 0, 1][:n], np.float32),
+        "potential": np.array([0.0, 0.5, 1.0, 0.2, 0.0, 1.0][:n], np.float32),
+        "next_potential": np.array([0.3, 1.0, 0.0, 0.2, 0.0, 1.0][:n], np.float32),
+        "switch_penalty": np.array([0.0, -0.02, -0.02, 0.0, 0.0, 0.0][:n], np.float32),
+        "terminated": np.array([0, 0, 1, 0, 0, 1][:n], np.bool_),
+        "truncated": np.array([0, 0, 0, 1, 0, 0][:n], np.bool_),
+        "intervened": np.zeros(n, np.bool_),
+    }

@@ -1,0 +1,151 @@
+"""Gradient flow, target update, update schedule, decentralized inputs (DESIGN §3.1, §3.4)."""
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+from harc_marl.agents import Policy
+from harc_marl.agents.core import NonFiniteLossError, to_torch
+from harc_marl.augment import random_shift
+from tests.agent_fixtures import PIXEL_SPEC, STATE_SPEC, hand_batch, tiny_config, tiny_core
+
+
+def _params(module):
+    return [p.detach().clone() for p in module.parameters()]
+
+
+def _same(a, b):
+    return all(torch.equal(x, y) for x, y in zip(a, b, strict=True))
+
+
+def test_actor_step_leaves_encoder_and_critic_untouched():
+    core = tiny_core()
+    b = to_torch(hand_batch(), core.device)
+    enc, crit, tcrit = _params(core.encoder), _params(core.critics), _params(core.target_critics)
+    arm, grip = _params(core.arm_actor), _params(core.gripper)
+    core.actor_step(b)
+    assert _same(enc, _params(core.encoder)) and _same(crit, _params(core.critics))
+    assert _same(tcrit, _params(core.target_critics))
+    assert all(p.grad is None or not p.grad.any() for p in core.encoder.parameters())
+    assert all(p.grad is None or not p.grad.any() for p in core.critics.parameters())
+    assert not _same(arm, _params(core.arm_actor)) and not _same(grip, _params(core.gripper))
+
+
+def test_critic_step_trains_encoder_and_critic_not_actors():
+    core = tiny_core()
+    b = to_torch(hand_batch(), core.device)
+    enc, crit, arm, grip = (_params(m) for m in (core.encoder, core.critics, core.arm_actor, core.gripper))
+    core.critic_step(b)
+    assert not _same(enc, _params(core.encoder)) and not _same(crit, _params(core.critics))
+    assert _same(arm, _params(core.arm_actor)) and _same(grip, _params(core.gripper))
+
+
+def test_polyak_target_update():
+    core = tiny_core()
+    online = [p.detach().clone() for p in [*core.encoder.parameters(), *core.critics.parameters()]]
+    target = [p.detach().clone() for p in [*core.target_encoder.parameters(), *core.target_critics.parameters()]]
+    core.polyak()
+    tau = core.cfg.tau
+    after = [*core.target_encoder.parameters(), *core.target_critics.parameters()]
+    for t0, o, t1 in zip(target, online, after, strict=True):
+        torch.testing.assert_close(t1, (1 - tau) * t0 + tau * o)
+
+
+def test_schedule_two_critic_steps_per_iteration_actors_every_fourth():
+    core = tiny_core()
+    calls = []
+    orig_c, orig_a = core.critic_step, core.actor_step
+    core.critic_step = lambda b: (calls.append("c"), orig_c(b))[1]
+    core.actor_step = lambda b: (calls.append("a"), orig_a(b))[1]
+    batches = []
+
+    def sample():
+        batches.append(1)
+        return hand_batch(seed=len(batches))
+
+    for _ in range(4):
+        core.update(sample)
+    assert len(batches) == 8  # a fresh batch per critic step
+    assert calls == ["c", "c", "c", "c", "a"] * 2
+    assert (core.critic_steps, core.actor_steps, core.iterations) == (8, 2, 4)
+
+
+def test_actor_update_every_two_reproduces_hilserl_ratio():
+    core = tiny_core(actor_update_every=2)
+    for _ in range(3):
+        core.update(lambda: hand_batch())
+    assert (core.critic_steps, core.actor_steps) == (6, 3)
+
+
+def test_gripper_actor_ignores_the_scene_camera():
+    torch.manual_seed(0)
+    cfg = tiny_config()
+    core = tiny_core(PIXEL_SPEC)
+    rng = np.random.default_rng(123)  # not the batch's own stream
+    b = hand_batch(PIXEL_SPEC, seed=0)
+    obs = to_torch(b, core.device)["obs"]
+    obs["side"].requires_grad_(False)
+    feats = core.encode(obs)
+    logits = core.gripper(core.cat(feats, PIXEL_SPEC.gripper_keys))
+    other = dict(obs, side=torch.from_numpy(rng.integers(0, 256, obs["side"].shape, dtype=np.uint8)))
+    logits2 = core.gripper(core.cat(core.encode(other), PIXEL_SPEC.gripper_keys))
+    torch.testing.assert_close(logits, logits2)
+    # ... while the arm actor and the critic do see it
+    arm1 = core.arm_actor.distribution(core.cat(feats, PIXEL_SPEC.arm_keys))[0]
+    arm2 = core.arm_actor.distribution(core.cat(core.encode(other), PIXEL_SPEC.arm_keys))[0]
+    assert not torch.allclose(arm1, arm2)
+    # decentralized execution: the policy acts from the gripper's own keys only
+    policy = Policy(PIXEL_SPEC, cfg)
+    policy.load_weights(core.actor_weights(), 1)
+    one = {k: v[0] for k, v in b["obs"].items()}
+    _, a_d = policy.act(
+        {k: one[k] for k in PIXEL_SPEC.arm_keys}, {k: one[k] for k in PIXEL_SPEC.gripper_keys}, greedy_gripper=True
+    )
+    assert a_d in (0, 1, 2)
+
+
+def test_pixel_update_runs_with_augmentation():
+    core = tiny_core(PIXEL_SPEC, drq_pad=2)
+    m = core.update(lambda: hand_batch(PIXEL_SPEC))
+    assert np.isfinite(float(m["loss/critic_task"]))
+
+
+def test_random_shift_is_an_integer_crop_of_the_padded_image():
+    img = torch.arange(2 * 6 * 6 * 3, dtype=torch.float32).reshape(2, 6, 6, 3)
+    torch.manual_seed(0)
+    out = random_shift(img, 2)
+    assert out.shape == img.shape
+    padded = torch.nn.functional.pad(img.permute(0, 3, 1, 2), (2, 2, 2, 2), mode="replicate").permute(0, 2, 3, 1)
+    for i in range(2):
+        found = any(torch.equal(out[i], padded[i, dy : dy + 6, dx : dx + 6]) for dy in range(5) for dx in range(5))
+        assert found
+    u8 = torch.randint(0, 256, (3, 8, 8, 3), dtype=torch.uint8)
+    assert random_shift(u8, 4).dtype == torch.uint8
+    assert torch.equal(random_shift(u8, 0), u8)
+
+
+def test_nan_loss_raises_with_step_number():
+    core = tiny_core()
+    b = hand_batch()
+    b["r_task"][0] = np.nan
+    with pytest.raises(NonFiniteLossError, match="critic step 0"):
+        core.critic_step(to_torch(b, core.device))
+
+
+def test_training_state_round_trip():
+    core = tiny_core()
+    core.update(lambda: hand_batch())
+    state = copy.deepcopy(core.training_state())
+    other = tiny_core(seed=5)
+    other.load_training_state(state)
+    for (k, v), (_, w) in zip(core.state_dict().items(), other.state_dict().items(), strict=True):
+        assert torch.equal(v, w), k
+    assert other.critic_steps == core.critic_steps
+
+
+def test_state_spec_keys_are_sorted_union():
+    assert STATE_SPEC.all_keys == ("proprio", "scene_state", "wrist_state")
+    with pytest.raises(ValueError, match="missing"):
+        type(STATE_SPEC)({"proprio": (3,)}, ("proprio", "side"), ("proprio",))

@@ -1,0 +1,151 @@
+"""HARC losses (DESIGN §3.2, §3.3) against independent numpy / loop computations written here."""
+
+import numpy as np
+import pytest
+import torch
+
+from harc_marl.agents.core import to_torch
+from tests.agent_fixtures import hand_batch, tiny_core
+
+
+def _np(t):
+    return t.detach().cpu().numpy().astype(np.float64)
+
+
+def _member_q(critic, z, a_c, head, member):
+    """Q-values (B, 3) of one head's member, read from the critic's full output."""
+    return _np(critic(z, a_c)[head, member])
+
+
+def _softmax(x):
+    e = np.exp(x - x.max(-1, keepdims=True))
+    return e / e.sum(-1, keepdims=True)
+
+
+@pytest.mark.parametrize(
+    "flags",
+    [
+        {},
+        {"entropy_backup": True},
+        {"bootstrap_truncation": False},
+        {"terminal_potential_zero": True},
+        {"grasp_reward_coef": 0.5},
+    ],
+)
+def test_harc_critic_loss_matches_independent_computation(flags):
+    core = tiny_core(**flags)
+    cfg = core.cfg
+    b = to_torch(hand_batch(), core.device)
+    torch.manual_seed(1)
+    losses, _ = core.method.critic_loss(core, b)
+
+    torch.manual_seed(1)  # replay the same next-action sample
+    spec = core.spec
+    with torch.no_grad():
+        nf = core.encode(b["next_obs"])
+        a_next, logp_next = core.arm_actor.sample(core.cat(nf, spec.arm_keys))
+        logits = _np(core.gripper(core.cat(nf, spec.gripper_keys)))
+        z_next = core.cat(core.encode(b["next_obs"], target=True), spec.all_keys)
+        z = core.cat(core.encode(b["obs"]), spec.all_keys)
+        crit, tcrit = core.critics["critic"], core.target_critics["critic"]
+        alpha_c, alpha_d = float(core.alpha_c()), float(core.alpha_d())
+        logp_next = _np(logp_next)
+        n = len(b["a_d"])
+        expected = {}
+        for h, head in enumerate(("task", "grasp")):
+            total = 0.0
+            for i in range(cfg.ensemble_size):
+                q_online = _member_q(crit, z, b["a_c"], h, i)
+                for j in range(n):
+                    p = _softmax(logits[j])
+                    logp = np.log(p)
+                    m = np.min([_member_q(tcrit, z_next, a_next, h, e)[j] for e in range(cfg.ensemble_size)], axis=0)
+                    term, trunc = float(b["terminated"][j]), float(b["truncated"][j])
+                    mask = 1.0 - term if cfg.bootstrap_truncation else 1.0 - max(term, trunc)
+                    if head == "task":
+                        v = sum(p[d] * (m[d] - alpha_d * logp[d]) for d in range(3))
+                        if cfg.entropy_backup:
+                            v -= alpha_c * logp_next[j]
+                        r = float(b["r_task"][j])
+                    else:
+                        v = sum(p[d] * m[d] for d in range(3))
+                        phi_next = float(b["next_potential"][j]) * (
+                            0.0 if cfg.terminal_potential_zero and term else 1.0
+                        )
+                        r = cfg.grasp_reward_coef * (cfg.gamma * phi_next - float(b["potential"][j])) + float(
+                            b["switch_penalty"][j]
+                        )
+                    y = r + cfg.gamma * mask * v
+                    total += (q_online[j, int(b["a_d"][j])] - y) ** 2
+            expected[head] = total / (cfg.ensemble_size * n)
+    assert float(losses["critic_task"]) == pytest.approx(expected["task"], rel=1e-4, abs=1e-6)
+    assert float(losses["critic_grasp"]) == pytest.approx(expected["grasp"], rel=1e-4, abs=1e-6)
+
+
+@pytest.mark.parametrize("flags", [{}, {"actor_ensemble_agg": "min"}, {"grasp_value_coef": 0.3}])
+def test_harc_actor_and_temperature_losses_match_independent_computation(flags):
+    core = tiny_core(**flags)
+    cfg, spec = core.cfg, core.spec
+    b = to_torch(hand_batch(), core.device)
+    torch.manual_seed(2)
+    losses, _ = core.method.actor_losses(core, b)
+    torch.manual_seed(2)
+    with torch.no_grad():
+        f = core.encode(b["obs"])
+        a_c, logp_c = core.arm_actor.sample(core.cat(f, spec.arm_keys))
+        logits = _np(core.gripper(core.cat(f, spec.gripper_keys)))
+        z = core.cat(f, spec.all_keys)
+        q = _np(core.critics["critic"](z, a_c))  # (H, E, B, 3)
+        alpha_c, alpha_d = float(core.alpha_c()), float(core.alpha_d())
+    logp_c = _np(logp_c)
+    n = q.shape[2]
+    arm = grip = ent_d = 0.0
+    for j in range(n):
+        p = _softmax(logits[j])
+        mix = np.zeros(3)
+        for d in range(3):
+            heads = []
+            for h in range(2):
+                vals = [q[h, i, j, d] for i in range(cfg.ensemble_size)]
+                heads.append(np.mean(vals) if cfg.actor_ensemble_agg == "mean" else np.min(vals))
+            mix[d] = heads[0] + cfg.grasp_value_coef * heads[1]
+        arm += alpha_c * logp_c[j] - sum(p[d] * mix[d] for d in range(3))
+        grip += sum(p[d] * (alpha_d * np.log(p[d]) - mix[d]) for d in range(3))
+        ent_d += -sum(p[d] * np.log(p[d]) for d in range(3))
+    ent_c = -logp_c.mean()
+    assert float(losses["arm"]) == pytest.approx(arm / n, rel=1e-4, abs=1e-6)
+    assert float(losses["gripper"]) == pytest.approx(grip / n, rel=1e-4, abs=1e-6)
+    assert float(losses["alpha_c"]) == pytest.approx(alpha_c * (ent_c - cfg.target_entropy_c), rel=1e-4)
+    assert float(losses["alpha_d"]) == pytest.approx(alpha_d * (ent_d / n - cfg.target_entropy_d), rel=1e-4)
+
+
+def test_temperature_gradient_sign():
+    """alpha falls when the entropy is below its target and rises above it (L = alpha (H - Hbar))."""
+    core = tiny_core(target_entropy_c=100.0, target_entropy_d=-100.0)  # H_c far below, H_d far above
+    b = to_torch(hand_batch(), core.device)
+    a_c0, a_d0 = float(core.alpha_c()), float(core.alpha_d())
+    for _ in range(3):
+        core.actor_step(b)
+    assert float(core.alpha_c()) > a_c0
+    assert float(core.alpha_d()) < a_d0
+
+
+def test_no_hra_ablation_regresses_the_sum():
+    core = tiny_core(method="harc_no_hra")
+    b = to_torch(hand_batch(), core.device)
+    losses, _ = core.method.critic_loss(core, b)
+    assert set(losses) == {"critic_total"}
+    assert core.critics["critic"].heads == ("total",)
+
+
+def test_arm_log_prob_matches_change_of_variables():
+    """tanh-Gaussian log-density: log N(u) - sum log(1 - tanh(u)^2), checked in numpy."""
+    core = tiny_core()
+    x = torch.randn(5, core.encoder.dim(core.spec.arm_keys))
+    torch.manual_seed(3)
+    a, logp = core.arm_actor.sample(x)
+    mean, log_std = (_np(t) for t in core.arm_actor.distribution(x))
+    u = np.arctanh(np.clip(_np(a), -1 + 1e-7, 1 - 1e-7))
+    std = np.exp(log_std)
+    ref = (-0.5 * ((u - mean) / std) ** 2 - log_std - 0.5 * np.log(2 * np.pi) - np.log(1 - np.tanh(u) ** 2)).sum(-1)
+    np.testing.assert_allclose(_np(logp), ref, rtol=1e-3, atol=1e-3)

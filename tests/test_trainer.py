@@ -1,0 +1,270 @@
+"""The training loop end to end: CLI smoke run, exact resume, demos, interventions, bad input (DESIGN §3.5)."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from harc_marl import checkpoint
+from harc_marl.config import OperatorConfig
+from harc_marl.demos import DemoWriter, load_demos
+from harc_marl.loop import InProcessTransport, Learner
+from harc_marl.operator import ScriptedOperator
+from harc_marl.replay import MixedSampler, ReplayBuffer
+from tests.agent_fixtures import STATE_SPEC, tiny_core
+from trainers import harc as harc_cli
+from trainers.common import record_demos
+
+SMALL = ["--hidden-dim", "32", "--batch-size", "32", "--vector-features", "16", "--no-progress", "--threads", "1"]
+
+
+def _run(tmp: Path, *extra: str) -> dict:
+    return harc_cli.main(["--out", str(tmp), *SMALL, *extra])
+
+
+@pytest.fixture(scope="module")
+def demo_file(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("demos") / "demos.npz"
+    record_demos("tennis_ball_pnp_v0", 2, path, "state", verbose=False)
+    return path
+
+
+def test_cli_smoke_run_writes_a_complete_run_directory(tmp_path):
+    run = tmp_path / "run"
+    _run(
+        run,
+        "--steps",
+        "300",
+        "--training-starts",
+        "100",
+        "--num-demos",
+        "2",
+        "--eval-every",
+        "200",
+        "--eval-episodes",
+        "2",
+        "--log-every",
+        "50",
+        "--checkpoint-every",
+        "150",
+    )
+    for name in ("config.json", "metrics.jsonl", "checkpoint.pt", "eval.json", "demos.npz"):
+        assert (run / name).exists(), name
+    assert any((run / "tb").iterdir())
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["train"]["steps"] == 300 and cfg["agent"]["method"] == "harc"
+    records = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    kinds = {r["kind"] for r in records}
+    assert {"episode", "learner", "eval"} <= kinds
+    episode = next(r for r in records if r["kind"] == "episode")
+    assert {"success", "intervention_rate", "episode_steps", "avg20/success"} <= set(episode)
+    learner = next(r for r in records if r["kind"] == "learner")
+    for key in (
+        "loss/critic_task",
+        "loss/critic_grasp",
+        "q/task",
+        "q/grasp",
+        "alpha_c",
+        "alpha_d",
+        "entropy/arm",
+        "entropy/gripper",
+        "updates_per_s",
+    ):
+        assert key in learner, key
+    assert learner["critic_steps"] > 0
+    ev = json.loads((run / "eval.json").read_text())
+    assert ev["eval_episodes"] == 2 and 0.0 <= ev["success_rate"] <= 1.0 and ev["env_steps"] == 300
+    assert "success_rate_deterministic_arm" in ev
+    ck = checkpoint.load(run / "checkpoint.pt")  # weights_only=True
+    assert ck["env_step"] == 300
+    assert (run / "demo_buffer.npz").exists() and (run / "policy_buffer.npz").exists()
+    with pytest.raises(SystemExit, match="already holds a run"):
+        _run(run, "--steps", "10")
+
+
+def test_resume_is_exact(tmp_path, demo_file):
+    common = [
+        "--training-starts",
+        "30",
+        "--eval-every",
+        "0",
+        "--eval-episodes",
+        "1",
+        "--checkpoint-every",
+        "0",
+        "--log-every",
+        "0",
+        "--demos",
+        str(demo_file),
+        "--sync-every",
+        "3",
+    ]
+    straight, split = tmp_path / "straight", tmp_path / "split"
+    _run(straight, "--steps", "120", *common)
+    _run(split, "--steps", "60", *common)
+    harc_cli.main(["--out", str(split), "--resume", "--steps", "120", "--no-progress", "--threads", "1"])
+    a, b = checkpoint.load(straight / "checkpoint.pt"), checkpoint.load(split / "checkpoint.pt")
+    assert a["env_step"] == b["env_step"] == 120
+    for k, v in a["core"]["model"].items():
+        assert torch.equal(v, b["core"]["model"][k]), k
+    assert a["core"]["counters"] == b["core"]["counters"]
+    ra, rb = ReplayBuffer.load(straight / "policy_buffer.npz"), ReplayBuffer.load(split / "policy_buffer.npz")
+    np.testing.assert_array_equal(ra.transitions()["a_c"], rb.transitions()["a_c"])
+    with pytest.raises(SystemExit, match="cannot change"):
+        harc_cli.main(["--out", str(split), "--resume", "--steps", "130", "--critic-lr", "0.1", "--no-progress"])
+
+
+def test_demo_file_checks(tmp_path, demo_file):
+    spec = {"proprio": ((17,), np.float32), "scene_state": ((6,), np.float32), "wrist_state": ((3,), np.float32)}
+    buf = ReplayBuffer(1000, spec)
+    header = load_demos(demo_file, buf, "tennis_ball_pnp_v0", "state")
+    assert header["episodes"] == 2 and len(buf) == header["transitions"]
+    with pytest.raises(ValueError, match="recorded on 'tennis_ball_pnp_v0'"):
+        load_demos(demo_file, ReplayBuffer(1000, spec), "banana_pnp_v0", "state")
+    with pytest.raises(ValueError, match="obs_mode"):
+        load_demos(demo_file, ReplayBuffer(1000, spec), "tennis_ball_pnp_v0", "pixels")
+    wrong = dict(spec, proprio=((16,), np.float32))
+    with pytest.raises(ValueError, match="do not match"):
+        load_demos(demo_file, ReplayBuffer(1000, wrong), "tennis_ball_pnp_v0", "state")
+    bogus = tmp_path / "bogus.npz"
+    np.savez(bogus, x=np.zeros(3))
+    with pytest.raises(SystemExit, match="not a harc-demos file"):
+        _run(tmp_path / "r", "--steps", "5", "--demos", str(bogus))
+    other = tmp_path / "other.npz"
+    w = DemoWriter("banana_pnp_v0", "state", 64, spec, ["proprio"], ["proprio"])
+    obs = {k: np.zeros(s, d) for k, (s, d) in spec.items()}
+    w.add_episode(
+        [obs, obs],
+        [
+            {
+                "a_c": np.zeros(6),
+                "a_d": 1,
+                "r_task": 0,
+                "potential": 0,
+                "next_potential": 0,
+                "switch_penalty": 0,
+                "terminated": False,
+                "truncated": True,
+                "intervened": False,
+            }
+        ],
+    )
+    w.save(other)
+    with pytest.raises(SystemExit, match="recorded on 'banana_pnp_v0'"):
+        _run(tmp_path / "r2", "--steps", "5", "--demos", str(other))
+
+
+def test_nan_loss_stops_training_and_keeps_the_last_checkpoint(tmp_path, demo_file, monkeypatch):
+    from harc_marl.agents import harc as harc_losses
+
+    original = harc_losses.HARC.critic_loss
+    calls = {"n": 0}
+
+    def poisoned(self, core, b):
+        calls["n"] += 1
+        losses, metrics = original(self, core, b)
+        if calls["n"] > 40:
+            losses["critic_task"] = losses["critic_task"] * float("nan")
+        return losses, metrics
+
+    monkeypatch.setattr(harc_losses.HARC, "critic_loss", poisoned)
+    run = tmp_path / "nan"
+    with pytest.raises(SystemExit, match=r"stopped at env step \d+.*critic step 40.*intact"):
+        _run(
+            run,
+            "--steps",
+            "200",
+            "--training-starts",
+            "10",
+            "--checkpoint-every",
+            "20",
+            "--eval-every",
+            "0",
+            "--demos",
+            str(demo_file),
+        )
+    ck = checkpoint.load(run / "checkpoint.pt")
+    assert ck["env_step"] == 20  # the checkpoint before the failure, untouched
+    assert ck["core"]["counters"][0] == 20
+    assert "error" in (run / "metrics.jsonl").read_text()
+
+
+class _FakeExpert:
+    def __init__(self):
+        self.resets = 0
+
+    def reset(self):
+        self.resets += 1
+
+    def act(self):
+        return {"arm": np.ones(6, np.float32), "gripper": 2}
+
+
+def test_scripted_operator_stuck_rule():
+    expert = _FakeExpert()
+    op = ScriptedOperator(expert, OperatorConfig(patience=3, takeover=2, min_improvement=0.01))
+    op.reset()
+    info = {"progress": 0.0, "object_in_workspace": 1.0}
+    acts = [op.act(dict(info, progress=0.0)) for _ in range(6)]
+    assert [a is not None for a in acts] == [False, False, False, True, True, False]  # 3 steps without gain
+    assert expert.resets == 1
+    improving = [op.act(dict(info, progress=0.1 * i)) for i in range(1, 6)]
+    assert all(a is None for a in improving)
+    assert op.act(dict(info, progress=10.0, object_in_workspace=0.0)) is not None  # object left: at once
+    budget = ScriptedOperator(_FakeExpert(), OperatorConfig(patience=1, takeover=5, budget=3))
+    budget.reset()
+    taken = sum(budget.act(dict(info)) is not None for _ in range(20))
+    assert taken == 3
+
+
+def test_intervened_transitions_go_to_both_buffers_and_are_counted():
+    core = tiny_core()
+    obs_spec = {k: (v, np.float32) for k, v in STATE_SPEC.obs_shapes.items()}
+    demo, policy = ReplayBuffer(100, obs_spec), ReplayBuffer(100, obs_spec)
+    transport = InProcessTransport()
+    learner = Learner(
+        core, demo, policy, MixedSampler(demo, policy, 4, 0.5, np.random.default_rng(0)), transport, sync_every=1
+    )
+
+    def obs(i):
+        return {k: np.full(s, i, np.float32) for k, (s, _) in obs_spec.items()}
+
+    def fields(intervened):
+        return {
+            "a_c": np.zeros(6, np.float32),
+            "a_d": 1,
+            "r_task": 0.0,
+            "potential": 0.0,
+            "next_potential": 0.0,
+            "switch_penalty": 0.0,
+            "terminated": False,
+            "truncated": False,
+            "intervened": intervened,
+        }
+
+    transport.send(("start", obs(0)))
+    for i, iv in enumerate([False, True, True, False, True], start=1):
+        transport.send(("step", obs(i), fields(iv)))
+    assert learner.ingest() == 5
+    assert len(policy) == 5 and len(demo) == 3 and learner.intervened_transitions == 3
+    tr = demo.transitions()
+    np.testing.assert_array_equal(tr["obs"]["proprio"][:, 0], [1, 2, 4])  # s_t of each intervened step
+    np.testing.assert_array_equal(tr["next_obs"]["proprio"][:, 0], [2, 3, 5])
+    assert tr["intervened"].all()
+    learner.iterate()
+    assert transport.latest(-1)[1] == 1  # versioned weights published every sync_every iterations
+
+
+def test_record_demos_cli(tmp_path):
+    from trainers import record_demos as cli
+
+    out = tmp_path / "d.npz"
+    cli.main(["--env", "tennis_ball_pnp_v0", "--episodes", "1", "--out", str(out)])
+    with np.load(out, allow_pickle=False) as z:
+        header = json.loads(z["header"].tobytes())
+        assert header["format"] == "harc-demos" and header["version"] == 1 and header["episodes"] == 1
+        assert z["field/r_task"][-1] == 1.0  # successful episodes only
+    with pytest.raises(SystemExit):
+        cli.main(["--env", "nope_v0", "--episodes", "1", "--out", str(out)])

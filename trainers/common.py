@@ -1,0 +1,214 @@
+"""Shared CLI plumbing: flags generated from the config dataclasses, env wiring, demo recording."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import envs
+from harc_marl.config import AgentConfig, OperatorConfig, RunConfig, TrainConfig, validate
+from harc_marl.demos import DemoWriter, read_header
+from harc_marl.trainer import Trainer, spec_from_env
+
+
+def add_dataclass_flags(parser: argparse.ArgumentParser, cls, title: str, skip: tuple[str, ...] = ()) -> None:
+    group = parser.add_argument_group(title, cls.__doc__)
+    for f in dataclasses.fields(cls):
+        if f.name in skip:
+            continue
+        flag = "--" + f.name.replace("_", "-")
+        kw = {"default": f.default, "help": f.metadata.get("help", ""), "dest": f"{cls.__name__}.{f.name}"}
+        if "choices" in f.metadata:
+            kw["choices"] = f.metadata["choices"]
+        if "choices" not in f.metadata and not isinstance(f.default, bool):
+            kw["metavar"] = f.name.upper()
+        if isinstance(f.default, bool):
+            group.add_argument(flag, action=argparse.BooleanOptionalAction, **kw)
+        else:
+            group.add_argument(flag, type=type(f.default), **kw)
+
+
+def build_parser(prog: str, description: str, method_choices: tuple[str, ...]) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=prog, description=description, formatter_class=argparse.ArgumentDefaultsHelpFormatter
+    )
+    p.add_argument("--resume", action="store_true", help="continue the run in --out exactly from its checkpoint")
+    add_dataclass_flags(p, TrainConfig, "run")
+    add_dataclass_flags(p, AgentConfig, "agent (Table I)")
+    add_dataclass_flags(p, OperatorConfig, "operator (DESIGN §2.4)")
+    for action in p._actions:
+        if action.dest == "AgentConfig.method":
+            action.choices = method_choices
+            action.default = method_choices[0]
+    return p
+
+
+def config_from_args(args: argparse.Namespace) -> RunConfig:
+    values: dict[str, dict] = {"TrainConfig": {}, "AgentConfig": {}, "OperatorConfig": {}}
+    for key, v in vars(args).items():
+        if "." in key:
+            cls, name = key.split(".", 1)
+            values[cls][name] = v
+    cfg = RunConfig(
+        TrainConfig(**values["TrainConfig"]),
+        AgentConfig(**values["AgentConfig"]),
+        OperatorConfig(**values["OperatorConfig"]),
+    )
+    if cfg.agent.method == "harc_layernorm":
+        cfg.agent.norm = "layer"
+    return cfg
+
+
+def default_run_dir(cfg: RunConfig) -> Path:
+    t = cfg.train
+    return Path(t.out) if t.out else Path("runs") / f"{t.env}-{cfg.agent.method}-{t.obs}-s{t.seed}"
+
+
+def make_env(cfg: RunConfig):
+    return envs.make(cfg.train.env, obs_mode=cfg.train.obs, image_size=cfg.train.image_size)
+
+
+def record_demos(
+    env_id: str,
+    episodes: int,
+    out: Path,
+    obs_mode: str = "state",
+    image_size: int = 64,
+    seed: int = 0,
+    max_attempts: int | None = None,
+    verbose: bool = True,
+) -> Path:
+    """Record `episodes` successful scripted-expert episodes into a `harc-demos` file."""
+    env = envs.make(env_id, obs_mode=obs_mode, image_size=image_size)
+    expert = envs.make_expert(env)
+    spec, obs_spec = spec_from_env(env)
+    writer = DemoWriter(env_id, obs_mode, image_size, obs_spec, spec.arm_keys, spec.gripper_keys)
+    max_attempts = max_attempts or 3 * episodes
+    attempts = 0
+    while len(writer.lengths) < episodes:
+        if attempts >= max_attempts:
+            raise RuntimeError(
+                f"only {len(writer.lengths)} of {episodes} expert episodes succeeded in {attempts} tries"
+            )
+        obs, infos = env.reset(seed=1_000_000 + seed * 10_000 + attempts)
+        attempts += 1
+        expert.reset()
+        observations, transitions, info = [{**obs["arm"], **obs["gripper"]}], [], infos["arm"]
+        while env.agents:
+            action = expert.act()
+            obs, _, terms, truncs, infos = env.step(action)
+            info = infos["arm"]
+            observations.append({**obs["arm"], **obs["gripper"]})
+            transitions.append(
+                {
+                    "a_c": np.asarray(action["arm"], np.float32),
+                    "a_d": int(action["gripper"]),
+                    "r_task": info["reward_task"],
+                    "potential": info["potential"],
+                    "next_potential": info["next_potential"],
+                    "switch_penalty": info["switch_penalty"],
+                    "terminated": bool(terms["arm"]),
+                    "truncated": bool(truncs["arm"]),
+                    "intervened": False,
+                }
+            )
+        if info["is_success"]:
+            writer.add_episode(observations, transitions)
+    env.close()
+    writer.save(out)
+    if verbose:
+        print(
+            f"recorded {episodes} successful expert episodes ({sum(writer.lengths)} transitions, "
+            f"{attempts} tries) -> {out}"
+        )
+    return Path(out)
+
+
+RESUME_OVERRIDABLE = {
+    "steps",
+    "eval_every",
+    "eval_episodes",
+    "log_every",
+    "checkpoint_every",
+    "progress",
+    "threads",
+    "device",
+    "out",
+}
+
+
+def resume_config(run_dir: Path, cfg: RunConfig, explicit: set[str], prog: str) -> RunConfig:
+    """The run's saved config; only bookkeeping flags (--steps, logging, device) may change on resume."""
+    saved = RunConfig.from_dict(json.loads((run_dir / "config.json").read_text()))
+    for section in ("train", "agent", "operator"):
+        mine, theirs = getattr(cfg, section), getattr(saved, section)
+        for f in dataclasses.fields(mine):
+            if f.name in explicit and getattr(mine, f.name) != getattr(theirs, f.name):
+                if f.name not in RESUME_OVERRIDABLE:
+                    raise SystemExit(
+                        f"{prog}: error: --{f.name.replace('_', '-')} cannot change on --resume "
+                        f"(the run has {getattr(theirs, f.name)!r})"
+                    )
+                setattr(theirs, f.name, getattr(mine, f.name))
+    return saved
+
+
+def train_main(prog: str, description: str, method_choices: tuple[str, ...], argv=None) -> dict:
+    parser = build_parser(prog, description, method_choices)
+    args = parser.parse_args(argv)
+    explicit_parser = build_parser(prog, description, method_choices)
+    for action in explicit_parser._actions:
+        action.default = argparse.SUPPRESS
+    explicit = {k.split(".", 1)[-1] for k in vars(explicit_parser.parse_args(argv))}
+    cfg = config_from_args(args)
+    try:
+        validate(cfg)
+        envs.registry.task_class(cfg.train.env)
+    except ValueError as err:
+        raise SystemExit(f"{prog}: error: {err}") from err
+    run_dir = default_run_dir(cfg)
+    cfg.train.out = str(run_dir)
+    if args.resume and not (run_dir / "checkpoint.pt").exists():
+        raise SystemExit(f"{prog}: error: --resume needs a checkpoint in {run_dir}")
+    if not args.resume and (run_dir / "checkpoint.pt").exists():
+        raise SystemExit(f"{prog}: error: {run_dir} already holds a run; pass --resume or another --out")
+    if args.resume:
+        cfg = resume_config(run_dir, cfg, explicit, prog)
+        cfg.train.out = str(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    demo_path = Path(cfg.train.demos) if cfg.train.demos else run_dir / "demos.npz"
+    if not args.resume:
+        if cfg.train.demos:
+            try:
+                read_header(demo_path)
+            except (OSError, ValueError) as err:
+                raise SystemExit(f"{prog}: error: --demos {demo_path}: {err}") from err
+        elif not demo_path.exists() and cfg.train.num_demos > 0:
+            record_demos(
+                cfg.train.env, cfg.train.num_demos, demo_path, cfg.train.obs, cfg.train.image_size, seed=cfg.train.seed
+            )
+    use_demos = None if args.resume or (not cfg.train.demos and cfg.train.num_demos == 0) else demo_path
+    try:
+        trainer = Trainer(
+            cfg,
+            run_dir,
+            make_env=lambda: make_env(cfg),
+            make_eval_env=lambda: make_env(cfg),
+            make_expert=envs.make_expert,
+            demo_path=use_demos,
+            resume=args.resume,
+        )
+        result = trainer.run()
+    except ValueError as err:
+        raise SystemExit(f"{prog}: error: {err}") from err
+    print(
+        f"eval success {result['success_rate']:.2f} (deterministic arm {result['success_rate_deterministic_arm']:.2f})"
+        f" after {result['env_steps']} env steps -> {run_dir}",
+        file=sys.stderr,
+    )
+    return result

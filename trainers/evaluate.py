@@ -1,0 +1,59 @@
+"""`python -m trainers.evaluate --run DIR`: evaluate a run's checkpoint without interventions (DESIGN §5).
+
+Prints success over N episodes with the arm sampled and the gripper greedy, and with the arm's mean.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import envs
+from harc_marl import checkpoint
+from harc_marl.agents import AgentCore, AgentSpec, Policy
+from harc_marl.agents.core import resolve_device
+from harc_marl.config import RunConfig
+from harc_marl.trainer import CKPT, evaluate
+
+
+def load_policy(run_dir: Path, device: str = "cpu") -> tuple[Policy, RunConfig]:
+    ck = checkpoint.load(Path(run_dir) / CKPT, map_location=device)
+    cfg, spec = RunConfig.from_dict(ck["config"]), AgentSpec.from_dict(ck["spec"])
+    core = AgentCore(spec, cfg.agent, device)
+    core.load_training_state(ck["core"])
+    policy = Policy(spec, cfg.agent, device)
+    policy.load_weights(core.actor_weights(), core.iterations)
+    return policy, cfg
+
+
+def main(argv=None) -> dict:
+    p = argparse.ArgumentParser(
+        prog="python -m trainers.evaluate", description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter
+    )
+    p.add_argument("--run", required=True, help="run directory holding checkpoint.pt")
+    p.add_argument("--episodes", type=int, default=20)
+    p.add_argument("--seed", type=int, default=20_000, help="first evaluation episode seed")
+    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
+    args = p.parse_args(argv)
+    if not (Path(args.run) / CKPT).exists():
+        p.error(f"no {CKPT} in {args.run}")
+    device = resolve_device(args.device)
+    policy, cfg = load_policy(Path(args.run), device)
+    env = envs.make(cfg.train.env, obs_mode=cfg.train.obs, image_size=cfg.train.image_size)
+    sampled = evaluate(policy, env, args.episodes, args.seed)
+    det = evaluate(policy, env, args.episodes, args.seed, deterministic_arm=True)
+    env.close()
+    result = {
+        "run": str(args.run),
+        "env": cfg.train.env,
+        "episodes": args.episodes,
+        "success_rate": sampled["success_rate"],
+        "success_rate_deterministic_arm": det["success_rate"],
+    }
+    print(json.dumps(result, indent=2))
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,37 @@
+"""`python -m trainers.record_demos --env ID --episodes 20 --out PATH`: record scripted-expert demos.
+
+Only successful episodes are kept. The file is `harc-demos` v1 (see `harc_marl/demos.py`).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import envs
+from trainers.common import record_demos
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(
+        prog="python -m trainers.record_demos",
+        description=__doc__,
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--env", required=True, help=f"env id: {', '.join(envs.ENV_IDS)}")
+    p.add_argument("--episodes", type=int, default=20, help="successful episodes to record")
+    p.add_argument("--out", required=True, help="output .npz path")
+    p.add_argument("--obs", default="state", choices=["state", "pixels"], help="observation mode")
+    p.add_argument("--image-size", type=int, default=64, help="camera size in pixels mode")
+    p.add_argument("--seed", type=int, default=0, help="seed of the episode stream")
+    args = p.parse_args(argv)
+    try:
+        envs.registry.task_class(args.env)
+        if args.episodes < 1:
+            raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    except ValueError as err:
+        p.error(str(err))
+    record_demos(args.env, args.episodes, args.out, args.obs, args.image_size, seed=args.seed)
+
+
+if __name__ == "__main__":
+    main()

@@ -85,46 +85,25 @@ def make_batch(spec: AgentSpec, n: int, rng: np.random.Generator) -> dict:
 
 
 def reference_core(spec: AgentSpec, device) -> AgentCore:
+    """The default agent with its vectorized critic and target swapped for `LoopCritic`s."""
     core = AgentCore(spec, AgentConfig(), device)
-    c = core.critics["critic"]
-    ref = LoopCritic(
-        core.encoder.dim(spec.all_keys),
-        spec.action_dim,
-        c.heads,
-        c.ensemble,
-        core.cfg.hidden_dim,
-        c.num_outputs,
-        core.cfg.norm,
-    ).to(device)
-    core.critics["critic"] = ref
-    core.target_critics["critic"] = (
-        LoopCritic(
-            core.encoder.dim(spec.all_keys),
-            spec.action_dim,
-            c.heads,
-            c.ensemble,
-            core.cfg.hidden_dim,
-            c.num_outputs,
-            core.cfg.norm,
-        )
-        .to(device)
-        .requires_grad_(False)
-    )
-    core.target_critics["critic"].load_state_dict(ref.state_dict())
+    c, cfg = core.critics["critic"], core.cfg
+
+    def loop_critic() -> LoopCritic:
+        dims = (core.encoder.dim(spec.all_keys), spec.action_dim)
+        return LoopCritic(*dims, c.heads, c.ensemble, cfg.hidden_dim, c.num_outputs, cfg.norm).to(device)
+
+    core.critics["critic"] = loop_critic()
+    core.target_critics["critic"] = loop_critic().requires_grad_(False)
+    core.target_critics["critic"].load_state_dict(core.critics["critic"].state_dict())
     core._online = list(core.encoder.parameters()) + list(core.critics.parameters())
     core._target = list(core.target_encoder.parameters()) + list(core.target_critics.parameters())
-    core.opt_critic = torch.optim.Adam([*core.encoder.parameters(), *core.critics.parameters()], lr=core.cfg.critic_lr)
+    core.opt_critic = torch.optim.Adam([*core.encoder.parameters(), *core.critics.parameters()], lr=cfg.critic_lr)
     return core
 
 
 def optimized_core(spec: AgentSpec, device, compile_: bool) -> AgentCore:
-    core = AgentCore(spec, AgentConfig(bf16_autocast=bool(spec.image_keys)), device)
-    if compile_:
-        for mod in (core.critics["critic"], core.target_critics["critic"]):
-            mod.net = torch.compile(mod.net)
-        core.arm_actor.net = torch.compile(core.arm_actor.net)
-        core.gripper.net = torch.compile(core.gripper.net)
-    return core
+    return AgentCore(spec, AgentConfig(bf16_autocast=bool(spec.image_keys), compile=compile_), device)
 
 
 def _sync(device):

@@ -49,6 +49,21 @@ class InProcessTransport:
         return self._weights, self._version
 
 
+def transition_fields(action: dict, info: dict, terminated: bool, truncated: bool, intervened: bool) -> dict:
+    """What is stored of an executed step (DESIGN §3.5), from the joint action and the env's info."""
+    return {
+        "a_c": np.asarray(action["arm"], np.float32),
+        "a_d": int(action["gripper"]),
+        "r_task": info["reward_task"],
+        "potential": info["potential"],
+        "next_potential": info["next_potential"],
+        "switch_penalty": info["switch_penalty"],
+        "terminated": bool(terminated),
+        "truncated": bool(truncated),
+        "intervened": bool(intervened),
+    }
+
+
 def joint_obs(obs: dict) -> dict:
     """Union of the agents' observation dicts (shared keys are the same arrays)."""
     return {**obs["arm"], **obs["gripper"]}
@@ -94,17 +109,7 @@ class ActorWorker:
             action = {"arm": a_c, "gripper": a_d}
         obs, rewards, terms, truncs, infos = self.env.step(action)
         info = infos["arm"]
-        fields = {
-            "a_c": action["arm"],
-            "a_d": action["gripper"],
-            "r_task": info["reward_task"],
-            "potential": info["potential"],
-            "next_potential": info["next_potential"],
-            "switch_penalty": info["switch_penalty"],
-            "terminated": bool(terms["arm"]),
-            "truncated": bool(truncs["arm"]),
-            "intervened": intervened,
-        }
+        fields = transition_fields(action, info, terms["arm"], truncs["arm"], intervened)
         self.transport.send(("step", joint_obs(obs), fields))
         self.obs, self.info = obs, info
         self.episode_steps += 1

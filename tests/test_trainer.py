@@ -268,3 +268,29 @@ def test_record_demos_cli(tmp_path):
         assert z["field/r_task"][-1] == 1.0  # successful episodes only
     with pytest.raises(SystemExit):
         cli.main(["--env", "nope_v0", "--episodes", "1", "--out", str(out)])
+
+
+def test_cli_pixel_run(tmp_path):
+    run = tmp_path / "pix"
+    result = _run(
+        run,
+        "--obs",
+        "pixels",
+        "--image-size",
+        "32",
+        "--steps",
+        "50",
+        "--training-starts",
+        "30",
+        "--num-demos",
+        "1",
+        "--eval-episodes",
+        "1",
+        "--eval-every",
+        "0",
+        "--image-features",
+        "32",
+    )
+    assert result["env_steps"] == 50
+    ck = checkpoint.load(run / "checkpoint.pt")
+    assert ck["spec"]["obs_shapes"]["side"] == [32, 32, 3] and ck["core"]["counters"][0] == 40

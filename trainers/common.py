@@ -8,11 +8,10 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 import envs
 from harc_marl.config import AgentConfig, OperatorConfig, RunConfig, TrainConfig, validate
 from harc_marl.demos import DemoWriter, read_header
+from harc_marl.loop import joint_obs, transition_fields
 from harc_marl.trainer import Trainer, spec_from_env
 
 
@@ -98,25 +97,13 @@ def record_demos(
         obs, infos = env.reset(seed=1_000_000 + seed * 10_000 + attempts)
         attempts += 1
         expert.reset()
-        observations, transitions, info = [{**obs["arm"], **obs["gripper"]}], [], infos["arm"]
+        observations, transitions, info = [joint_obs(obs)], [], infos["arm"]
         while env.agents:
             action = expert.act()
             obs, _, terms, truncs, infos = env.step(action)
             info = infos["arm"]
-            observations.append({**obs["arm"], **obs["gripper"]})
-            transitions.append(
-                {
-                    "a_c": np.asarray(action["arm"], np.float32),
-                    "a_d": int(action["gripper"]),
-                    "r_task": info["reward_task"],
-                    "potential": info["potential"],
-                    "next_potential": info["next_potential"],
-                    "switch_penalty": info["switch_penalty"],
-                    "terminated": bool(terms["arm"]),
-                    "truncated": bool(truncs["arm"]),
-                    "intervened": False,
-                }
-            )
+            observations.append(joint_obs(obs))
+            transitions.append(transition_fields(action, info, terms["arm"], truncs["arm"], intervened=False))
         if info["is_success"]:
             writer.add_episode(observations, transitions)
     env.close()

@@ -152,6 +152,16 @@ class AgentCore(nn.Module):
         self.critic_steps = 0
         self.actor_steps = 0
         self.iterations = 0
+        if cfg.compile:
+            self._compile()
+
+    def _compile(self) -> None:
+        """Compile the MLP stacks in place (state_dict keys are unchanged: only `.forward` is wrapped)."""
+        mlps = [m.net for m in (*self.critics.values(), *self.target_critics.values()) if hasattr(m, "net")]
+        mlps += [self.arm_actor.net, getattr(self.gripper, "net", None)]
+        for m in mlps:
+            if m is not None:
+                m.forward = torch.compile(m.forward)
 
     # ---------------------------------------------------------------- features
     def encode(self, obs: dict, target: bool = False) -> dict:

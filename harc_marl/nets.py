@@ -122,22 +122,24 @@ class ResNet10(nn.Module):
 class ImageEncoder(nn.Module):
     """CNN -> spatial pooling -> Linear(256) -> Norm -> tanh; input uint8 (B, H, W, 3)."""
 
-    def __init__(self, image_size: int, kind: str, out_dim: int, norm: str, channels_last: bool = False):
+    def __init__(self, image_size: int, kind: str, out_dim: int, norm: str, bf16: bool = False):
         super().__init__()
         self.cnn = SmallCNN() if kind == "small_cnn" else ResNet10()
         with torch.no_grad():
             h = self.cnn(torch.zeros(1, 3, image_size, image_size)).shape[-1]
         self.pool = SpatialEmbedding(self.cnn.out_channels, h, h)
         self.head = nn.Sequential(nn.Linear(self.cnn.out_channels * 8, out_dim), make_norm(norm, out_dim), nn.Tanh())
-        self.channels_last = channels_last
-        if channels_last:
+        self.bf16 = bf16  # bfloat16 autocast + channels-last for the convolutions only (DESIGN §7)
+        if bf16:
             self.cnn.to(memory_format=torch.channels_last)
 
     def forward(self, img: torch.Tensor) -> torch.Tensor:
         x = img.permute(0, 3, 1, 2).float().div_(255.0)
-        if self.channels_last:
+        if self.bf16:
             x = x.contiguous(memory_format=torch.channels_last)
-        return self.head(self.pool(self.cnn(x)).float())
+        with torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=self.bf16):
+            pooled = self.pool(self.cnn(x))
+        return self.head(pooled.float())
 
 
 class ObservationEncoder(nn.Module):
@@ -150,7 +152,7 @@ class ObservationEncoder(nn.Module):
         image_features: int,
         vector_features: int,
         norm: str,
-        channels_last: bool = False,
+        bf16: bool = False,
     ):
         super().__init__()
         self.keys = sorted(obs_shapes)
@@ -161,7 +163,7 @@ class ObservationEncoder(nn.Module):
             if len(shape) == 3:
                 if shape[0] != shape[1] or shape[2] != 3:
                     raise ValueError(f"image key {k!r} must be square HxWx3, got {shape}")
-                self.encoders[k] = ImageEncoder(shape[0], image_kind, image_features, norm, channels_last)
+                self.encoders[k] = ImageEncoder(shape[0], image_kind, image_features, norm, bf16)
                 self.dims[k] = image_features
             elif len(shape) == 1:
                 self.encoders[k] = VectorEncoder(shape[0], vector_features, norm)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +41,12 @@ def plot_runs(groups: dict[str, list[Path]], out: Path, title: str = "", points:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # nan-means on grid points before any episode
+        return _plot(plt, groups, out, title, points)
+
+
+def _plot(plt, groups: dict[str, list[Path]], out: Path, title: str, points: int) -> Path:
     fig, axes = plt.subplots(1, len(CURVES) + 1, figsize=(4.2 * (len(CURVES) + 1), 3.4))
     for gi, (label, runs) in enumerate(groups.items()):
         color = f"C{gi}"

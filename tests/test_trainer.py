@@ -82,6 +82,15 @@ def test_cli_smoke_run_writes_a_complete_run_directory(tmp_path):
     assert (run / "demo_buffer.npz").exists() and (run / "policy_buffer.npz").exists()
     with pytest.raises(SystemExit, match="already holds a run"):
         _run(run, "--steps", "10")
+    from harc_marl.report import curve, plot_runs, read_metrics
+
+    png = plot_runs({"harc": [run, run]}, tmp_path / "curves.png")
+    assert png.stat().st_size > 10_000
+    grid = np.array([0.0, 150.0, 300.0])
+    values = curve(read_metrics(run), "avg20/episode_steps", grid)
+    last = [r for r in records if r["kind"] == "episode"][-1]
+    assert np.isnan(values[0])  # no episode has ended at step 0
+    assert values[-1] == last["avg20/episode_steps"]  # the latest running average holds to the end
 
 
 def test_resume_is_exact(tmp_path, demo_file):

@@ -110,7 +110,7 @@ def build_actor_side(spec: AgentSpec, cfg: AgentConfig, method) -> nn.ModuleDict
         cfg.image_features,
         cfg.vector_features,
         cfg.norm,
-        channels_last=cfg.bf16_autocast,
+        bf16=cfg.bf16_autocast,
     )
     arm = ArmActor(enc.dim(spec.arm_keys), spec.action_dim, cfg.hidden_dim, cfg.norm, cfg.log_std_min, cfg.log_std_max)
     return nn.ModuleDict({"encoder": enc, "arm_actor": arm, "gripper": method.build_gripper(spec, cfg, enc)})
@@ -165,10 +165,7 @@ class AgentCore(nn.Module):
 
     # ---------------------------------------------------------------- features
     def encode(self, obs: dict, target: bool = False) -> dict:
-        enc = self.target_encoder if target else self.encoder
-        with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.cfg.bf16_autocast):
-            feats = enc(obs)
-        return {k: v.float() for k, v in feats.items()}
+        return (self.target_encoder if target else self.encoder)(obs)
 
     def cat(self, feats: dict, keys) -> torch.Tensor:
         return ObservationEncoder.concat(feats, keys)

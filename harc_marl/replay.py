@@ -33,12 +33,17 @@ FIELDS = {  # per-transition arrays: dtype, shape after the batch axis
 class ReplayBuffer:
     """FIFO transition buffer with de-duplicated frames."""
 
-    def __init__(self, capacity: int, obs_spec: dict[str, tuple[tuple[int, ...], np.dtype]], frame_margin: float = 0.1):
+    def __init__(
+        self, capacity: int, obs_spec: dict[str, tuple[tuple[int, ...], np.dtype]], frame_capacity: int | None = None
+    ):
+        """`frame_capacity` defaults to capacity + 10 %: room for one extra frame per episode start."""
         if capacity < 1:
             raise ValueError(f"capacity must be >= 1, got {capacity}")
         self.capacity = int(capacity)
         self.obs_spec = {k: (tuple(s), np.dtype(d)) for k, (s, d) in sorted(obs_spec.items())}
-        self.frame_capacity = self.capacity + max(2, int(self.capacity * frame_margin))
+        self.frame_capacity = int(frame_capacity or self.capacity + max(2, self.capacity // 10))
+        if self.frame_capacity < self.capacity + 2:
+            raise ValueError(f"frame_capacity must be >= capacity + 2, got {self.frame_capacity}")
         self.frames = {k: np.zeros((self.frame_capacity, *s), d) for k, (s, d) in self.obs_spec.items()}
         self.data = {k: np.zeros((self.capacity, *s), d) for k, (d, s) in FIELDS.items()}
         self.obs_idx = np.zeros(self.capacity, np.int64)
@@ -169,9 +174,7 @@ class ReplayBuffer:
             if header.get("format") != FORMAT or header.get("version") != VERSION:
                 raise ValueError(f"{path}: not a {FORMAT} v{VERSION} file")
             spec = {k: (tuple(s), np.dtype(d)) for k, (s, d) in header["obs_spec"].items()}
-            buf = cls(header["capacity"], spec)
-            buf.frame_capacity = header["frame_capacity"]
-            buf.frames = {k: np.zeros((buf.frame_capacity, *s), d) for k, (s, d) in spec.items()}
+            buf = cls(header["capacity"], spec, frame_capacity=header["frame_capacity"])
             for k in spec:
                 part = z[f"frame/{k}"]
                 buf.frames[k][: len(part)] = part

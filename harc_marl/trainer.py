@@ -24,7 +24,13 @@ from harc_marl.metrics import MetricsLogger, RunningAverage, expert_episodes, tr
 from harc_marl.operator import NoOperator, ScriptedOperator
 from harc_marl.replay import MixedSampler, ReplayBuffer
 
-CKPT, DEMO_BUF, POLICY_BUF = "checkpoint.pt", "demo_buffer.npz", "policy_buffer.npz"
+CKPT = "checkpoint.pt"
+
+
+def buffer_files(env_step: int) -> dict[str, str]:
+    """Buffers are saved under step-tagged names that the checkpoint records, so a crash between
+    the writes never pairs a checkpoint with buffers of another step."""
+    return {"demo": f"demo_buffer_{env_step:09d}.npz", "policy": f"policy_buffer_{env_step:09d}.npz"}
 
 
 def spec_from_env(env) -> tuple[AgentSpec, dict]:
@@ -106,9 +112,11 @@ class Trainer:
 
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self) -> None:
-        self.demo_buf.save(self.run_dir / DEMO_BUF)
-        self.policy_buf.save(self.run_dir / POLICY_BUF)
+        files = buffer_files(self.env_step)
+        self.demo_buf.save(self.run_dir / files["demo"])
+        self.policy_buf.save(self.run_dir / files["policy"])
         payload = {
+            "buffers": files,
             "format": "harc-checkpoint",
             "version": 1,
             "env_step": self.env_step,
@@ -124,6 +132,9 @@ class Trainer:
             "episodes_done": self.episodes_done,
         }
         checkpoint.save(self.run_dir / CKPT, payload)
+        for old in [*self.run_dir.glob("demo_buffer_*.npz"), *self.run_dir.glob("policy_buffer_*.npz")]:
+            if old.name not in files.values():
+                old.unlink()
 
     def load_checkpoint(self) -> None:
         ck = checkpoint.load(self.run_dir / CKPT, map_location=self.device)
@@ -131,8 +142,8 @@ class Trainer:
             raise ValueError(f"{self.run_dir / CKPT} is not a harc checkpoint")
         if AgentSpec.from_dict(ck["spec"]) != self.spec:
             raise ValueError("checkpoint was made for different observation shapes than this env's")
-        self.demo_buf = ReplayBuffer.load(self.run_dir / DEMO_BUF)
-        self.policy_buf = ReplayBuffer.load(self.run_dir / POLICY_BUF)
+        self.demo_buf = ReplayBuffer.load(self.run_dir / ck["buffers"]["demo"])
+        self.policy_buf = ReplayBuffer.load(self.run_dir / ck["buffers"]["policy"])
         self.learner.demo, self.learner.policy = self.demo_buf, self.policy_buf
         self.learner.sampler.demo, self.learner.sampler.policy = self.demo_buf, self.policy_buf
         self.core.load_training_state(ck["core"])

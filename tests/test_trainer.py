@@ -79,7 +79,11 @@ def test_cli_smoke_run_writes_a_complete_run_directory(tmp_path):
     assert "success_rate_deterministic_arm" in ev
     ck = checkpoint.load(run / "checkpoint.pt")  # weights_only=True
     assert ck["env_step"] == 300
-    assert (run / "demo_buffer.npz").exists() and (run / "policy_buffer.npz").exists()
+    assert sorted(p.name for p in run.glob("*_buffer_*.npz")) == [  # only the latest checkpoint's buffers
+        "demo_buffer_000000300.npz",
+        "policy_buffer_000000300.npz",
+    ]
+    assert ck["buffers"]["policy"] == "policy_buffer_000000300.npz"
     with pytest.raises(SystemExit, match="already holds a run"):
         _run(run, "--steps", "10")
     from harc_marl.report import curve, plot_runs, read_metrics
@@ -119,7 +123,8 @@ def test_resume_is_exact(tmp_path, demo_file):
     for k, v in a["core"]["model"].items():
         assert torch.equal(v, b["core"]["model"][k]), k
     assert a["core"]["counters"] == b["core"]["counters"]
-    ra, rb = ReplayBuffer.load(straight / "policy_buffer.npz"), ReplayBuffer.load(split / "policy_buffer.npz")
+    ra = ReplayBuffer.load(straight / a["buffers"]["policy"])
+    rb = ReplayBuffer.load(split / b["buffers"]["policy"])
     np.testing.assert_array_equal(ra.transitions()["a_c"], rb.transitions()["a_c"])
     with pytest.raises(SystemExit, match="cannot change"):
         harc_cli.main(["--out", str(split), "--resume", "--steps", "130", "--critic-lr", "0.1", "--no-progress"])
@@ -197,6 +202,7 @@ def test_nan_loss_stops_training_and_keeps_the_last_checkpoint(tmp_path, demo_fi
     ck = checkpoint.load(run / "checkpoint.pt")
     assert ck["env_step"] == 20  # the checkpoint before the failure, untouched
     assert ck["core"]["counters"][0] == 20
+    assert len(ReplayBuffer.load(run / ck["buffers"]["policy"])) == 20  # and its buffers with it
     assert "error" in (run / "metrics.jsonl").read_text()
 
 

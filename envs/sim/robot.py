@@ -94,6 +94,11 @@ class SimRobot:
             return 0.0
         return float(np.clip(self.data.sensordata[self.grip_sensor] / self.gripper.force_limit, 0.0, 1.0))
 
+    @property
+    def gripper_commanded_closed(self) -> bool:
+        """Is the gripper servo commanded closed (the env's open / closed gripper state)?"""
+        return self.grip_target == self.gripper.q_closed
+
     def gripper_width(self) -> float:
         """Approximate pad distance (m), from the opening."""
         return self.gripper.width_open * self.gripper_opening()

@@ -71,10 +71,7 @@ class TennisBallPnP(Task):
         self.set_object_pose(0, (x, y, c.ball_radius), yaw=0.0)
 
     def is_grasped(self) -> bool:
-        return self.robot.contacts_with_fingers(self.object_ids[0]) == 2 and self.env_gripper_closed()
-
-    def env_gripper_closed(self) -> bool:
-        return self.robot.grip_target == self.robot.gripper.q_closed
+        return self.robot.contacts_with_fingers(self.object_ids[0]) == 2 and self.robot.gripper_commanded_closed
 
     def object_placed(self) -> bool:
         c = self.config
@@ -85,7 +82,7 @@ class TennisBallPnP(Task):
         return (
             self.object_placed()
             and self.object_speed(0) < self.config.rest_speed
-            and not self.env_gripper_closed()
+            and not self.robot.gripper_commanded_closed
             and self.robot.contacts_with_fingers(self.object_ids[0]) == 0
         )
 

@@ -309,3 +309,16 @@ def test_cli_pixel_run(tmp_path):
     assert result["env_steps"] == 50
     ck = checkpoint.load(run / "checkpoint.pt")
     assert ck["spec"]["obs_shapes"]["side"] == [32, 32, 3] and ck["core"]["counters"][0] == 40
+
+
+def test_hilserl_cli_shares_the_run_format(tmp_path, demo_file):
+    from trainers import hilserl as hilserl_cli
+
+    run = tmp_path / "hs"
+    flags = "--steps 80 --training-starts 40 --eval-episodes 1 --eval-every 0 --log-every 20".split()
+    result = hilserl_cli.main(["--out", str(run), "--demos", str(demo_file), *SMALL, *flags])
+    assert result["method"] == "hilserl" and result["env_steps"] == 80
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["agent"]["method"] == "hilserl" and cfg["agent"]["norm"] == "layer"
+    learner = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if '"learner"' in x]
+    assert learner and "loss/critic_grasp" in learner[0] and "alpha_d" not in learner[0]

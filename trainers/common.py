@@ -58,7 +58,7 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         AgentConfig(**values["AgentConfig"]),
         OperatorConfig(**values["OperatorConfig"]),
     )
-    if cfg.agent.method == "harc_layernorm":
+    if cfg.agent.method in ("harc_layernorm", "hilserl"):
         cfg.agent.norm = "layer"
     return cfg
 

@@ -136,10 +136,17 @@ class AgentCore(nn.Module):
         self.alpha_d = Temperature(cfg.init_alpha_d)
         self.target_encoder = copy.deepcopy(self.encoder).requires_grad_(False)
         self.target_critics = copy.deepcopy(self.critics).requires_grad_(False)
+        # a gripper module that is itself a critic (HIL-SERL's DQN) gets a Polyak target too
+        self.target_gripper = (
+            copy.deepcopy(self.gripper).requires_grad_(False) if self.method.gripper_is_critic else None
+        )
         self.device = torch.device(device)
         self.to(self.device)
         self._online = list(self.encoder.parameters()) + list(self.critics.parameters())
         self._target = list(self.target_encoder.parameters()) + list(self.target_critics.parameters())
+        if self.target_gripper is not None:
+            self._online += list(self.gripper.parameters())
+            self._target += list(self.target_gripper.parameters())
         critic_params = list(self.encoder.parameters()) + list(self.critics.parameters())
         critic_params += self.method.extra_critic_params(self)
         self.opt_critic = torch.optim.Adam(critic_params, lr=cfg.critic_lr)

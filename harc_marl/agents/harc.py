@@ -16,6 +16,8 @@ from harc_marl.nets import Critic, GripperActor, ObservationEncoder
 
 
 class HARC:
+    gripper_is_critic = False  # the gripper module is an actor trained by its own loss
+
     def __init__(self, decomposed: bool = True):
         self.decomposed = decomposed
         self.heads = ("task", "grasp") if decomposed else ("total",)

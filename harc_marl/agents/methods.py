@@ -16,4 +16,10 @@ def make_method(cfg: AgentConfig):
         if cfg.norm != "layer":
             raise ValueError("method 'harc_layernorm' needs norm='layer' (the trainer sets it)")
         return HARC(decomposed=True)
+    if cfg.method == "hilserl":
+        from harc_marl.agents.hilserl import HILSERL
+
+        if cfg.norm != "layer":
+            raise ValueError("method 'hilserl' uses LayerNorm (DESIGN §4): set norm='layer' (the trainer does)")
+        return HILSERL()
     raise ValueError(f"method {cfg.method!r} is not implemented yet")

@@ -1,0 +1,94 @@
+"""The HIL-SERL baseline's losses on the shared core (DESIGN §4).
+
+Arm: SAC with a one-head, E-member critic on [z, a_c] that ignores the gripper action; target
+y = r_task + gamma mask min_i Qbar_i(s', a_c'), no entropy backup. Gripper: a DQN grasp critic on the
+joint features z -> 3 values, double-DQN target y_g = r_task + P + gamma mask Qbar_g(s', argmax Q_g(s')),
+acting greedily. Both critic losses train the shared encoder.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from harc_marl.agents.core import AgentSpec, frozen
+from harc_marl.config import AgentConfig
+from harc_marl.nets import Critic, ObservationEncoder, mlp
+
+
+class GraspCritic(nn.Module):
+    """MLP(256, 256, LayerNorm) on z -> one Q-value per gripper action."""
+
+    def __init__(self, in_dim: int, hidden: int, norm: str, num_actions: int = 3):
+        super().__init__()
+        self.net = mlp(in_dim, hidden, num_actions, norm)
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        return self.net(z)
+
+
+class HILSERL:
+    gripper_is_critic = True  # trained by the critic optimizer, Polyak target, acts greedily
+
+    def gripper_input_keys(self, spec: AgentSpec) -> tuple[str, ...]:
+        return spec.all_keys  # not decentralized: the grasp critic reads both agents' keys
+
+    def build_gripper(self, spec: AgentSpec, cfg: AgentConfig, enc: ObservationEncoder) -> nn.Module:
+        return GraspCritic(enc.dim(spec.all_keys), cfg.hidden_dim, cfg.norm, spec.num_gripper_actions)
+
+    def build_critics(self, spec: AgentSpec, cfg: AgentConfig, enc: ObservationEncoder) -> nn.ModuleDict:
+        critic = Critic(
+            enc.dim(spec.all_keys), spec.action_dim, ("task",), cfg.ensemble_size, cfg.hidden_dim, 1, cfg.norm
+        )
+        return nn.ModuleDict({"critic": critic})
+
+    def extra_critic_params(self, core) -> list:
+        return list(core.gripper.parameters())
+
+    def gripper_actor_params(self, core) -> list:
+        return []
+
+    @staticmethod
+    def gripper_action(
+        gripper: nn.Module, feats: torch.Tensor, greedy: bool, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
+        return gripper(feats).argmax(-1)  # greedy always, no exploration noise (as HIL-SERL)
+
+    def critic_loss(self, core, b: dict):
+        cfg, spec = core.cfg, core.spec
+        with torch.no_grad():
+            next_feats = core.encode(b["next_obs"])
+            a_next, _ = core.arm_actor.sample(core.cat(next_feats, spec.arm_keys))
+            z_next_target = core.cat(core.encode(b["next_obs"], target=True), spec.all_keys)
+            mask = core.bootstrap_mask(b)
+            q_next = core.target_critics["critic"](z_next_target, a_next)[0, :, :, 0].min(dim=0).values
+            y = b["r_task"] + cfg.gamma * mask * q_next
+            best = core.gripper(core.cat(next_feats, spec.all_keys)).argmax(-1, keepdim=True)
+            qg_next = core.target_gripper(z_next_target).gather(-1, best).squeeze(-1)
+            y_grasp = b["r_task"] + b["switch_penalty"] + cfg.gamma * mask * qg_next
+        z = core.cat(core.encode(b["obs"]), spec.all_keys)
+        q = core.critics["critic"](z, b["a_c"])[0, :, :, 0]  # (E, B)
+        qg = core.gripper(z).gather(-1, b["a_d"].long()[:, None]).squeeze(-1)
+        losses = {"critic_task": ((q - y[None]) ** 2).mean(), "critic_grasp": ((qg - y_grasp) ** 2).mean()}
+        metrics = {
+            "q/task": q.mean().detach(),
+            "q/grasp": qg.mean().detach(),
+            "target/task": y.mean(),
+            "target/grasp": y_grasp.mean(),
+        }
+        return losses, metrics
+
+    def actor_losses(self, core, b: dict):
+        cfg, spec = core.cfg, core.spec
+        with torch.no_grad():
+            feats = core.encode(b["obs"])
+        a_c, logp_c = core.arm_actor.sample(core.cat(feats, spec.arm_keys))
+        with frozen(core.critics):
+            q = core.critics["critic"](core.cat(feats, spec.all_keys), a_c)[0, :, :, 0].mean(dim=0)
+        alpha_c = core.alpha_c()
+        entropy_c = -logp_c.detach().mean()
+        losses = {
+            "arm": (alpha_c.detach() * logp_c - q).mean(),
+            "alpha_c": alpha_c * (entropy_c - cfg.target_entropy_c),
+        }
+        return losses, {"alpha_c": alpha_c.detach(), "entropy/arm": entropy_c}

@@ -30,7 +30,7 @@ class RunningAverage:
 
 
 def expert_episodes(demo_transitions: int, intervened_transitions: int, num_demos: int = 20) -> float:
-    """20 * (demo + intervened transitions) / demo transitions (DESIGN §5)."""
+    """num_demos * (demo + intervened transitions) / demo transitions (DESIGN §5, with num_demos = 20)."""
     if demo_transitions <= 0:
         return float("nan")
     return num_demos * (demo_transitions + intervened_transitions) / demo_transitions

@@ -95,6 +95,7 @@ class Trainer:
         if demo_path is not None and not resume:
             self.demo_header = load_demos(demo_path, self.demo_buf, t.env, t.obs)
         self.demo_transitions = len(self.demo_buf)
+        self.demo_episodes = int(self.demo_header["episodes"]) if self.demo_header else 0
         self.core = AgentCore(self.spec, a, self.device)
         self.policy = Policy(self.spec, a, self.device)
         self.policy.seed(t.seed + 1)
@@ -129,6 +130,7 @@ class Trainer:
             "torch_rng": torch.get_rng_state(),
             "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
             "demo_transitions": self.demo_transitions,
+            "demo_episodes": self.demo_episodes,
             "episodes_done": self.episodes_done,
         }
         checkpoint.save(self.run_dir / CKPT, payload)
@@ -156,6 +158,7 @@ class Trainer:
             torch.cuda.set_rng_state_all([s.cpu() for s in ck["cuda_rng"]])
         self.env_step = int(ck["env_step"])
         self.demo_transitions = int(ck["demo_transitions"])
+        self.demo_episodes = int(ck.get("demo_episodes", 20))
         self.episodes_done = int(ck["episodes_done"])
         # the weight slot as it was: published this step (newer than the actor's copy) or the actor's copy
         if self.core.iterations % self.cfg.train.sync_every == 0 and self.core.iterations > self.policy.version:
@@ -202,7 +205,9 @@ class Trainer:
                     record = {
                         **summary,
                         **{f"avg20/{k}": v.mean for k, v in self.averages.items()},
-                        "expert_episodes": expert_episodes(self.demo_transitions, self.learner.intervened_transitions),
+                        "expert_episodes": expert_episodes(
+                            self.demo_transitions, self.learner.intervened_transitions, self.demo_episodes
+                        ),
                     }
                     logger.log("episode", self.env_step, record)
                     if bar is not None:
@@ -245,7 +250,9 @@ class Trainer:
             episodes=self.episodes_done,
             demo_transitions=self.demo_transitions,
             intervened_transitions=self.learner.intervened_transitions,
-            expert_episodes=expert_episodes(self.demo_transitions, self.learner.intervened_transitions),
+            expert_episodes=expert_episodes(
+                self.demo_transitions, self.learner.intervened_transitions, self.demo_episodes
+            ),
         )
         (self.run_dir / "eval.json").write_text(json.dumps(result, indent=2))
         logger.close()

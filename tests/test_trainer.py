@@ -322,3 +322,32 @@ def test_hilserl_cli_shares_the_run_format(tmp_path, demo_file):
     assert cfg["agent"]["method"] == "hilserl" and cfg["agent"]["norm"] == "layer"
     learner = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if '"learner"' in x]
     assert learner and "loss/critic_grasp" in learner[0] and "alpha_d" not in learner[0]
+
+
+def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("compare_hilserl", Path("benchmarks/compare_hilserl.py"))
+    compare = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(compare)
+    out = tmp_path / "cmp"
+    results = compare.main(["--quick", "--out", str(out), "--methods", "harc,hilserl"])
+    task = results["tennis_ball_pnp_v0"]
+    assert set(task) == {"harc", "hilserl"} and len(task["harc"]["success_rates"]) == 1
+    for name in ("results.json", "results.md", "tennis_ball_pnp_v0_curves.png", "tennis_ball_pnp_v0_expert_data.png"):
+        assert (out / name).exists(), name
+    assert "| `tennis_ball_pnp_v0` |" in (out / "results.md").read_text()
+    demos = {
+        m: json.loads((out / "tennis_ball_pnp_v0" / m / "s0" / "eval.json").read_text())["demo_transitions"]
+        for m in ("harc", "hilserl")
+    }
+    assert demos["harc"] == demos["hilserl"] > 0  # identical demonstrations for every method
+    ev = json.loads((out / "tennis_ball_pnp_v0" / "harc" / "s0" / "eval.json").read_text())
+    n = ev["demo_transitions"]
+    assert ev["expert_episodes"] == pytest.approx(2 * (n + ev["intervened_transitions"]) / n)  # 2 demos
+    stamp = (out / "tennis_ball_pnp_v0" / "harc" / "s0" / "eval.json").stat().st_mtime_ns
+    again = compare.main(["--quick", "--out", str(out), "--methods", "harc,hilserl"])
+    assert again == results  # finished runs are skipped, not rerun
+    assert (out / "tennis_ball_pnp_v0" / "harc" / "s0" / "eval.json").stat().st_mtime_ns == stamp
+    with pytest.raises(SystemExit):
+        compare.main(["--quick", "--out", str(out), "--methods", "harc,dqn"])

@@ -1,0 +1,184 @@
+"""Method-vs-baseline comparison: every (task, method, seed) with the same budget, demos, operator and seeds.
+
+    python benchmarks/compare_hilserl.py --tasks tennis_ball_pnp_v0 --methods harc,hilserl --seeds 3 \\
+        --steps 30000 --obs state --out runs/compare
+    python benchmarks/compare_hilserl.py --quick          # a tiny version (used by the tests)
+
+Resumable: finished runs (eval.json present) are skipped, interrupted ones continue from their
+checkpoint. Writes <out>/results.json, <out>/results.md (success over the evaluation episodes per
+method and HARC's relative improvement over HIL-SERL), <out>/<task>_curves.png (20-episode running
+averages of success, intervention rate and episode steps, mean and spread over seeds, against env
+steps) and <out>/<task>_expert_data.png (demo vs intervention transitions and episode-equivalents,
+DESIGN §5).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+
+from harc_marl.config import METHODS  # noqa: E402
+from harc_marl.report import plot_runs  # noqa: E402
+from trainers.common import record_demos, train_main  # noqa: E402
+
+QUICK = {
+    "steps": 60,
+    "seeds": 1,
+    "eval_episodes": 2,
+    "num_demos": 2,
+    "extra": ["--training-starts", "30", "--hidden-dim", "32", "--batch-size", "32", "--vector-features", "16"],
+}
+LABELS = {
+    "harc": "HARC",
+    "hilserl": "HIL-SERL",
+    "harc_no_hra": "HARC w/o HRA",
+    "harc_independent": "HARC independent critics",
+    "harc_layernorm": "HARC LayerNorm",
+}
+
+
+def run_one(task: str, method: str, seed: int, run_dir: Path, demos: Path, args, extra: list[str]) -> dict:
+    if (run_dir / "eval.json").exists():
+        return json.loads((run_dir / "eval.json").read_text())
+    argv = ["--out", str(run_dir), "--no-progress", "--steps", str(args.steps)]
+    if (run_dir / "checkpoint.pt").exists():
+        argv.append("--resume")
+    else:
+        argv += [
+            "--env",
+            task,
+            "--obs",
+            args.obs,
+            "--image-size",
+            str(args.image_size),
+            "--seed",
+            str(seed),
+            "--demos",
+            str(demos),
+            "--eval-episodes",
+            str(args.eval_episodes),
+            "--eval-every",
+            str(args.eval_every),
+            "--threads",
+            str(args.threads),
+            *extra,
+        ]
+    return train_main(f"compare_hilserl[{method}]", "", (method,), argv)
+
+
+def summarize(results: dict, methods: list[str]) -> str:
+    """Markdown in the paper's format: success per method, HARC's change relative to HIL-SERL."""
+    head = "| task | " + " | ".join(LABELS[m] for m in methods) + " |"
+    lines = [head, "|" + "---|" * (len(methods) + 1)]
+    for task, per_method in results.items():
+        base = per_method.get("hilserl", {}).get("mean")
+        cells = []
+        for m in methods:
+            r = per_method[m]
+            cell = f"{100 * r['mean']:.0f} +- {100 * r['std']:.0f}"
+            if m != "hilserl" and base is not None:
+                rel = (r["mean"] - base) / base * 100 if base > 0 else float("inf") if r["mean"] > 0 else 0.0
+                cell += f" ({rel:+.0f}%)" if np.isfinite(rel) else " (+inf%)"
+            cells.append(cell)
+        lines.append(f"| `{task}` | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_expert_data(task: str, per_method: dict, out: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    methods = list(per_method)
+    demo = [np.mean(per_method[m]["demo_transitions"]) for m in methods]
+    interv = [np.mean(per_method[m]["intervened_transitions"]) for m in methods]
+    fig, ax = plt.subplots(figsize=(1.8 + 1.4 * len(methods), 3.4))
+    x = np.arange(len(methods))
+    ax.bar(x, demo, label="demo transitions")
+    ax.bar(x, interv, bottom=demo, label="intervention transitions")
+    for i, m in enumerate(methods):
+        ax.text(
+            i,
+            demo[i] + interv[i],
+            f"{np.mean(per_method[m]['expert_episodes']):.0f} ep-eq",
+            ha="center",
+            va="bottom",
+            fontsize=8,
+        )
+    ax.set_xticks(x, [LABELS[m] for m in methods], rotation=15)
+    ax.set_ylabel("expert transitions (mean over seeds)")
+    ax.set_title(f"{task}: expert data")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def main(argv=None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--tasks", default="tennis_ball_pnp_v0", help="comma-separated env ids")
+    p.add_argument("--methods", default="harc,hilserl", help=f"comma-separated, from {', '.join(METHODS)}")
+    p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--steps", type=int, default=30000)
+    p.add_argument("--obs", default="state", choices=["state", "pixels"])
+    p.add_argument("--image-size", type=int, default=64)
+    p.add_argument("--eval-episodes", type=int, default=20)
+    p.add_argument("--eval-every", type=int, default=4000)
+    p.add_argument("--num-demos", type=int, default=20)
+    p.add_argument("--threads", type=int, default=0)
+    p.add_argument("--out", default="runs/compare")
+    p.add_argument("--quick", action="store_true", help="tiny budget and networks, one seed (a smoke test)")
+    args = p.parse_args(argv)
+    extra: list[str] = []
+    if args.quick:
+        args.steps, args.seeds, args.eval_episodes = QUICK["steps"], QUICK["seeds"], QUICK["eval_episodes"]
+        args.num_demos, args.eval_every, extra = QUICK["num_demos"], 0, QUICK["extra"]
+    tasks, methods = args.tasks.split(","), args.methods.split(",")
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        p.error(f"unknown methods {unknown}; known: {', '.join(METHODS)}")
+    out = Path(args.out)
+    results: dict = {}
+    for task in tasks:
+        results[task] = {}
+        for seed in range(args.seeds):
+            demos = out / task / f"demos_s{seed}.npz"
+            if not demos.exists():  # one demo set per (task, seed), shared by every method
+                record_demos(task, args.num_demos, demos, args.obs, args.image_size, seed=seed)
+        for method in methods:
+            evals = [
+                run_one(task, method, s, out / task / method / f"s{s}", out / task / f"demos_s{s}.npz", args, extra)
+                for s in range(args.seeds)
+            ]
+            rates = [e["success_rate"] for e in evals]
+            results[task][method] = {
+                "success_rates": rates,
+                "mean": float(np.mean(rates)),
+                "std": float(np.std(rates)),
+                "success_rates_deterministic_arm": [e["success_rate_deterministic_arm"] for e in evals],
+                "demo_transitions": [e["demo_transitions"] for e in evals],
+                "intervened_transitions": [e["intervened_transitions"] for e in evals],
+                "expert_episodes": [e["expert_episodes"] for e in evals],
+                "env_steps": args.steps,
+                "eval_episodes": args.eval_episodes,
+            }
+        groups = {LABELS[m]: [out / task / m / f"s{s}" for s in range(args.seeds)] for m in methods}
+        plot_runs(groups, out / f"{task}_curves.png", title=f"{task}, {args.obs} obs, {args.seeds} seeds")
+        plot_expert_data(task, results[task], out / f"{task}_expert_data.png")
+    (out / "results.json").write_text(json.dumps(results, indent=2))
+    table = summarize(results, methods)
+    (out / "results.md").write_text(table)
+    print(table)
+    return results
+
+
+if __name__ == "__main__":
+    main()

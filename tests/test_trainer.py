@@ -331,9 +331,9 @@ def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path):
     compare = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(compare)
     out = tmp_path / "cmp"
-    results = compare.main(["--quick", "--out", str(out), "--methods", "harc,hilserl"])
+    results = compare.main(["--quick", "--out", str(out), "--methods", "harc,hilserl,harc_independent"])
     task = results["tennis_ball_pnp_v0"]
-    assert set(task) == {"harc", "hilserl"} and len(task["harc"]["success_rates"]) == 1
+    assert set(task) == {"harc", "hilserl", "harc_independent"} and len(task["harc"]["success_rates"]) == 1
     for name in ("results.json", "results.md", "tennis_ball_pnp_v0_curves.png", "tennis_ball_pnp_v0_expert_data.png"):
         assert (out / name).exists(), name
     assert "| `tennis_ball_pnp_v0` |" in (out / "results.md").read_text()
@@ -346,7 +346,7 @@ def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path):
     n = ev["demo_transitions"]
     assert ev["expert_episodes"] == pytest.approx(2 * (n + ev["intervened_transitions"]) / n)  # 2 demos
     stamp = (out / "tennis_ball_pnp_v0" / "harc" / "s0" / "eval.json").stat().st_mtime_ns
-    again = compare.main(["--quick", "--out", str(out), "--methods", "harc,hilserl"])
+    again = compare.main(["--quick", "--out", str(out), "--methods", "harc,hilserl,harc_independent"])
     assert again == results  # finished runs are skipped, not rerun
     assert (out / "tennis_ball_pnp_v0" / "harc" / "s0" / "eval.json").stat().st_mtime_ns == stamp
     with pytest.raises(SystemExit):

@@ -11,7 +11,9 @@ from trainers.common import train_main
 
 
 def main(argv=None) -> dict:
-    return train_main("python -m trainers.harc", __doc__, ("harc", "harc_no_hra", "harc_layernorm"), argv)
+    return train_main(
+        "python -m trainers.harc", __doc__, ("harc", "harc_no_hra", "harc_independent", "harc_layernorm"), argv
+    )
 
 
 if __name__ == "__main__":

@@ -16,6 +16,10 @@ def make_method(cfg: AgentConfig):
         if cfg.norm != "layer":
             raise ValueError("method 'harc_layernorm' needs norm='layer' (the trainer sets it)")
         return HARC(decomposed=True)
+    if cfg.method == "harc_independent":
+        from harc_marl.agents.independent import IndependentHARC
+
+        return IndependentHARC()
     if cfg.method == "hilserl":
         from harc_marl.agents.hilserl import HILSERL
 

@@ -1,0 +1,101 @@
+"""The `harc_independent` ablation: each actor has its own two-head critic that sees only its own action.
+
+Arm critic Q_c^k(s, a_c) (one output), gripper critic Q_d^k(s, d) (3 outputs, no arm action); both on
+the shared encoder's joint features z, both with task and grasp heads (DESIGN §3 with the joint
+action split, i.e. independent learners that treat the other agent as part of the environment):
+  y_c^k = r^k + gamma mask min_i Qbar_c,i^k(s', a_c')
+  y_d^task = r_task + gamma mask sum_d p'(d) (min_i Qbar_d,i^task(s', d) - alpha_d log p'(d))
+  y_d^grasp = r_grasp + gamma mask sum_d p'(d) min_i Qbar_d,i^grasp(s', d)
+Actors: L_arm = alpha_c log pi_c - Q_mix_c(s, a_c); L_gripper = sum_d p(d) (alpha_d log p(d) - Q_mix_d(s, d)).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from harc_marl.agents.core import AgentSpec, frozen
+from harc_marl.agents.harc import HARC
+from harc_marl.config import AgentConfig
+from harc_marl.nets import Critic, ObservationEncoder
+
+HEADS = ("task", "grasp")
+
+
+class IndependentHARC(HARC):
+    def __init__(self):
+        super().__init__(decomposed=True)
+
+    def build_critics(self, spec: AgentSpec, cfg: AgentConfig, enc: ObservationEncoder) -> nn.ModuleDict:
+        z = enc.dim(spec.all_keys)
+        return nn.ModuleDict(
+            {
+                "arm": Critic(z, spec.action_dim, HEADS, cfg.ensemble_size, cfg.hidden_dim, 1, cfg.norm),
+                "gripper": Critic(z, 0, HEADS, cfg.ensemble_size, cfg.hidden_dim, spec.num_gripper_actions, cfg.norm),
+            }
+        )
+
+    @staticmethod
+    def _no_action(z: torch.Tensor) -> torch.Tensor:
+        return z.new_zeros(z.shape[0], 0)
+
+    def critic_loss(self, core, b: dict):
+        cfg, keys = core.cfg, core.spec.all_keys
+        with torch.no_grad():
+            next_feats = core.encode(b["next_obs"])
+            a_next, _, p_next, logp_d_next = self._policies(core, next_feats)
+            z_next = core.cat(core.encode(b["next_obs"], target=True), keys)
+            mask = core.bootstrap_mask(b)
+            rewards = torch.stack([b["r_task"], core.grasp_reward(b)])  # (2, B)
+            qc_next = core.target_critics["arm"](z_next, a_next)[..., 0].min(dim=1).values  # (2, B)
+            qd_next = core.target_critics["gripper"](z_next, self._no_action(z_next)).min(dim=1).values  # (2, B, 3)
+            alpha_d = core.alpha_d()
+            vd = torch.stack([(p_next * (qd_next[0] - alpha_d * logp_d_next)).sum(-1), (p_next * qd_next[1]).sum(-1)])
+            y_c = rewards + cfg.gamma * mask * qc_next
+            y_d = rewards + cfg.gamma * mask * vd
+        z = core.cat(core.encode(b["obs"]), keys)
+        qc = core.critics["arm"](z, b["a_c"])[..., 0]  # (2, E, B)
+        qd_all = core.critics["gripper"](z, self._no_action(z))  # (2, E, B, 3)
+        index = b["a_d"].long()[None, None, :, None].expand(*qd_all.shape[:3], 1)
+        qd = qd_all.gather(-1, index).squeeze(-1)
+        lc = ((qc - y_c[:, None]) ** 2).mean(dim=(1, 2))
+        ld = ((qd - y_d[:, None]) ** 2).mean(dim=(1, 2))
+        losses = {
+            "critic_arm_task": lc[0],
+            "critic_arm_grasp": lc[1],
+            "critic_gripper_task": ld[0],
+            "critic_gripper_grasp": ld[1],
+        }
+        metrics = {
+            "q/task": qc[0].mean().detach(),
+            "q/grasp": qc[1].mean().detach(),
+            "q/gripper_task": qd[0].mean().detach(),
+            "q/gripper_grasp": qd[1].mean().detach(),
+        }
+        return losses, metrics
+
+    def actor_losses(self, core, b: dict):
+        cfg = core.cfg
+        with torch.no_grad():
+            feats = core.encode(b["obs"])
+        z = core.cat(feats, core.spec.all_keys)
+        a_c, logp_c, p, logp_d = self._policies(core, feats)
+        with frozen(core.critics):
+            qc = self.q_mix(core, core.critics["arm"](z, a_c))[:, 0]  # (B,)
+            qd = self.q_mix(core, core.critics["gripper"](z, self._no_action(z)))  # (B, 3)
+        alpha_c, alpha_d = core.alpha_c(), core.alpha_d()
+        entropy_c = -logp_c.detach().mean()
+        entropy_d = -(p * logp_d).sum(-1).mean().detach()
+        losses = {
+            "arm": (alpha_c.detach() * logp_c - qc).mean(),
+            "gripper": (p * (alpha_d.detach() * logp_d - qd.detach())).sum(-1).mean(),
+            "alpha_c": alpha_c * (entropy_c - cfg.target_entropy_c),
+            "alpha_d": alpha_d * (entropy_d - cfg.target_entropy_d),
+        }
+        metrics = {
+            "alpha_c": alpha_c.detach(),
+            "alpha_d": alpha_d.detach(),
+            "entropy/arm": entropy_c,
+            "entropy/gripper": entropy_d,
+        }
+        return losses, metrics

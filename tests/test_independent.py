@@ -1,0 +1,86 @@
+"""The `harc_independent` ablation's losses against independent numpy / loop computations."""
+
+import numpy as np
+import pytest
+import torch
+
+from harc_marl.agents.core import to_torch
+from tests.agent_fixtures import hand_batch, tiny_core
+
+
+def _np(t):
+    return t.detach().cpu().numpy().astype(np.float64)
+
+
+def _softmax(x):
+    e = np.exp(x - x.max())
+    return e / e.sum()
+
+
+def test_independent_critic_losses_match_independent_computation():
+    core = tiny_core(method="harc_independent")
+    cfg, spec = core.cfg, core.spec
+    b = to_torch(hand_batch(), core.device)
+    torch.manual_seed(6)
+    losses, _ = core.method.critic_loss(core, b)
+    torch.manual_seed(6)
+    with torch.no_grad():
+        nf = core.encode(b["next_obs"])
+        a_next, _ = core.arm_actor.sample(core.cat(nf, spec.arm_keys))
+        logits = _np(core.gripper(core.cat(nf, spec.gripper_keys)))
+        zn = core.cat(core.encode(b["next_obs"], target=True), spec.all_keys)
+        z = core.cat(core.encode(b["obs"]), spec.all_keys)
+        empty_n, empty = zn.new_zeros(len(zn), 0), z.new_zeros(len(z), 0)
+        qc_t, qd_t = _np(core.target_critics["arm"](zn, a_next)), _np(core.target_critics["gripper"](zn, empty_n))
+        qc, qd = _np(core.critics["arm"](z, b["a_c"])), _np(core.critics["gripper"](z, empty))
+        alpha_d = float(core.alpha_d())
+    n, ens = len(b["a_d"]), cfg.ensemble_size
+    sums = {k: 0.0 for k in ("critic_arm_task", "critic_arm_grasp", "critic_gripper_task", "critic_gripper_grasp")}
+    for j in range(n):
+        mask = 1.0 - float(b["terminated"][j])
+        r = [
+            float(b["r_task"][j]),
+            cfg.gamma * float(b["next_potential"][j]) - float(b["potential"][j]) + float(b["switch_penalty"][j]),
+        ]
+        p = _softmax(logits[j])
+        for h, head in enumerate(("task", "grasp")):
+            yc = r[h] + cfg.gamma * mask * min(qc_t[h, i, j, 0] for i in range(ens))
+            m = [min(qd_t[h, i, j, d] for i in range(ens)) for d in range(3)]
+            v = sum(p[d] * (m[d] - (alpha_d * np.log(p[d]) if head == "task" else 0.0)) for d in range(3))
+            yd = r[h] + cfg.gamma * mask * v
+            for i in range(ens):
+                sums[f"critic_arm_{head}"] += (qc[h, i, j, 0] - yc) ** 2
+                sums[f"critic_gripper_{head}"] += (qd[h, i, j, int(b["a_d"][j])] - yd) ** 2
+    for k, total in sums.items():
+        assert float(losses[k]) == pytest.approx(total / (ens * n), rel=1e-4, abs=1e-7), k
+
+
+def test_independent_actor_losses_use_own_critics_only():
+    core = tiny_core(method="harc_independent")
+    cfg, spec = core.cfg, core.spec
+    b = to_torch(hand_batch(), core.device)
+    torch.manual_seed(7)
+    losses, _ = core.method.actor_losses(core, b)
+    torch.manual_seed(7)
+    with torch.no_grad():
+        f = core.encode(b["obs"])
+        a_c, logp = core.arm_actor.sample(core.cat(f, spec.arm_keys))
+        logits = _np(core.gripper(core.cat(f, spec.gripper_keys)))
+        z = core.cat(f, spec.all_keys)
+        qc = _np(core.critics["arm"](z, a_c))
+        qd = _np(core.critics["gripper"](z, z.new_zeros(len(z), 0)))
+        alpha_c, alpha_d = float(core.alpha_c()), float(core.alpha_d())
+    logp = _np(logp)
+    n = len(logp)
+    arm = grip = 0.0
+    for j in range(n):
+        mix_c = qc[0, :, j, 0].mean() + cfg.grasp_value_coef * qc[1, :, j, 0].mean()
+        arm += alpha_c * logp[j] - mix_c
+        p = _softmax(logits[j])
+        mix_d = qd[0, :, j].mean(0) + cfg.grasp_value_coef * qd[1, :, j].mean(0)
+        grip += sum(p[d] * (alpha_d * np.log(p[d]) - mix_d[d]) for d in range(3))
+    assert float(losses["arm"]) == pytest.approx(arm / n, rel=1e-4, abs=1e-7)
+    assert float(losses["gripper"]) == pytest.approx(grip / n, rel=1e-4, abs=1e-7)
+    enc = [p.detach().clone() for p in core.encoder.parameters()]
+    core.actor_step(b)
+    assert all(torch.equal(a, p) for a, p in zip(enc, core.encoder.parameters(), strict=True))

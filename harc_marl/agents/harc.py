@@ -105,21 +105,27 @@ class HARC:
         return agg[0] + core.cfg.grasp_value_coef * agg[1] if self.decomposed else agg[0]
 
     def actor_losses(self, core, b: dict):
-        cfg = core.cfg
         with torch.no_grad():
             feats = core.encode(b["obs"])  # stop-grad features: actors never train the encoder
         z = core.cat(feats, core.spec.all_keys)
         a_c, logp_c, p, logp_d = self._policies(core, feats)
         with frozen(core.critics):
             q_mix = self.q_mix(core, core.critics["critic"](z, a_c))
+        return self.hybrid_actor_losses(core, logp_c, p, logp_d, (p.detach() * q_mix).sum(-1), q_mix)
+
+    @staticmethod
+    def hybrid_actor_losses(core, logp_c, p, logp_d, arm_value, gripper_values):
+        """L_arm, L_gripper, L_alpha_c, L_alpha_d of DESIGN §3.3 given the values the actors climb.
+
+        `arm_value` (B,) carries the gradient to a_c; `gripper_values` (B, 3) is used stop-grad.
+        """
+        cfg = core.cfg
         alpha_c, alpha_d = core.alpha_c(), core.alpha_d()
-        loss_arm = (alpha_c.detach() * logp_c - (p.detach() * q_mix).sum(-1)).mean()
-        loss_gripper = (p * (alpha_d.detach() * logp_d - q_mix.detach())).sum(-1).mean()
         entropy_c = -logp_c.detach().mean()
         entropy_d = -(p * logp_d).sum(-1).mean().detach()
         losses = {
-            "arm": loss_arm,
-            "gripper": loss_gripper,
+            "arm": (alpha_c.detach() * logp_c - arm_value).mean(),
+            "gripper": (p * (alpha_d.detach() * logp_d - gripper_values.detach())).sum(-1).mean(),
             "alpha_c": alpha_c * (entropy_c - cfg.target_entropy_c),
             "alpha_d": alpha_d * (entropy_d - cfg.target_entropy_d),
         }

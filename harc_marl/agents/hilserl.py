@@ -13,18 +13,11 @@ from torch import nn
 
 from harc_marl.agents.core import AgentSpec, frozen
 from harc_marl.config import AgentConfig
-from harc_marl.nets import Critic, ObservationEncoder, mlp
+from harc_marl.nets import Critic, GripperActor, ObservationEncoder
 
 
-class GraspCritic(nn.Module):
-    """MLP(256, 256, LayerNorm) on z -> one Q-value per gripper action."""
-
-    def __init__(self, in_dim: int, hidden: int, norm: str, num_actions: int = 3):
-        super().__init__()
-        self.net = mlp(in_dim, hidden, num_actions, norm)
-
-    def forward(self, z: torch.Tensor) -> torch.Tensor:
-        return self.net(z)
+class GraspCritic(GripperActor):
+    """MLP(256, 256, LayerNorm) on z -> one Q-value per gripper action (same network as the gripper actor)."""
 
 
 class HILSERL:

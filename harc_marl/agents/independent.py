@@ -75,27 +75,11 @@ class IndependentHARC(HARC):
         return losses, metrics
 
     def actor_losses(self, core, b: dict):
-        cfg = core.cfg
         with torch.no_grad():
             feats = core.encode(b["obs"])
         z = core.cat(feats, core.spec.all_keys)
         a_c, logp_c, p, logp_d = self._policies(core, feats)
         with frozen(core.critics):
-            qc = self.q_mix(core, core.critics["arm"](z, a_c))[:, 0]  # (B,)
-            qd = self.q_mix(core, core.critics["gripper"](z, self._no_action(z)))  # (B, 3)
-        alpha_c, alpha_d = core.alpha_c(), core.alpha_d()
-        entropy_c = -logp_c.detach().mean()
-        entropy_d = -(p * logp_d).sum(-1).mean().detach()
-        losses = {
-            "arm": (alpha_c.detach() * logp_c - qc).mean(),
-            "gripper": (p * (alpha_d.detach() * logp_d - qd.detach())).sum(-1).mean(),
-            "alpha_c": alpha_c * (entropy_c - cfg.target_entropy_c),
-            "alpha_d": alpha_d * (entropy_d - cfg.target_entropy_d),
-        }
-        metrics = {
-            "alpha_c": alpha_c.detach(),
-            "alpha_d": alpha_d.detach(),
-            "entropy/arm": entropy_c,
-            "entropy/gripper": entropy_d,
-        }
-        return losses, metrics
+            qc = self.q_mix(core, core.critics["arm"](z, a_c))[:, 0]  # (B,): the arm's own critic
+            qd = self.q_mix(core, core.critics["gripper"](z, self._no_action(z)))  # (B, 3): the gripper's
+        return self.hybrid_actor_losses(core, logp_c, p, logp_d, qc, qd)

@@ -27,16 +27,6 @@ OPEN, STAY, CLOSE = 0, 1, 2
 OBS_MODES = ("pixels", "state")
 RENDER_MODES = ("human", "rgb_array")
 HOME_MAT = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # tool z pointing down
-INFO_KEYS = (
-    "reward_task",
-    "reward_grasp",
-    "potential",
-    "next_potential",
-    "switch_penalty",
-    "is_success",
-    "progress",
-    "object_in_workspace",
-)
 
 
 class HarcParallelEnv(ParallelEnv):

@@ -69,13 +69,17 @@ class HARC:
         logp_d = F.log_softmax(logits, dim=-1)
         return a_c, logp_c, logp_d.exp(), logp_d
 
+    def _next_state(self, core, b: dict):
+        """Both actors' actions at s' (online encoder) and the target encoder's z' (no gradient)."""
+        next_feats = core.encode(b["next_obs"])
+        z_next = core.cat(core.encode(b["next_obs"], target=True), core.spec.all_keys)
+        return (*self._policies(core, next_feats), z_next)
+
     # ------------------------------------------------------------------ DESIGN §3.2
     def critic_loss(self, core, b: dict):
         cfg, keys = core.cfg, core.spec.all_keys
         with torch.no_grad():
-            next_feats = core.encode(b["next_obs"])
-            a_next, logp_next, p_next, logp_d_next = self._policies(core, next_feats)
-            z_next = core.cat(core.encode(b["next_obs"], target=True), keys)
+            a_next, logp_next, p_next, logp_d_next, z_next = self._next_state(core, b)
             q_next = core.target_critics["critic"](z_next, a_next).min(dim=1).values  # m^k(d): (H, B, 3)
             alpha_c, alpha_d = core.alpha_c(), core.alpha_d()
             mask = core.bootstrap_mask(b)

@@ -42,9 +42,7 @@ class IndependentHARC(HARC):
     def critic_loss(self, core, b: dict):
         cfg, keys = core.cfg, core.spec.all_keys
         with torch.no_grad():
-            next_feats = core.encode(b["next_obs"])
-            a_next, _, p_next, logp_d_next = self._policies(core, next_feats)
-            z_next = core.cat(core.encode(b["next_obs"], target=True), keys)
+            a_next, _, p_next, logp_d_next, z_next = self._next_state(core, b)
             mask = core.bootstrap_mask(b)
             rewards = torch.stack([b["r_task"], core.grasp_reward(b)])  # (2, B)
             qc_next = core.target_critics["arm"](z_next, a_next)[..., 0].min(dim=1).values  # (2, B)

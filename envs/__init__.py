@@ -6,8 +6,10 @@
 from __future__ import annotations
 
 import os
+import sys
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering unless the user chose a backend
+if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+    os.environ.setdefault("MUJOCO_GL", "egl")  # headless Linux: offscreen EGL unless the user chose a backend
 
 from envs.registry import ENV_IDS, make, make_aec, make_expert  # noqa: E402
 

@@ -199,3 +199,15 @@ def test_render_rgb_array_is_third_person():
     frame = env.render()
     assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8 and frame.std() > 5
     env.close()
+
+
+def test_render_pictures_script_makes_one_strip_per_task(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("render_pictures", Path("scripts/render_pictures.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    strip = mod.picture("tennis_ball_pnp_v0", steps=2, size=96)
+    n_views = 1 + len(envs.make("tennis_ball_pnp_v0", obs_mode="state").task.config.scene_cameras) + 1
+    assert strip.shape == (96, 320 + 96 * (n_views - 1), 3) and strip.dtype == np.uint8  # render view 320 wide

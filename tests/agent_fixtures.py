@@ -61,3 +61,14 @@ def hand_batch(spec=STATE_SPEC, n=6, seed=0) -> dict:
         "truncated": np.array([0, 0, 0, 1, 0, 0][:n], np.bool_),
         "intervened": np.zeros(n, np.bool_),
     }
+
+
+def to_np(t: torch.Tensor) -> np.ndarray:
+    """A tensor as float64 numpy, for the independent reference computations of the tests."""
+    return t.detach().cpu().numpy().astype(np.float64)
+
+
+def softmax(x: np.ndarray) -> np.ndarray:
+    """Softmax over the last axis, in numpy."""
+    e = np.exp(x - x.max(-1, keepdims=True))
+    return e / e.sum(-1, keepdims=True)

@@ -5,11 +5,7 @@ import pytest
 import torch
 
 from harc_marl.agents.core import to_torch
-from tests.agent_fixtures import PIXEL_SPEC, hand_batch, tiny_core
-
-
-def _np(t):
-    return t.detach().cpu().numpy().astype(np.float64)
+from tests.agent_fixtures import PIXEL_SPEC, hand_batch, tiny_core, to_np
 
 
 def _core(**kw):
@@ -34,11 +30,11 @@ def test_hilserl_critic_losses_match_independent_computation(flags):
         z_next_t = core.cat(core.encode(b["next_obs"], target=True), spec.all_keys)
         z_next_o = core.cat(nf, spec.all_keys)
         z = core.cat(core.encode(b["obs"]), spec.all_keys)
-        q_t = _np(core.target_critics["critic"](z_next_t, a_next))  # (1, E, B, 1)
-        q_o = _np(core.critics["critic"](z, b["a_c"]))
-        g_online_next = _np(core.gripper(z_next_o))
-        g_target_next = _np(core.target_gripper(z_next_t))
-        g_now = _np(core.gripper(z))
+        q_t = to_np(core.target_critics["critic"](z_next_t, a_next))  # (1, E, B, 1)
+        q_o = to_np(core.critics["critic"](z, b["a_c"]))
+        g_online_next = to_np(core.gripper(z_next_o))
+        g_target_next = to_np(core.target_gripper(z_next_t))
+        g_now = to_np(core.gripper(z))
     n, ens = len(b["a_d"]), cfg.ensemble_size
     arm = grasp = 0.0
     for j in range(n):
@@ -77,9 +73,9 @@ def test_hilserl_actor_and_temperature_losses():
     with torch.no_grad():
         f = core.encode(b["obs"])
         a_c, logp = core.arm_actor.sample(core.cat(f, spec.arm_keys))
-        q = _np(core.critics["critic"](core.cat(f, spec.all_keys), a_c))
+        q = to_np(core.critics["critic"](core.cat(f, spec.all_keys), a_c))
         alpha = float(core.alpha_c())
-    logp = _np(logp)
+    logp = to_np(logp)
     n = len(logp)
     ref = sum(alpha * logp[j] - np.mean([q[0, i, j, 0] for i in range(cfg.ensemble_size)]) for j in range(n)) / n
     assert float(losses["arm"]) == pytest.approx(ref, rel=1e-4, abs=1e-7)

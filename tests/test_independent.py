@@ -5,16 +5,7 @@ import pytest
 import torch
 
 from harc_marl.agents.core import to_torch
-from tests.agent_fixtures import hand_batch, tiny_core
-
-
-def _np(t):
-    return t.detach().cpu().numpy().astype(np.float64)
-
-
-def _softmax(x):
-    e = np.exp(x - x.max())
-    return e / e.sum()
+from tests.agent_fixtures import hand_batch, softmax, tiny_core, to_np
 
 
 def test_independent_critic_losses_match_independent_computation():
@@ -27,12 +18,12 @@ def test_independent_critic_losses_match_independent_computation():
     with torch.no_grad():
         nf = core.encode(b["next_obs"])
         a_next, _ = core.arm_actor.sample(core.cat(nf, spec.arm_keys))
-        logits = _np(core.gripper(core.cat(nf, spec.gripper_keys)))
+        logits = to_np(core.gripper(core.cat(nf, spec.gripper_keys)))
         zn = core.cat(core.encode(b["next_obs"], target=True), spec.all_keys)
         z = core.cat(core.encode(b["obs"]), spec.all_keys)
         empty_n, empty = zn.new_zeros(len(zn), 0), z.new_zeros(len(z), 0)
-        qc_t, qd_t = _np(core.target_critics["arm"](zn, a_next)), _np(core.target_critics["gripper"](zn, empty_n))
-        qc, qd = _np(core.critics["arm"](z, b["a_c"])), _np(core.critics["gripper"](z, empty))
+        qc_t, qd_t = to_np(core.target_critics["arm"](zn, a_next)), to_np(core.target_critics["gripper"](zn, empty_n))
+        qc, qd = to_np(core.critics["arm"](z, b["a_c"])), to_np(core.critics["gripper"](z, empty))
         alpha_d = float(core.alpha_d())
     n, ens = len(b["a_d"]), cfg.ensemble_size
     sums = {k: 0.0 for k in ("critic_arm_task", "critic_arm_grasp", "critic_gripper_task", "critic_gripper_grasp")}
@@ -42,7 +33,7 @@ def test_independent_critic_losses_match_independent_computation():
             float(b["r_task"][j]),
             cfg.gamma * float(b["next_potential"][j]) - float(b["potential"][j]) + float(b["switch_penalty"][j]),
         ]
-        p = _softmax(logits[j])
+        p = softmax(logits[j])
         for h, head in enumerate(("task", "grasp")):
             yc = r[h] + cfg.gamma * mask * min(qc_t[h, i, j, 0] for i in range(ens))
             m = [min(qd_t[h, i, j, d] for i in range(ens)) for d in range(3)]
@@ -65,18 +56,18 @@ def test_independent_actor_losses_use_own_critics_only():
     with torch.no_grad():
         f = core.encode(b["obs"])
         a_c, logp = core.arm_actor.sample(core.cat(f, spec.arm_keys))
-        logits = _np(core.gripper(core.cat(f, spec.gripper_keys)))
+        logits = to_np(core.gripper(core.cat(f, spec.gripper_keys)))
         z = core.cat(f, spec.all_keys)
-        qc = _np(core.critics["arm"](z, a_c))
-        qd = _np(core.critics["gripper"](z, z.new_zeros(len(z), 0)))
+        qc = to_np(core.critics["arm"](z, a_c))
+        qd = to_np(core.critics["gripper"](z, z.new_zeros(len(z), 0)))
         alpha_c, alpha_d = float(core.alpha_c()), float(core.alpha_d())
-    logp = _np(logp)
+    logp = to_np(logp)
     n = len(logp)
     arm = grip = 0.0
     for j in range(n):
         mix_c = qc[0, :, j, 0].mean() + cfg.grasp_value_coef * qc[1, :, j, 0].mean()
         arm += alpha_c * logp[j] - mix_c
-        p = _softmax(logits[j])
+        p = softmax(logits[j])
         mix_d = qd[0, :, j].mean(0) + cfg.grasp_value_coef * qd[1, :, j].mean(0)
         grip += sum(p[d] * (alpha_d * np.log(p[d]) - mix_d[d]) for d in range(3))
     assert float(losses["arm"]) == pytest.approx(arm / n, rel=1e-4, abs=1e-7)

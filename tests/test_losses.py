@@ -5,21 +5,12 @@ import pytest
 import torch
 
 from harc_marl.agents.core import to_torch
-from tests.agent_fixtures import hand_batch, tiny_core
-
-
-def _np(t):
-    return t.detach().cpu().numpy().astype(np.float64)
+from tests.agent_fixtures import hand_batch, softmax, tiny_core, to_np
 
 
 def _member_q(critic, z, a_c, head, member):
     """Q-values (B, 3) of one head's member, read from the critic's full output."""
-    return _np(critic(z, a_c)[head, member])
-
-
-def _softmax(x):
-    e = np.exp(x - x.max(-1, keepdims=True))
-    return e / e.sum(-1, keepdims=True)
+    return to_np(critic(z, a_c)[head, member])
 
 
 @pytest.mark.parametrize(
@@ -44,12 +35,12 @@ def test_harc_critic_loss_matches_independent_computation(flags):
     with torch.no_grad():
         nf = core.encode(b["next_obs"])
         a_next, logp_next = core.arm_actor.sample(core.cat(nf, spec.arm_keys))
-        logits = _np(core.gripper(core.cat(nf, spec.gripper_keys)))
+        logits = to_np(core.gripper(core.cat(nf, spec.gripper_keys)))
         z_next = core.cat(core.encode(b["next_obs"], target=True), spec.all_keys)
         z = core.cat(core.encode(b["obs"]), spec.all_keys)
         crit, tcrit = core.critics["critic"], core.target_critics["critic"]
         alpha_c, alpha_d = float(core.alpha_c()), float(core.alpha_d())
-        logp_next = _np(logp_next)
+        logp_next = to_np(logp_next)
         n = len(b["a_d"])
         expected = {}
         for h, head in enumerate(("task", "grasp")):
@@ -57,7 +48,7 @@ def test_harc_critic_loss_matches_independent_computation(flags):
             for i in range(cfg.ensemble_size):
                 q_online = _member_q(crit, z, b["a_c"], h, i)
                 for j in range(n):
-                    p = _softmax(logits[j])
+                    p = softmax(logits[j])
                     logp = np.log(p)
                     m = np.min([_member_q(tcrit, z_next, a_next, h, e)[j] for e in range(cfg.ensemble_size)], axis=0)
                     term, trunc = float(b["terminated"][j]), float(b["truncated"][j])
@@ -93,15 +84,15 @@ def test_harc_actor_and_temperature_losses_match_independent_computation(flags):
     with torch.no_grad():
         f = core.encode(b["obs"])
         a_c, logp_c = core.arm_actor.sample(core.cat(f, spec.arm_keys))
-        logits = _np(core.gripper(core.cat(f, spec.gripper_keys)))
+        logits = to_np(core.gripper(core.cat(f, spec.gripper_keys)))
         z = core.cat(f, spec.all_keys)
-        q = _np(core.critics["critic"](z, a_c))  # (H, E, B, 3)
+        q = to_np(core.critics["critic"](z, a_c))  # (H, E, B, 3)
         alpha_c, alpha_d = float(core.alpha_c()), float(core.alpha_d())
-    logp_c = _np(logp_c)
+    logp_c = to_np(logp_c)
     n = q.shape[2]
     arm = grip = ent_d = 0.0
     for j in range(n):
-        p = _softmax(logits[j])
+        p = softmax(logits[j])
         mix = np.zeros(3)
         for d in range(3):
             heads = []
@@ -144,8 +135,8 @@ def test_arm_log_prob_matches_change_of_variables():
     x = torch.randn(5, core.encoder.dim(core.spec.arm_keys))
     torch.manual_seed(3)
     a, logp = core.arm_actor.sample(x)
-    mean, log_std = (_np(t) for t in core.arm_actor.distribution(x))
-    u = np.arctanh(np.clip(_np(a), -1 + 1e-7, 1 - 1e-7))
+    mean, log_std = (to_np(t) for t in core.arm_actor.distribution(x))
+    u = np.arctanh(np.clip(to_np(a), -1 + 1e-7, 1 - 1e-7))
     std = np.exp(log_std)
     ref = (-0.5 * ((u - mean) / std) ** 2 - log_std - 0.5 * np.log(2 * np.pi) - np.log(1 - np.tanh(u) ** 2)).sum(-1)
-    np.testing.assert_allclose(_np(logp), ref, rtol=1e-3, atol=1e-3)
+    np.testing.assert_allclose(to_np(logp), ref, rtol=1e-3, atol=1e-3)

@@ -83,6 +83,8 @@ class HarcParallelEnv(ParallelEnv):
         self.robot.controller.home = self.home_q
         self._ws_low, self._ws_high = np.array(cfg.workspace_low), np.array(cfg.workspace_high)
         self._scene_cams = list(cfg.scene_cameras)
+        # observation keys of the scene cameras: the camera name without its model prefix ("arm/head" -> "head")
+        self.scene_camera_keys = [cam.split("/")[-1] for cam in self._scene_cams]
         self._nominal_visuals = self._visual_state()
 
         self.possible_agents = [ARM, GRIPPER]
@@ -274,7 +276,9 @@ class HarcParallelEnv(ParallelEnv):
         proprio = self.proprio()
         if self.obs_mode == "pixels":
             wrist = self._camera_image(self.robot.wrist_camera)
-            arm = {cam: self._camera_image(cam) for cam in self._scene_cams}
+            arm = {
+                key: self._camera_image(cam) for key, cam in zip(self.scene_camera_keys, self._scene_cams, strict=True)
+            }
             arm.update(wrist=wrist, proprio=proprio)
             return {ARM: arm, GRIPPER: {"wrist": wrist, "proprio": proprio}}
         scene, wrist = self._state_features()

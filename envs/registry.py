@@ -13,6 +13,9 @@ from envs.tasks.base import Task
 # id -> "module:TaskClass"; one module per task under envs/tasks/.
 _TASKS: dict[str, str] = {
     "tennis_ball_pnp_v0": "envs.tasks.tennis_ball_pnp:TennisBallPnP",
+    "banana_pnp_v0": "envs.tasks.banana_pnp:BananaPnP",
+    "pot_reset_v0": "envs.tasks.pot_reset:PotReset",
+    "block_relocation_v0": "envs.tasks.block_relocation:BlockRelocation",
 }
 ENV_IDS: tuple[str, ...] = tuple(_TASKS)
 BACKENDS = ("sim",)

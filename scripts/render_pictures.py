@@ -22,7 +22,7 @@ def picture(env_id: str, steps: int, size: int = 240) -> np.ndarray:
     for _ in range(steps):
         obs, *_ = env.step(expert.act())
     views = [env.render()]
-    for key in (*env.task.config.scene_cameras, "wrist"):
+    for key in (*env.scene_camera_keys, "wrist"):
         views.append(cv2.resize(obs["arm"][key], (size, size), interpolation=cv2.INTER_NEAREST))
     env.close()
     return np.hstack(views)

@@ -74,8 +74,8 @@ MALFORMED = [
 
 
 @pytest.mark.parametrize("name,action,match", MALFORMED, ids=[m[0] for m in MALFORMED])
-def test_malformed_action_raises_and_env_survives(name, action, match):
-    env = envs.make(envs.ENV_IDS[0], obs_mode="state")
+def test_malformed_action_raises_and_env_survives(env_id, name, action, match):
+    env = envs.make(env_id, obs_mode="state")
     env.reset(seed=0)
     env.step(ZERO)
     before = env.state().copy()
@@ -89,10 +89,11 @@ def test_malformed_action_raises_and_env_survives(name, action, match):
     env.close()
 
 
-def test_arm_action_is_clipped_not_rejected():
-    env = envs.make(envs.ENV_IDS[0], obs_mode="state")
+def test_arm_action_is_clipped_not_rejected(env_id):
+    env = envs.make(env_id, obs_mode="state")
     env.reset(seed=0)
-    env.step({"arm": np.full(6, 5.0, np.float32), "gripper": 1})
+    obs, *_ = env.step({"arm": np.full(6, 5.0, np.float32), "gripper": 1})
+    assert np.all(np.isfinite(obs["arm"]["proprio"]))
     env.close()
 
 
@@ -118,12 +119,11 @@ def test_invalid_constructor_argument_is_named(arg, value):
         envs.make(envs.ENV_IDS[0], **{arg: value})
 
 
-def test_potential_rises_on_grasp_falls_on_release_and_switch_penalty_only_on_flips():
-    env = envs.make("tennis_ball_pnp_v0", obs_mode="state")
+def test_potential_rises_on_grasp_falls_on_release_and_switch_penalty_only_on_flips(env_id):
+    env = envs.make(env_id, obs_mode="state")
     expert = envs.make_expert(env)
     env.reset(seed=0)
     expert.reset()
-    env.task.set_object_pose(0, (0.5, 0.0, env.task.config.ball_radius))
     # approach with the expert until it commands the first close
     for _ in range(80):
         action = expert.act()
@@ -148,20 +148,27 @@ def test_potential_rises_on_grasp_falls_on_release_and_switch_penalty_only_on_fl
     assert info["arm"]["switch_penalty"] == 0.0
     _, _, _, _, info = env.step({**hold, "gripper": 0})  # the flip closed -> open
     assert info["arm"]["switch_penalty"] == pytest.approx(env.switch_penalty)
-    for _ in range(3):
+    for _ in range(6):  # compliant fingers spring back once the tendon force has ramped down
         _, _, _, _, info = env.step({**hold, "gripper": 0})
         assert info["arm"]["switch_penalty"] == 0.0
     assert info["arm"]["next_potential"] == 0.0
     env.close()
 
 
-def test_empty_close_gives_no_potential():
-    env = envs.make("tennis_ball_pnp_v0", obs_mode="state")
+def test_empty_close_potential_follows_the_sensed_quantity(env_id):
+    """Force-sensing grippers: closing on nothing gives no potential. Closure-based ones (DESIGN §2.3:
+    no force in proprio) read the closure, which is full when the fingers close on nothing."""
+    env = envs.make(env_id, obs_mode="state")
     env.reset(seed=0)
-    for _ in range(6):
+    for _ in range(8):
         _, _, _, _, info = env.step({"arm": np.zeros(6, np.float32), "gripper": 2})
-        assert info["arm"]["next_potential"] < 0.05
     assert env.robot.gripper_opening() < 0.05
+    if env.robot.gripper.force_sensor is not None:
+        assert info["arm"]["next_potential"] < 0.05
+        assert env.observation_space("arm")["proprio"].shape == (17,)  # force is the last entry
+    else:
+        assert info["arm"]["next_potential"] == 1.0
+        assert env.observation_space("arm")["proprio"].shape == (16,)  # no force entry
     env.close()
 
 
@@ -180,8 +187,8 @@ def test_expert_succeeds(env_id, seed):
     env.close()
 
 
-def test_target_clipped_to_workspace():
-    env = envs.make("tennis_ball_pnp_v0", obs_mode="state")
+def test_target_clipped_to_workspace(env_id):
+    env = envs.make(env_id, obs_mode="state")
     env.reset(seed=0)
     for _ in range(40):
         env.step({"arm": np.array([0, 0, -1, 0, 0, 0], np.float32), "gripper": 1})
@@ -193,8 +200,8 @@ def test_target_clipped_to_workspace():
     env.close()
 
 
-def test_render_rgb_array_is_third_person():
-    env = envs.make("tennis_ball_pnp_v0", obs_mode="state", render_mode="rgb_array", render_size=(120, 160))
+def test_render_rgb_array_is_third_person(env_id):
+    env = envs.make(env_id, obs_mode="state", render_mode="rgb_array", render_size=(120, 160))
     env.reset(seed=0)
     frame = env.render()
     assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8 and frame.std() > 5

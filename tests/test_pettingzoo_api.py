@@ -70,7 +70,8 @@ def test_unknown_backend():
 def test_observation_split_and_spaces(env_id):
     env = envs.make(env_id, **SMALL)
     obs, infos = env.reset(seed=0)
-    scene_cams = env.task.config.scene_cameras
+    scene_cams = env.scene_camera_keys
+    assert scene_cams and "wrist" not in scene_cams
     assert set(obs["gripper"]) == {"wrist", "proprio"}
     assert set(obs["arm"]) == {*scene_cams, "wrist", "proprio"}
     for agent in env.possible_agents:

@@ -64,3 +64,9 @@ def yaw_mat(yaw: float) -> np.ndarray:
 
 def wrap_angle(a):
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def symmetric_yaw(yaw: float, period: float) -> float:
+    """`yaw` wrapped into [-period / 2, period / 2): the equivalent grasp yaw of a gripper or object symmetric
+    under rotations by `period` (pi for a two-finger grasp, pi / 2 for a cube)."""
+    return float((yaw + period / 2) % period - period / 2)

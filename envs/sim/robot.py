@@ -44,23 +44,24 @@ class SimRobot:
         self.grip_act = mujoco.mj_name2id(
             m, mujoco.mjtObj.mjOBJ_ACTUATOR, full("actuator", gripper.model, gripper.actuator)
         )
-        gj = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, full("joint", gripper.model, gripper.joint))
-        self.grip_qpos = m.jnt_qposadr[gj]
-        self.grip_sensor = None
-        if gripper.force_sensor is not None:
-            sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, full("sensor", gripper.model, gripper.force_sensor))
-            self.grip_sensor = m.sensor_adr[sid]
-        self.finger_bodies = {
-            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, full("body", gripper.model, b))
-            for b in gripper.finger_bodies
+
+        def sensor_adr(name: str) -> int:
+            return m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, full("sensor", gripper.model, name))]
+
+        self.opening_adr = sensor_adr(gripper.opening_sensor)
+        self.grip_sensor = None if gripper.force_sensor is None else sensor_adr(gripper.force_sensor)
+        self.finger_of = {  # body id -> finger index
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, full("body", gripper.model, b)): i
+            for i, finger in enumerate(gripper.fingers)
+            for b in finger
         }
         self.wrist_camera = full("camera", gripper.model, gripper.wrist_camera)
         self.n_substeps = int(round(1.0 / (control_hz * m.opt.timestep)))
-        self.grip_rate = (gripper.q_closed - gripper.q_open) / gripper.close_time * m.opt.timestep
+        self.grip_rate = abs(gripper.ctrl_closed - gripper.ctrl_open) / gripper.close_time * m.opt.timestep
         self.controller = OperationalSpaceController(
             m, self.data, self.arm_dofs, self.tcp_site, arm.home_qpos, arm.torque_limits
         )
-        self.grip_target = gripper.q_open
+        self.grip_target = gripper.ctrl_open
         self.target_pos = np.zeros(3)
         self.target_mat = np.eye(3)
         self._renderers: dict[tuple[int, int, bool], CameraRenderer] = {}
@@ -83,10 +84,10 @@ class SimRobot:
         return np.concatenate([self._vel[3:], self._vel[:3]])
 
     def gripper_opening(self) -> float:
-        """1 open .. 0 closed, from the jaw joint."""
-        g = self.gripper
-        q = self.data.qpos[self.grip_qpos]
-        return float(np.clip((g.q_closed - q) / (g.q_closed - g.q_open), 0.0, 1.0))
+        """1 open .. 0 closed (on nothing), from the gripper's opening sensor."""
+        v_open, v_closed = self.gripper.opening_range
+        v = self.data.sensordata[self.opening_adr]
+        return float(np.clip((v_closed - v) / (v_closed - v_open), 0.0, 1.0))
 
     def gripper_force(self) -> float:
         """Closing servo torque normalized by its limit, in [0, 1]; 0 where the gripper senses none."""
@@ -97,22 +98,22 @@ class SimRobot:
     @property
     def gripper_commanded_closed(self) -> bool:
         """Is the gripper servo commanded closed (the env's open / closed gripper state)?"""
-        return self.grip_target == self.gripper.q_closed
+        return self.grip_target == self.gripper.ctrl_closed
 
     def gripper_width(self) -> float:
         """Approximate pad distance (m), from the opening."""
         return self.gripper.width_open * self.gripper_opening()
 
     def contacts_with_fingers(self, body_id: int) -> int:
-        """How many finger bodies touch the given body."""
+        """How many fingers (any of their segments) touch the given body."""
         touching = set()
-        d, m = self.data, self.model
+        d, m, finger_of = self.data, self.model, self.finger_of
         for i in range(d.ncon):
             b1, b2 = m.geom_bodyid[d.contact[i].geom1], m.geom_bodyid[d.contact[i].geom2]
-            if b1 == body_id and b2 in self.finger_bodies:
-                touching.add(b2)
-            elif b2 == body_id and b1 in self.finger_bodies:
-                touching.add(b1)
+            if b1 == body_id and b2 in finger_of:
+                touching.add(finger_of[b2])
+            elif b2 == body_id and b1 in finger_of:
+                touching.add(finger_of[b1])
         return len(touching)
 
     # ---------------------------------------------------------------- control
@@ -126,10 +127,13 @@ class SimRobot:
     def solve_ik(
         self, pos: np.ndarray, mat: np.ndarray, seed: np.ndarray, iters: int = 200, tol: float = 1e-5
     ) -> np.ndarray:
-        """Damped least-squares IK of the TCP site on the arm joints (kinematics only, data restored)."""
+        """Damped least-squares IK of the TCP site on the arm joints, within their limits (kinematics only)."""
         m, d = self.model, self.data
         saved = d.qpos.copy()
         q = np.array(seed, dtype=float)
+        joints = m.dof_jntid[self.arm_dofs]
+        lo = np.where(m.jnt_limited[joints], m.jnt_range[joints, 0], -np.inf)
+        hi = np.where(m.jnt_limited[joints], m.jnt_range[joints, 1], np.inf)
         for _ in range(iters):
             d.qpos[self.arm_qpos] = q
             mujoco.mj_kinematics(m, d)
@@ -139,20 +143,18 @@ class SimRobot:
                 break
             mujoco.mj_jacSite(m, d, self._jacp, self._jacr, self.tcp_site)
             jac = np.vstack([self._jacp[:, self.arm_dofs], self._jacr[:, self.arm_dofs]])
-            q = q + jac.T @ np.linalg.solve(jac @ jac.T + 1e-4 * np.eye(6), err)
+            q = np.clip(q + jac.T @ np.linalg.solve(jac @ jac.T + 1e-4 * np.eye(6), err), lo, hi)
         d.qpos[:] = saved
         mujoco.mj_forward(m, d)
         return q
 
     def command_gripper(self, closed: bool) -> None:
-        self.grip_target = self.gripper.q_closed if closed else self.gripper.q_open
+        self.grip_target = self.gripper.ctrl_closed if closed else self.gripper.ctrl_open
 
     def set_gripper_open(self) -> None:
-        """Teleport the jaws and their servo command to fully open (used at reset)."""
-        g = self.gripper
-        self.grip_target = g.q_open
-        self.data.qpos[self.grip_qpos] = g.q_open
-        self.data.ctrl[self.grip_act] = g.q_open
+        """Set the servo command to open; at reset the fingers already sit at their open qpos0."""
+        self.grip_target = self.gripper.ctrl_open
+        self.data.ctrl[self.grip_act] = self.gripper.ctrl_open
 
     def step(self, target_pos: np.ndarray, target_mat: np.ndarray, n_substeps: int | None = None) -> None:
         """Hold the TCP target for one control period (all substeps)."""

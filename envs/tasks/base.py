@@ -81,8 +81,12 @@ class Task:
         raise NotImplementedError
 
     def is_grasped(self) -> bool:
-        """Is the main object held between the fingers (privileged)?"""
+        """Is the active object held between the fingers (privileged)?"""
         raise NotImplementedError
+
+    def active_object(self) -> int:
+        """Index of the object to move now (tasks with several objects move them in turn)."""
+        return 0
 
     def progress(self) -> float:
         """A scalar that rises as the task advances (the operator's stuck rule, DESIGN §2.4)."""
@@ -110,7 +114,27 @@ class Task:
         self.robot.data.qvel[self.object_dofs[i] : self.object_dofs[i] + 6] = 0.0
 
     def object_in_workspace(self) -> bool:
-        c, p = self.config, self.object_pos(0)
+        """Are all objects still within the workspace box (plus a margin) and above the floor?"""
+        c = self.config
         lo = np.array(c.workspace_low[:2]) - c.object_leave_margin
         hi = np.array(c.workspace_high[:2]) + c.object_leave_margin
-        return bool(np.all(p[:2] >= lo) and np.all(p[:2] <= hi) and p[2] > -0.05)
+        for i in range(len(self.object_ids)):
+            p = self.object_pos(i)
+            if not (np.all(p[:2] >= lo) and np.all(p[:2] <= hi) and p[2] > -0.05):
+                return False
+        return True
+
+    def grasped_by_both_fingers(self, i: int) -> bool:
+        """Object i touched by both fingers while the gripper is commanded closed."""
+        return self.robot.contacts_with_fingers(self.object_ids[i]) == 2 and self.robot.gripper_commanded_closed
+
+    def released(self, i: int) -> bool:
+        """Gripper commanded open and no finger touching object i."""
+        return not self.robot.gripper_commanded_closed and self.robot.contacts_with_fingers(self.object_ids[i]) == 0
+
+    def object_yaw(self, i: int = 0) -> float:
+        m = self.object_mat(i)
+        return float(np.arctan2(m[1, 0], m[0, 0]))
+
+    def object_upright(self, i: int = 0, max_tilt: float = np.deg2rad(10.0)) -> bool:
+        return bool(self.object_mat(i)[2, 2] > np.cos(max_tilt))

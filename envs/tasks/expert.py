@@ -14,7 +14,11 @@ OPEN, STAY, CLOSE = 0, 1, 2
 
 
 class PickPlaceExpert:
-    """Approach from above, grasp, lift, carry over the target, lower, release, retreat."""
+    """Approach from above, grasp, lift, carry over the target, lower, release, retreat.
+
+    The task names the object to move now (`active_object`), where to grasp it (`grasp_pose`) and
+    where it goes (`place_object_pos`), so tasks with several objects move them one after another.
+    """
 
     def __init__(
         self,
@@ -25,11 +29,13 @@ class PickPlaceExpert:
         grasp_tol: float = 0.006,
         align_tol: float = 0.008,
         yaw_tol: float = 0.08,
+        slide: bool = False,
     ):
         self.env = env
         self.hover, self.carry_height = hover, carry_height
         self.place_clearance, self.grasp_tol = place_clearance, grasp_tol
         self.align_tol, self.yaw_tol = align_tol, yaw_tol
+        self.slide = slide  # push the object along the table at the grasp height instead of carrying it
         self._wait = 0
 
     def reset(self) -> None:
@@ -69,8 +75,12 @@ class PickPlaceExpert:
             return self._act(self._arm_action(tcp), STAY, self._wait)
         grasp_pos, grasp_yaw = task.grasp_pose()
         if task.is_grasped():
-            obj, goal = task.object_pos(0), task.place_object_pos()
+            obj, goal = task.object_pos(task.active_object()), task.place_object_pos()
             to_goal = goal - obj
+            if self.slide and np.linalg.norm(to_goal[:2]) > 0.01:
+                return self._act(self._arm_action(tcp + np.array([to_goal[0], to_goal[1], 0.0])), STAY)
+            if self.slide:
+                return self._act(self._arm_action(tcp), OPEN, wait=3)
             if np.linalg.norm(to_goal[:2]) > 0.01:
                 rise = goal[2] + self.carry_height - obj[2]
                 if obj[2] < goal[2] + 0.5 * self.carry_height:

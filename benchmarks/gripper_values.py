@@ -1,0 +1,115 @@
+"""What a trained run's critic says about the gripper at the two moments that decide a pick and place.
+
+    python benchmarks/gripper_values.py --run runs/compare/tennis_ball_pnp_v0/harc/s0 [--episodes 10]
+
+The scripted expert drives the env; at its first `close` (fingers around the object) and at its
+`open` over the target (the release that gives success) the run's networks are queried:
+HARC-type critics give Q_task(s, a_c, d) and Q_grasp(s, a_c, d) for d = open / stay / close (a_c = the
+expert's arm action, ensemble mean), and the gripper's policy p(d); HIL-SERL gives its grasp DQN's
+Q_g(s, d). The "advantage" printed is value(expert's d) - value(stay): where it is negative the
+gripper prefers to stay instead of grasping or releasing (DESIGN §3.2-3.3, §4).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F  # noqa: N812
+
+import envs
+from harc_marl import checkpoint
+from harc_marl.agents import AgentCore, AgentSpec
+from harc_marl.config import RunConfig
+from harc_marl.trainer import CKPT
+
+OPEN, STAY, CLOSE = 0, 1, 2
+
+
+def load_core(run_dir: Path) -> tuple[AgentCore, RunConfig]:
+    ck = checkpoint.load(Path(run_dir) / CKPT, map_location="cpu")
+    cfg, spec = RunConfig.from_dict(ck["config"]), AgentSpec.from_dict(ck["spec"])
+    core = AgentCore(spec, cfg.agent, "cpu")
+    core.load_training_state(ck["core"])
+    core.eval()
+    return core, cfg
+
+
+@torch.no_grad()
+def query(core: AgentCore, obs: dict, a_c: np.ndarray) -> dict:
+    """Per-head critic values for the three gripper actions, and the gripper's own preference."""
+    spec, method = core.spec, core.method
+    joint = {**obs["arm"], **obs["gripper"]}
+    batch = {k: torch.as_tensor(np.asarray(joint[k])[None]) for k in spec.all_keys}
+    feats = core.encode(batch)
+    z = core.cat(feats, spec.all_keys)
+    out = {}
+    if method.gripper_is_critic:  # HIL-SERL: the grasp DQN's values on the joint observation
+        out["Q_g"] = core.gripper(core.cat(feats, method.gripper_input_keys(spec)))[0].numpy()
+        return out
+    critics = core.critics
+    if "critic" in critics:  # HARC, harc_no_hra, harc_layernorm: one critic on (s, a_c), 3 outputs
+        q = critics["critic"](z, torch.as_tensor(a_c[None])).mean(dim=1)[:, 0]  # (H, 3)
+        for i, head in enumerate(method.heads):
+            out[f"Q_{head}"] = q[i].numpy()
+    logits = core.gripper(core.cat(feats, method.gripper_input_keys(spec)))
+    out["p_gripper"] = F.softmax(logits, dim=-1)[0].numpy()
+    return out
+
+
+def moments(env, expert, seed: int):
+    """Yield (name, obs, expert action) at the expert's first close and at its release over the target."""
+    obs, _ = env.reset(seed=seed)
+    expert.reset()
+    seen = set()
+    while env.agents:
+        action = expert.act()
+        d = int(action["gripper"])
+        if d == CLOSE and "grasp" not in seen and not env.gripper_closed:
+            seen.add("grasp")
+            yield "grasp", obs, action
+        if d == OPEN and "release" not in seen and env.gripper_closed and env.task.is_grasped():
+            seen.add("release")
+            yield "release", obs, action
+        obs, *_ = env.step(action)
+
+
+def main(argv=None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--run", required=True, help="run directory holding checkpoint.pt")
+    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--seed", type=int, default=30_000)
+    args = p.parse_args(argv)
+    core, cfg = load_core(Path(args.run))
+    if "critic" not in core.critics and not core.method.gripper_is_critic:
+        p.error(f"method {cfg.agent.method!r} has separate arm and gripper critics; this script reads one joint critic")
+    env = envs.make(cfg.train.env, obs_mode=cfg.train.obs, image_size=cfg.train.image_size)
+    expert = envs.make_expert(env)
+    rows: dict[str, list[dict]] = {"grasp": [], "release": []}
+    for ep in range(args.episodes):
+        for name, obs, action in moments(env, expert, args.seed + ep):
+            rows[name].append({**query(core, obs, np.asarray(action["arm"], np.float32)), "d": int(action["gripper"])})
+    env.close()
+    result = {"run": str(args.run), "method": cfg.agent.method}
+    for name, items in rows.items():
+        if not items:
+            continue
+        d = items[0]["d"]
+        summary = {}
+        for key in items[0]:
+            if key == "d":
+                continue
+            values = np.stack([it[key] for it in items])  # (N, 3)
+            summary[key] = values.mean(0).round(4).tolist()
+            if key.startswith("Q_"):
+                summary[f"advantage_{key}"] = float((values[:, d] - values[:, STAY]).mean().round(4))
+        result[name] = {"expert_action": ["open", "stay", "close"][d], "n": len(items), **summary}
+    print(json.dumps(result, indent=2))
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -4,8 +4,9 @@
 
 The scripted expert drives the env; at its first `close` (fingers around the object) and at its
 `open` over the target (the release that gives success) the run's networks are queried:
-HARC-type critics give Q_task(s, a_c, d) and Q_grasp(s, a_c, d) for d = open / stay / close (a_c = the
-expert's arm action, ensemble mean), and the gripper's policy p(d); HIL-SERL gives its grasp DQN's
+HARC-type critics give Q_task(s, a_c, d) and Q_grasp(s, a_c, d) for d = open / stay / close (ensemble
+mean; a_c = the arm actor's mean action, the values the gripper actor is trained on, and `*_expert_arm`
+with a_c = the expert's arm action), and the gripper's policy p(d); HIL-SERL gives its grasp DQN's
 Q_g(s, d). The "advantage" printed is value(expert's d) - value(stay): where it is negative the
 gripper prefers to stay instead of grasping or releasing (DESIGN §3.2-3.3, §4).
 """
@@ -25,6 +26,7 @@ from harc_marl import checkpoint
 from harc_marl.agents import AgentCore, AgentSpec
 from harc_marl.config import RunConfig
 from harc_marl.trainer import CKPT
+from trainers.common import make_env
 
 OPEN, STAY, CLOSE = 0, 1, 2
 
@@ -52,9 +54,11 @@ def query(core: AgentCore, obs: dict, a_c: np.ndarray) -> dict:
         return out
     critics = core.critics
     if "critic" in critics:  # HARC, harc_no_hra, harc_layernorm: one critic on (s, a_c), 3 outputs
-        q = critics["critic"](z, torch.as_tensor(a_c[None])).mean(dim=1)[:, 0]  # (H, 3)
-        for i, head in enumerate(method.heads):
-            out[f"Q_{head}"] = q[i].numpy()
+        own, _ = core.arm_actor.sample(core.cat(feats, spec.arm_keys), deterministic=True)
+        for suffix, arm in (("", own), ("_expert_arm", torch.as_tensor(a_c[None]))):
+            q = critics["critic"](z, arm).mean(dim=1)[:, 0]  # (H, 3)
+            for i, head in enumerate(method.heads):
+                out[f"Q_{head}{suffix}"] = q[i].numpy()
     logits = core.gripper(core.cat(feats, method.gripper_input_keys(spec)))
     out["p_gripper"] = F.softmax(logits, dim=-1)[0].numpy()
     return out
@@ -86,7 +90,7 @@ def main(argv=None) -> dict:
     core, cfg = load_core(Path(args.run))
     if "critic" not in core.critics and not core.method.gripper_is_critic:
         p.error(f"method {cfg.agent.method!r} has separate arm and gripper critics; this script reads one joint critic")
-    env = envs.make(cfg.train.env, obs_mode=cfg.train.obs, image_size=cfg.train.image_size)
+    env = make_env(cfg)
     expert = envs.make_expert(env)
     rows: dict[str, list[dict]] = {"grasp": [], "release": []}
     for ep in range(args.episodes):

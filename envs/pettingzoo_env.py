@@ -46,6 +46,7 @@ class HarcParallelEnv(ParallelEnv):
         shaping_gamma: float = 0.97,
         switch_penalty: float = -0.02,
         render_size: tuple[int, int] = (480, 640),
+        gripper_command_in_proprio: bool = False,
     ):
         if obs_mode not in OBS_MODES:
             raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {obs_mode!r}")
@@ -65,6 +66,8 @@ class HarcParallelEnv(ParallelEnv):
             raise ValueError(f"shaping_gamma must be in (0, 1], got {shaping_gamma!r}")
         if not np.isfinite(switch_penalty) or switch_penalty > 0:
             raise ValueError(f"switch_penalty must be a finite number <= 0, got {switch_penalty!r}")
+        if not isinstance(gripper_command_in_proprio, (bool, np.bool_)):
+            raise ValueError(f"gripper_command_in_proprio must be a bool, got {gripper_command_in_proprio!r}")
 
         self.task = task
         cfg = task.config
@@ -73,6 +76,7 @@ class HarcParallelEnv(ParallelEnv):
         self.max_cycles = int(max_cycles) if max_cycles is not None else cfg.max_cycles
         self.render_mode, self.render_size = render_mode, tuple(render_size)
         self.shaping_gamma, self.switch_penalty = float(shaping_gamma), float(switch_penalty)
+        self.gripper_command_in_proprio = bool(gripper_command_in_proprio)
         self.metadata = {**self.metadata, "name": f"{task.name}_v0"}
 
         root, arm, gripper = task.build_scene()
@@ -240,11 +244,14 @@ class HarcParallelEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ observations
     def proprio(self) -> np.ndarray:
-        """TCP pos (3), 6-D rotation (6), linear and angular velocity (6), opening (1), force (1, optional)."""
+        """TCP pos (3), 6-D rotation (6), linear and angular velocity (6), opening (1), force (1, optional),
+        and, with `gripper_command_in_proprio`, the commanded gripper state (1: 0 open, 1 closed)."""
         r = self.robot
         parts = [r.tcp_pos, rot6d(r.tcp_mat), r.tcp_velocity(), [r.gripper_opening()]]
         if self.task.config.gripper_force_in_proprio:
             parts.append([r.gripper_force()])
+        if self.gripper_command_in_proprio:
+            parts.append([float(self.gripper_closed)])
         return np.concatenate(parts).astype(np.float32)
 
     def _state_features(self) -> tuple[np.ndarray, np.ndarray]:

@@ -92,6 +92,7 @@ class TrainConfig:
     checkpoint_every: int = _f(5000, "env steps between checkpoints")
     threads: int = _f(0, "torch CPU threads (0: torch's default)")
     progress: bool = _f(True, "show a progress bar")
+    gripper_command_obs: bool = _f(False, "env option: append the commanded gripper state to proprio (not in v0)")
 
 
 @dataclass

@@ -110,6 +110,7 @@ BAD_KWARGS = [
     ("render_mode", "ansi"),
     ("shaping_gamma", 1.5),
     ("switch_penalty", 0.5),
+    ("gripper_command_in_proprio", "yes"),
 ]
 
 
@@ -218,3 +219,19 @@ def test_render_pictures_script_makes_one_strip_per_task(tmp_path):
     strip = mod.picture("tennis_ball_pnp_v0", steps=2, size=96)
     n_views = 1 + len(envs.make("tennis_ball_pnp_v0", obs_mode="state").task.config.scene_cameras) + 1
     assert strip.shape == (96, 320 + 96 * (n_views - 1), 3) and strip.dtype == np.uint8  # render view 320 wide
+
+
+def test_gripper_command_in_proprio_is_opt_in_and_tracks_the_command(env_id):
+    plain = envs.make(env_id, obs_mode="state")
+    env = envs.make(env_id, obs_mode="state", gripper_command_in_proprio=True)
+    n = plain.observation_space("arm")["proprio"].shape[0]
+    assert env.observation_space("gripper")["proprio"].shape == (n + 1,)
+    obs, _ = env.reset(seed=0)
+    reference, _ = plain.reset(seed=0)
+    np.testing.assert_array_equal(obs["gripper"]["proprio"][:n], reference["gripper"]["proprio"])
+    assert obs["gripper"]["proprio"][-1] == 0.0
+    for command, expected in ((2, 1.0), (1, 1.0), (0, 0.0), (1, 0.0)):
+        obs, *_ = env.step({"arm": np.zeros(6, np.float32), "gripper": command})
+        assert obs["arm"]["proprio"][-1] == expected == obs["gripper"]["proprio"][-1]
+    env.close()
+    plain.close()

@@ -351,3 +351,24 @@ def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path):
     assert (out / "tennis_ball_pnp_v0" / "harc" / "s0" / "eval.json").stat().st_mtime_ns == stamp
     with pytest.raises(SystemExit):
         compare.main(["--quick", "--out", str(out), "--methods", "harc,dqn"])
+
+
+def test_gripper_command_obs_reaches_the_env_and_the_demos(tmp_path, demo_file):
+    from harc_marl.demos import read_header
+
+    with pytest.raises(SystemExit, match="do not match"):  # demos recorded without the extra proprio entry
+        _run(tmp_path / "a", "--steps", "5", "--demos", str(demo_file), "--gripper-command-obs")
+    _run(
+        tmp_path / "b",
+        "--steps",
+        "110",
+        "--training-starts",
+        "100",
+        "--num-demos",
+        "1",
+        "--eval-episodes",
+        "1",
+        "--gripper-command-obs",
+    )
+    assert read_header(tmp_path / "b" / "demos.npz")["obs_spec"]["proprio"][0] == [18]
+    assert json.loads((tmp_path / "b" / "config.json").read_text())["train"]["gripper_command_obs"] is True

@@ -68,8 +68,13 @@ def default_run_dir(cfg: RunConfig) -> Path:
     return Path(t.out) if t.out else Path("runs") / f"{t.env}-{cfg.agent.method}-{t.obs}-s{t.seed}"
 
 
+def env_kwargs(cfg: RunConfig) -> dict:
+    """The env options a run config sets beyond the env id."""
+    return {"gripper_command_in_proprio": True} if cfg.train.gripper_command_obs else {}
+
+
 def make_env(cfg: RunConfig):
-    return envs.make(cfg.train.env, obs_mode=cfg.train.obs, image_size=cfg.train.image_size)
+    return envs.make(cfg.train.env, obs_mode=cfg.train.obs, image_size=cfg.train.image_size, **env_kwargs(cfg))
 
 
 def record_demos(
@@ -81,9 +86,10 @@ def record_demos(
     seed: int = 0,
     max_attempts: int | None = None,
     verbose: bool = True,
+    env_options: dict | None = None,
 ) -> Path:
     """Record `episodes` successful scripted-expert episodes into a `harc-demos` file."""
-    env = envs.make(env_id, obs_mode=obs_mode, image_size=image_size)
+    env = envs.make(env_id, obs_mode=obs_mode, image_size=image_size, **(env_options or {}))
     expert = envs.make_expert(env)
     spec, obs_spec = spec_from_env(env)
     writer = DemoWriter(env_id, obs_mode, image_size, obs_spec, spec.arm_keys, spec.gripper_keys)
@@ -177,7 +183,13 @@ def train_main(prog: str, description: str, method_choices: tuple[str, ...], arg
                 raise SystemExit(f"{prog}: error: --demos {demo_path}: {err}") from err
         elif not demo_path.exists() and cfg.train.num_demos > 0:
             record_demos(
-                cfg.train.env, cfg.train.num_demos, demo_path, cfg.train.obs, cfg.train.image_size, seed=cfg.train.seed
+                cfg.train.env,
+                cfg.train.num_demos,
+                demo_path,
+                cfg.train.obs,
+                cfg.train.image_size,
+                seed=cfg.train.seed,
+                env_options=env_kwargs(cfg),
             )
     use_demos = None if args.resume or (not cfg.train.demos and cfg.train.num_demos == 0) else demo_path
     try:

@@ -9,12 +9,12 @@ import argparse
 import json
 from pathlib import Path
 
-import envs
 from harc_marl import checkpoint
 from harc_marl.agents import AgentCore, AgentSpec, Policy
 from harc_marl.agents.core import resolve_device
 from harc_marl.config import RunConfig
 from harc_marl.trainer import CKPT, evaluate
+from trainers.common import make_env
 
 
 def load_policy(run_dir: Path, device: str = "cpu") -> tuple[Policy, RunConfig]:
@@ -40,7 +40,7 @@ def main(argv=None) -> dict:
         p.error(f"no {CKPT} in {args.run}")
     device = resolve_device(args.device)
     policy, cfg = load_policy(Path(args.run), device)
-    env = envs.make(cfg.train.env, obs_mode=cfg.train.obs, image_size=cfg.train.image_size)
+    env = make_env(cfg)
     sampled = evaluate(policy, env, args.episodes, args.seed)
     det = evaluate(policy, env, args.episodes, args.seed, deterministic_arm=True)
     env.close()

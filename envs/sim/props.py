@@ -125,8 +125,8 @@ def pot(
             "geom",
             name=f"wall{k}",
             type="box",
-            size=(wall, seg_half + 0.001, height / 2),
-            pos=(radius * np.cos(a), radius * np.sin(a), height / 2),
+            size=(wall, seg_half + 0.001, height / 2 - wall),  # stands on the bottom: only the bottom
+            pos=(radius * np.cos(a), radius * np.sin(a), height / 2 + wall),  # touches the table
             euler=(0, 0, a),
             mass=0.4 * mass / segments,
             material="steel",

@@ -352,6 +352,20 @@ def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path):
     with pytest.raises(SystemExit):
         compare.main(["--quick", "--out", str(out), "--methods", "harc,dqn"])
 
+    # the gripper-value diagnostic reads these runs (benchmarks/gripper_values.py)
+    spec = importlib.util.spec_from_file_location("gripper_values", Path("benchmarks/gripper_values.py"))
+    values = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(values)
+    runs = out / "tennis_ball_pnp_v0"
+    harc = values.main(["--run", str(runs / "harc" / "s0"), "--episodes", "1"])
+    assert set(harc["grasp"]) >= {"Q_task", "Q_grasp", "Q_task_expert_arm", "p_gripper", "advantage_Q_task"}
+    assert harc["grasp"]["expert_action"] == "close" and harc["release"]["expert_action"] == "open"
+    assert sum(harc["release"]["p_gripper"]) == pytest.approx(1.0, abs=1e-3)
+    hil = values.main(["--run", str(runs / "hilserl" / "s0"), "--episodes", "1"])
+    assert "Q_g" in hil["release"] and "p_gripper" not in hil["release"]
+    with pytest.raises(SystemExit):  # separate arm and gripper critics: no joint critic to read
+        values.main(["--run", str(runs / "harc_independent" / "s0"), "--episodes", "1"])
+
 
 def test_gripper_command_obs_reaches_the_env_and_the_demos(tmp_path, demo_file):
     from harc_marl.demos import read_header

@@ -9,6 +9,10 @@ mean; a_c = the arm actor's mean action, the values the gripper actor is trained
 with a_c = the expert's arm action), and the gripper's policy p(d); HIL-SERL gives its grasp DQN's
 Q_g(s, d). The "advantage" printed is value(expert's d) - value(stay): where it is negative the
 gripper prefers to stay instead of grasping or releasing (DESIGN §3.2-3.3, §4).
+
+`--outcomes N` also runs N evaluation episodes of the run's own policy (arm sampled, gripper greedy,
+no interventions) and counts how each ended: success; the object held over the target but never
+released; grasped but not brought to the target; never grasped.
 """
 
 from __future__ import annotations
@@ -81,11 +85,44 @@ def moments(env, expert, seed: int):
         obs, *_ = env.step(action)
 
 
+def outcomes(run_dir: Path, cfg: RunConfig, episodes: int, seed: int) -> dict:
+    """How the policy's own evaluation episodes end (one object; multi-object tasks use the active one)."""
+    from trainers.evaluate import load_policy
+
+    policy, _ = load_policy(run_dir)
+    policy.seed(seed)
+    env = make_env(cfg)
+    counts = {"success": 0, "held_over_target_not_released": 0, "grasped_not_at_target": 0, "never_grasped": 0}
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=seed + ep)
+        grasped = over_target = False
+        info = {}
+        while env.agents:
+            a_c, a_d = policy.act(obs["arm"], obs["gripper"], greedy_gripper=True)
+            obs, _, _, _, info = env.step({"arm": a_c, "gripper": np.int64(a_d)})
+            task = env.task
+            if task.is_grasped():
+                grasped = True
+                xy = task.object_pos(task.active_object())[:2] - task.place_object_pos()[:2]
+                over_target |= bool(np.linalg.norm(xy) < 0.04)
+        if info["arm"]["is_success"]:
+            counts["success"] += 1
+        elif over_target:
+            counts["held_over_target_not_released"] += 1
+        elif grasped:
+            counts["grasped_not_at_target"] += 1
+        else:
+            counts["never_grasped"] += 1
+    env.close()
+    return counts
+
+
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--run", required=True, help="run directory holding checkpoint.pt")
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--seed", type=int, default=30_000)
+    p.add_argument("--outcomes", type=int, default=0, help="also classify this many policy episodes")
     args = p.parse_args(argv)
     core, cfg = load_core(Path(args.run))
     if "critic" not in core.critics and not core.method.gripper_is_critic:
@@ -111,6 +148,8 @@ def main(argv=None) -> dict:
             if key.startswith("Q_"):
                 summary[f"advantage_{key}"] = float((values[:, d] - values[:, STAY]).mean().round(4))
         result[name] = {"expert_action": ["open", "stay", "close"][d], "n": len(items), **summary}
+    if args.outcomes:
+        result["outcomes"] = outcomes(Path(args.run), cfg, args.outcomes, args.seed + 1000)
     print(json.dumps(result, indent=2))
     return result
 

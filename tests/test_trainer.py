@@ -357,7 +357,8 @@ def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path):
     values = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(values)
     runs = out / "tennis_ball_pnp_v0"
-    harc = values.main(["--run", str(runs / "harc" / "s0"), "--episodes", "1"])
+    harc = values.main(["--run", str(runs / "harc" / "s0"), "--episodes", "1", "--outcomes", "1"])
+    assert sum(harc["outcomes"].values()) == 1
     assert set(harc["grasp"]) >= {"Q_task", "Q_grasp", "Q_task_expert_arm", "p_gripper", "advantage_Q_task"}
     assert harc["grasp"]["expert_action"] == "close" and harc["release"]["expert_action"] == "open"
     assert sum(harc["release"]["p_gripper"]) == pytest.approx(1.0, abs=1e-3)

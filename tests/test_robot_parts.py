@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import envs
+from envs.pettingzoo_env import HOME_MAT
 from envs.sim import arms, grippers
 from envs.sim.arena import CameraSpec, build_arena
 from envs.sim.robot import SimRobot
@@ -45,13 +46,12 @@ def test_humanoid_has_one_active_seven_dof_arm_and_a_head_camera():
 
 @pytest.mark.parametrize("make_arm", [arms.ur5e_like, arms.panda_like, arms.humanoid_upper_body])
 def test_controller_tracks_a_pose_with_every_arm(make_arm):
-    env_home = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
     robot = _robot(make_arm(), grippers.parallel_gripper())
     start = np.array([0.3, -0.17, 0.12]) if make_arm is arms.humanoid_upper_body else np.array([0.45, 0.0, 0.25])
-    robot.set_arm_configuration(robot.solve_ik(start, env_home, robot.arm.home_qpos))
+    robot.set_arm_configuration(robot.solve_ik(start, HOME_MAT, robot.arm.home_qpos))
     goal = start + np.array([0.04, 0.03, -0.03])
     for _ in range(15):
-        robot.step(goal, env_home)
+        robot.step(goal, HOME_MAT)
     assert np.linalg.norm(robot.tcp_pos - goal) < 0.003
 
 
@@ -59,16 +59,15 @@ def _close_on(radius: float, depth: float):
     """Close the compliant gripper on a ball held at `depth` below the palm's hinges; which segments touch?"""
     ball = mjcf_ball(radius)
     robot = _robot(arms.ur5e_like(), grippers.compliant_gripper(), ball)
-    home = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
     tcp = np.array([0.5, 0.0, 0.3])
-    robot.set_arm_configuration(robot.solve_ik(tcp, home, robot.arm.home_qpos))
+    robot.set_arm_configuration(robot.solve_ik(tcp, HOME_MAT, robot.arm.home_qpos))
     qpos = robot.model.jnt_qposadr[robot.model.body_jntadr[robot.model.nbody - 1]]
     robot.data.qpos[qpos : qpos + 3] = robot.tcp_pos + np.array([0, 0, 0.16 - depth])  # tool z points down
     robot.model.opt.gravity[:] = 0.0  # the ball stays where it is put until the fingers reach it
     mujoco.mj_forward(robot.model, robot.data)
     robot.command_gripper(True)
     for _ in range(8):
-        robot.step(tcp, home)
+        robot.step(tcp, HOME_MAT)
     m, d = robot.model, robot.data
     touching = set()
     for i in range(d.ncon):
@@ -112,16 +111,15 @@ def test_compliant_gripper_closes_on_nothing_to_zero_opening():
 
 def test_compliant_gripper_springs_back_open():
     robot = _robot(arms.ur5e_like(), grippers.compliant_gripper())
-    home = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
     tcp = np.array([0.5, 0.0, 0.3])
-    robot.set_arm_configuration(robot.solve_ik(tcp, home, robot.arm.home_qpos))
+    robot.set_arm_configuration(robot.solve_ik(tcp, HOME_MAT, robot.arm.home_qpos))
     robot.command_gripper(True)
     for _ in range(6):
-        robot.step(tcp, home)
+        robot.step(tcp, HOME_MAT)
     assert robot.gripper_opening() < 0.05
     robot.command_gripper(False)
     for _ in range(8):
-        robot.step(tcp, home)
+        robot.step(tcp, HOME_MAT)
     assert robot.gripper_opening() > 0.95
 
 

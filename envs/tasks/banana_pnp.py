@@ -16,7 +16,7 @@ from envs.sim.arms import ur5e_like
 from envs.sim.geometry import symmetric_yaw
 from envs.sim.grippers import compliant_gripper
 from envs.sim.props import banana, flat_marker
-from envs.tasks.base import Task, TaskConfig
+from envs.tasks.base import Task, TaskConfig, add_prop, mount_robot
 from envs.tasks.expert import PickPlaceExpert
 
 
@@ -49,15 +49,9 @@ class BananaPnP(Task):
         c = self.config
         arena = build_arena([SIDE_CAMERA, RENDER_CAMERA])
         arm, gripper = ur5e_like(), compliant_gripper()
-        arm.model.find("site", arm.flange_site).attach(gripper.model)
-        arena.worldbody.add("site", name="robot_base", pos=(0, 0, 0), group=5).attach(arm.model)
-        arena.worldbody.add("site", name="marker_site", pos=(*c.marker_pos, 0), group=5).attach(
-            flat_marker(radius=c.marker_radius)
-        )
-        frame = arena.worldbody.add("site", name="banana_site", pos=(0.5, 0, c.banana_radius), group=5).attach(
-            banana(radius=c.banana_radius)
-        )
-        frame.add("freejoint")
+        mount_robot(arena, arm, gripper)
+        add_prop(arena, "marker", flat_marker(radius=c.marker_radius), (*c.marker_pos, 0), free=False)
+        add_prop(arena, "banana", banana(radius=c.banana_radius), (0.5, 0, c.banana_radius))
         return arena, arm, gripper
 
     def object_names(self) -> list[str]:
@@ -82,10 +76,7 @@ class BananaPnP(Task):
         return self.object_placed() and self.object_speed(0) < self.config.rest_speed and self.released(0)
 
     def progress(self) -> float:
-        tcp, obj = self.robot.tcp_pos, self.object_pos(0)
-        grasped = self.is_grasped()
-        reach = 0.0 if grasped else float(np.linalg.norm(tcp - obj))
-        return -reach - float(np.linalg.norm(obj[:2] - np.array(self.config.marker_pos))) + 0.5 * grasped
+        return self.pick_place_progress(0, self.object_pos(0), self.config.marker_pos)
 
     # --- expert hooks
     def grasp_pose(self) -> tuple[np.ndarray, float]:

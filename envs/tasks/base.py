@@ -39,6 +39,19 @@ class TaskConfig:
     object_orientation_in_state: tuple[bool, ...] = (True,)  # per object: is its rotation a state feature?
 
 
+def mount_robot(arena: mjcf.RootElement, arm: ArmSpec, gripper: GripperSpec, base_pos=(0.0, 0.0, 0.0)) -> None:
+    """Attach the gripper to the arm's flange and the arm to the arena at `base_pos`."""
+    arm.model.find("site", arm.flange_site).attach(gripper.model)
+    arena.worldbody.add("site", name="robot_base", pos=base_pos, group=5).attach(arm.model)
+
+
+def add_prop(arena: mjcf.RootElement, name: str, part: mjcf.RootElement, pos, free: bool = True) -> None:
+    """Attach a prop at `pos`; free props get a free joint (their pose is then state)."""
+    frame = arena.worldbody.add("site", name=f"{name}_site", pos=pos, group=5).attach(part)
+    if free:
+        frame.add("freejoint")
+
+
 class Task:
     """Base class of a task; subclasses fill in the scene, the randomization and the success test."""
 
@@ -131,6 +144,12 @@ class Task:
     def released(self, i: int) -> bool:
         """Gripper commanded open and no finger touching object i."""
         return not self.robot.gripper_commanded_closed and self.robot.contacts_with_fingers(self.object_ids[i]) == 0
+
+    def pick_place_progress(self, i: int, grasp_point: np.ndarray, goal_xy) -> float:
+        """-(TCP to grasp point, 0 once grasped) - (object i to the goal in x-y) + 0.5 if grasped."""
+        grasped = self.is_grasped()
+        reach = 0.0 if grasped else float(np.linalg.norm(self.robot.tcp_pos - grasp_point))
+        return -reach - float(np.linalg.norm(self.object_pos(i)[:2] - np.asarray(goal_xy))) + 0.5 * grasped
 
     def object_yaw(self, i: int = 0) -> float:
         m = self.object_mat(i)

@@ -17,7 +17,7 @@ from envs.sim.arms import humanoid_upper_body
 from envs.sim.geometry import symmetric_yaw
 from envs.sim.grippers import parallel_gripper
 from envs.sim.props import cube, open_box
-from envs.tasks.base import Task, TaskConfig
+from envs.tasks.base import Task, TaskConfig, add_prop, mount_robot
 from envs.tasks.expert import PickPlaceExpert
 
 
@@ -60,17 +60,14 @@ class BlockRelocation(Task):
         c = self.config
         arena = build_arena([RENDER_CAMERA], table=TABLE)
         arm, gripper = humanoid_upper_body(), parallel_gripper()
-        arm.model.find("site", arm.flange_site).attach(gripper.model)
-        arena.worldbody.add("site", name="robot_base", pos=(0.12, 0, 0), group=5).attach(arm.model)
-        arena.worldbody.add("site", name="container_site", pos=(*c.container_pos, 0), group=5).attach(
-            open_box(inner_half=c.container_inner_half, height=c.container_height)
-        )
+        mount_robot(arena, arm, gripper, base_pos=(0.12, 0, 0))
+        container = open_box(inner_half=c.container_inner_half, height=c.container_height)
+        add_prop(arena, "container", container, (*c.container_pos, 0), free=False)
         for name, half, mass, rgba, x in (
             ("large_cube", c.large_half, 0.12, (0.85, 0.2, 0.2, 1.0), 0.3),
             ("small_cube", c.small_half, 0.03, (0.2, 0.7, 0.3, 1.0), 0.25),
         ):
-            site = arena.worldbody.add("site", name=f"{name}_site", pos=(x, -0.1, half), group=5)
-            site.attach(cube(name, half, mass, rgba)).add("freejoint")
+            add_prop(arena, name, cube(name, half, mass, rgba), (x, -0.1, half))
         return arena, arm, gripper
 
     def object_names(self) -> list[str]:
@@ -119,10 +116,7 @@ class BlockRelocation(Task):
         done = float(self.in_container(0)) + float(self.in_container(1))
         if self.in_container(i):
             return done
-        grasped = self.is_grasped()
-        reach = 0.0 if grasped else float(np.linalg.norm(self.robot.tcp_pos - self.object_pos(i)))
-        to_slot = float(np.linalg.norm(self.object_pos(i)[:2] - self.place_object_pos()[:2]))
-        return done - reach - to_slot + 0.5 * grasped
+        return done + self.pick_place_progress(i, self.object_pos(i), self.place_object_pos()[:2])
 
     # --- expert hooks
     def grasp_pose(self) -> tuple[np.ndarray, float]:

@@ -18,7 +18,7 @@ from envs.sim.arms import panda_like
 from envs.sim.geometry import symmetric_yaw
 from envs.sim.grippers import compliant_gripper
 from envs.sim.props import flat_marker, pot
-from envs.tasks.base import Task, TaskConfig
+from envs.tasks.base import Task, TaskConfig, add_prop, mount_robot
 from envs.tasks.expert import PickPlaceExpert
 
 
@@ -57,13 +57,9 @@ class PotReset(Task):
         c = self.config
         arena = build_arena([SIDE_CAMERA, RENDER_CAMERA])
         arm, gripper = panda_like(), compliant_gripper()
-        arm.model.find("site", arm.flange_site).attach(gripper.model)
-        arena.worldbody.add("site", name="robot_base", pos=(0, 0, 0), group=5).attach(arm.model)
-        arena.worldbody.add("site", name="marker_site", pos=(*c.marker_pos, 0), group=5).attach(
-            flat_marker(radius=c.marker_radius)
-        )
-        frame = arena.worldbody.add("site", name="pot_site", pos=(0.6, 0, 0), group=5).attach(pot())
-        frame.add("freejoint")
+        mount_robot(arena, arm, gripper)
+        add_prop(arena, "marker", flat_marker(radius=c.marker_radius), (*c.marker_pos, 0), free=False)
+        add_prop(arena, "pot", pot(), (0.6, 0, 0))
         return arena, arm, gripper
 
     def bind(self, robot) -> None:
@@ -96,10 +92,7 @@ class PotReset(Task):
         return self.object_placed() and self.object_speed(0) < self.config.rest_speed and self.released(0)
 
     def progress(self) -> float:
-        tcp, handle, obj = self.robot.tcp_pos, self.handle_pos(), self.object_pos(0)
-        grasped = self.is_grasped()
-        reach = 0.0 if grasped else float(np.linalg.norm(tcp - handle))
-        return -reach - float(np.linalg.norm(obj[:2] - np.array(self.config.marker_pos))) + 0.5 * grasped
+        return self.pick_place_progress(0, self.handle_pos(), self.config.marker_pos)
 
     # --- expert hooks
     def grasp_pose(self) -> tuple[np.ndarray, float]:

@@ -14,7 +14,7 @@ from envs.sim.arena import CameraSpec, build_arena
 from envs.sim.arms import ur5e_like
 from envs.sim.grippers import revolute_jaw_gripper
 from envs.sim.props import flat_marker, tennis_ball
-from envs.tasks.base import Task, TaskConfig
+from envs.tasks.base import Task, TaskConfig, add_prop, mount_robot
 from envs.tasks.expert import PickPlaceExpert
 
 
@@ -47,15 +47,9 @@ class TennisBallPnP(Task):
         c = self.config
         arena = build_arena([SIDE_CAMERA, RENDER_CAMERA])
         arm, gripper = ur5e_like(), revolute_jaw_gripper()
-        arm.model.find("site", arm.flange_site).attach(gripper.model)
-        arena.worldbody.add("site", name="robot_base", pos=(0, 0, 0), group=5).attach(arm.model)
-        arena.worldbody.add("site", name="marker_site", pos=(*c.marker_pos, 0), group=5).attach(
-            flat_marker(radius=c.marker_radius)
-        )
-        ball_frame = arena.worldbody.add("site", name="ball_site", pos=(0.5, 0.0, c.ball_radius), group=5).attach(
-            tennis_ball(radius=c.ball_radius)
-        )
-        ball_frame.add("freejoint")
+        mount_robot(arena, arm, gripper)
+        add_prop(arena, "marker", flat_marker(radius=c.marker_radius), (*c.marker_pos, 0), free=False)
+        add_prop(arena, "ball", tennis_ball(radius=c.ball_radius), (0.5, 0.0, c.ball_radius))
         return arena, arm, gripper
 
     def object_names(self) -> list[str]:
@@ -71,7 +65,7 @@ class TennisBallPnP(Task):
         self.set_object_pose(0, (x, y, c.ball_radius), yaw=0.0)
 
     def is_grasped(self) -> bool:
-        return self.robot.contacts_with_fingers(self.object_ids[0]) == 2 and self.robot.gripper_commanded_closed
+        return self.grasped_by_both_fingers(0)
 
     def object_placed(self) -> bool:
         c = self.config
@@ -79,17 +73,10 @@ class TennisBallPnP(Task):
         return bool(np.linalg.norm(p[:2] - np.array(c.marker_pos)) < c.success_radius and p[2] < c.ball_radius + 0.01)
 
     def is_success(self) -> bool:
-        return (
-            self.object_placed()
-            and self.object_speed(0) < self.config.rest_speed
-            and not self.robot.gripper_commanded_closed
-            and self.robot.contacts_with_fingers(self.object_ids[0]) == 0
-        )
+        return self.object_placed() and self.object_speed(0) < self.config.rest_speed and self.released(0)
 
     def progress(self) -> float:
-        tcp, ball = self.robot.tcp_pos, self.object_pos(0)
-        reach = 0.0 if self.is_grasped() else float(np.linalg.norm(tcp - ball))
-        return -reach - float(np.linalg.norm(ball[:2] - np.array(self.config.marker_pos))) + 0.5 * self.is_grasped()
+        return self.pick_place_progress(0, self.object_pos(0), self.config.marker_pos)
 
     # --- expert hooks
     def grasp_pose(self) -> tuple[np.ndarray, float]:

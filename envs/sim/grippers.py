@@ -57,47 +57,16 @@ def revolute_jaw_gripper(name: str = "gripper") -> GripperSpec:
         jaw.add(
             "geom", name=f"finger_{side}", type="capsule", fromto=(0, 0, 0, 0, 0, 0.085), size=(0.007,), material="dark"
         )
-        jaw.add(
-            "geom",
-            name=f"pad_{side}",
-            type="box",
-            size=(0.004, 0.02, 0.022),
-            pos=(-sign * 0.006, 0, 0.075),
-            material="pad",
-            friction=(1.2, 0.01, 0.0002),
-            condim=4,
-            solref=STIFF_SOLREF,
-            solimp=STIFF_SOLIMP,
-        )
-    root.contact.add("exclude", body1="jaw_left", body2="jaw_right")
-    root.equality.add("joint", joint1="jaw_right", joint2="jaw_left", polycoef=(0, 1, 0, 0, 0), solref="0.005 1")
-    force_limit = 2.0
-    root.actuator.add(
-        "position",
-        name="grip",
-        joint="jaw_left",
+        _pad(jaw, f"pad_{side}", (0.004, 0.02, 0.022), (-sign * 0.006, 0, 0.075), (1.2, 0.01, 0.0002))
+    return _coupled_servo_gripper(
+        root,
+        fingers=("jaw_left", "jaw_right"),
+        joints=("jaw_left", "jaw_right"),
+        stroke=q_closed,
         kp=10.0,
-        ctrlrange=(0.0, q_closed),
-        ctrllimited=True,
-        forcerange=(-force_limit, force_limit),
-        forcelimited=True,
-    )
-    root.sensor.add("actuatorfrc", name="grip_torque", actuator="grip")
-    root.sensor.add("jointpos", name="opening", joint="jaw_left")
-    return GripperSpec(
-        model=root,
-        actuator="grip",
-        ctrl_open=0.0,
-        ctrl_closed=q_closed,
-        close_time=0.4,
-        tcp_site="tcp",
-        wrist_camera="wrist",
-        opening_sensor="opening",
-        opening_range=(0.0, q_closed),
+        force_limit=2.0,
         force_sensor="grip_torque",
-        force_limit=force_limit,
-        potential_bounds=(0.25, 0.75),
-        fingers=(("jaw_left",), ("jaw_right",)),
+        close_time=0.4,
         width_open=0.096,
     )
 
@@ -146,59 +115,11 @@ def compliant_gripper(name: str = "gripper") -> GripperSpec:
     prox_max, dist_max = 0.75, 1.1
     joints = []
     for side, sign in (("left", -1.0), ("right", 1.0)):
-        prox = palm.add("body", name=f"proximal_{side}", pos=(sign * hinge_x, 0, hinge_z))
-        prox.add("inertial", pos=(0, 0, prox_len / 2), mass=0.03, diaginertia=(1e-5, 1e-5, 2e-6))
-        prox.add(
-            "joint",
-            name=f"proximal_{side}",
-            axis=(0, -sign, 0),
-            range=(0.0, prox_max),
-            stiffness=0.5,
-            springref=0.0,
-            damping=0.02,
-            armature=0.001,
-        )
-        prox.add(
-            "geom",
-            name=f"proximal_{side}",
-            type="capsule",
-            fromto=(0, 0, 0, 0, 0, prox_len),
-            size=(0.008,),
-            material="dark",
-        )
-        dist = prox.add("body", name=f"distal_{side}", pos=(0, 0, prox_len))
-        dist.add("inertial", pos=(0, 0, dist_len / 2), mass=0.02, diaginertia=(6e-6, 6e-6, 1e-6))
-        dist.add(
-            "joint",
-            name=f"distal_{side}",
-            axis=(0, -sign, 0),
-            range=(0.0, dist_max),
-            stiffness=0.3,
-            springref=0.0,
-            damping=0.01,
-            armature=0.001,
-        )
-        dist.add(
-            "geom",
-            name=f"distal_{side}",
-            type="capsule",
-            fromto=(0, 0, 0, 0, 0, dist_len),
-            size=(0.007,),
-            material="dark",
-        )
+        prox = _segment(palm, f"proximal_{side}", (sign * hinge_x, 0, hinge_z), sign, prox_len, 0.008, prox_max)
+        dist = _segment(prox, f"distal_{side}", (0, 0, prox_len), sign, dist_len, 0.007, dist_max)
         for seg, body, length in (("proximal", prox, prox_len), ("distal", dist, dist_len)):
-            body.add(
-                "geom",
-                name=f"{seg}_pad_{side}",
-                type="box",
-                size=(0.004, 0.014, length / 2 - 0.004),
-                pos=(-sign * 0.006, 0, length / 2),
-                material="pad",
-                friction=(1.5, 0.03, 0.001),
-                condim=4,
-                solref="0.01 1",
-                solimp="0.9 0.95 0.002",
-            )
+            size, pos = (0.004, 0.014, length / 2 - 0.004), (-sign * 0.006, 0, length / 2)
+            _pad(body, f"{seg}_pad_{side}", size, pos, (1.5, 0.03, 0.001), solref="0.01 1", solimp="0.9 0.95 0.002")
         joints += [f"proximal_{side}", f"distal_{side}"]
     root.contact.add("exclude", body1="proximal_left", body2="proximal_right")
     root.contact.add("exclude", body1="distal_left", body2="distal_right")
@@ -229,6 +150,32 @@ def compliant_gripper(name: str = "gripper") -> GripperSpec:
     )
 
 
+# compliant-gripper segments: mass (kg), inertia diagonal, spring stiffness (N m/rad), damping
+_SEGMENT_DYNAMICS = {
+    "proximal": (0.03, (1e-5, 1e-5, 2e-6), 0.5, 0.02),
+    "distal": (0.02, (6e-6, 6e-6, 1e-6), 0.3, 0.01),
+}
+
+
+def _segment(parent, name: str, pos, sign: float, length: float, radius: float, q_max: float) -> mjcf.Element:
+    """One finger segment of the compliant gripper: a capsule on a sprung revolute joint (rest = open)."""
+    mass, inertia, stiffness, damping = _SEGMENT_DYNAMICS[name.split("_")[0]]
+    body = parent.add("body", name=name, pos=pos)
+    body.add("inertial", pos=(0, 0, length / 2), mass=mass, diaginertia=inertia)
+    body.add(
+        "joint",
+        name=name,
+        axis=(0, -sign, 0),
+        range=(0.0, q_max),
+        stiffness=stiffness,
+        springref=0.0,
+        damping=damping,
+        armature=0.001,
+    )
+    body.add("geom", name=name, type="capsule", fromto=(0, 0, 0, 0, 0, length), size=(radius,), material="dark")
+    return body
+
+
 def parallel_gripper(name: str = "gripper") -> GripperSpec:
     """A Robotiq-like parallel gripper: fingers on coupled slides, fingertip pads, 8.5 cm stroke, 40 N servo."""
     root = _gripper_root(name)
@@ -254,45 +201,76 @@ def parallel_gripper(name: str = "gripper") -> GripperSpec:
             pos=(sign * 0.004, 0, finger_len / 2),
             material="dark",
         )
-        finger.add(
-            "geom",
-            name=f"pad_{side}",
-            type="box",
-            size=(0.003, 0.011, 0.012),
-            pos=(-sign * 0.004, 0, finger_len - 0.012),
-            material="pad",
-            friction=(1.5, 0.02, 0.0005),
-            condim=4,
-            solref=STIFF_SOLREF,
-            solimp=STIFF_SOLIMP,
-        )
-    root.contact.add("exclude", body1="finger_left", body2="finger_right")
-    root.equality.add("joint", joint1="slide_right", joint2="slide_left", polycoef=(0, 1, 0, 0, 0), solref="0.005 1")
+        _pad(finger, f"pad_{side}", (0.003, 0.011, 0.012), (-sign * 0.004, 0, finger_len - 0.012), (1.5, 0.02, 0.0005))
+    return _coupled_servo_gripper(
+        root,
+        fingers=("finger_left", "finger_right"),
+        joints=("slide_left", "slide_right"),
+        stroke=stroke,
+        kp=2000.0,
+        force_limit=force_limit,
+        force_sensor="grip_force",
+        close_time=0.5,
+        width_open=2 * stroke,
+    )
+
+
+def _coupled_servo_gripper(
+    root: mjcf.RootElement,
+    fingers: tuple[str, str],
+    joints: tuple[str, str],
+    stroke: float,
+    kp: float,
+    force_limit: float,
+    force_sensor: str,
+    close_time: float,
+    width_open: float,
+) -> GripperSpec:
+    """Couple two rigid fingers (the second joint mirrors the first) and drive them with one force-limited
+    position servo whose force an `actuatorfrc` sensor reads (the force potential of DESIGN §2.3)."""
+    root.contact.add("exclude", body1=fingers[0], body2=fingers[1])
+    root.equality.add("joint", joint1=joints[1], joint2=joints[0], polycoef=(0, 1, 0, 0, 0), solref="0.005 1")
     root.actuator.add(
         "position",
         name="grip",
-        joint="slide_left",
-        kp=2000.0,
+        joint=joints[0],
+        kp=kp,
         ctrlrange=(0.0, stroke),
         ctrllimited=True,
         forcerange=(-force_limit, force_limit),
         forcelimited=True,
     )
-    root.sensor.add("actuatorfrc", name="grip_force", actuator="grip")
-    root.sensor.add("jointpos", name="opening", joint="slide_left")
+    root.sensor.add("actuatorfrc", name=force_sensor, actuator="grip")
+    root.sensor.add("jointpos", name="opening", joint=joints[0])
     return GripperSpec(
         model=root,
         actuator="grip",
         ctrl_open=0.0,
         ctrl_closed=stroke,
-        close_time=0.5,
+        close_time=close_time,
         tcp_site="tcp",
         wrist_camera="wrist",
         opening_sensor="opening",
         opening_range=(0.0, stroke),
-        force_sensor="grip_force",
+        force_sensor=force_sensor,
         force_limit=force_limit,
         potential_bounds=(0.25, 0.75),
-        fingers=(("finger_left",), ("finger_right",)),
-        width_open=2 * stroke,
+        fingers=((fingers[0],), (fingers[1],)),
+        width_open=width_open,
+    )
+
+
+def _pad(body: mjcf.Element, name: str, size, pos, friction, solref=STIFF_SOLREF, solimp=STIFF_SOLIMP) -> None:
+    """A high-friction box pad on a finger's inner face."""
+    body.add(
+        "geom",
+        name=name,
+        type="box",
+        size=size,
+        pos=pos,
+        material="pad",
+        friction=friction,
+        condim=4,
+        solref=solref,
+        solimp=solimp,
     )

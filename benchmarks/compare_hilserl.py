@@ -3,13 +3,17 @@
     python benchmarks/compare_hilserl.py --tasks tennis_ball_pnp_v0 --methods harc,hilserl --seeds 3 \\
         --steps 30000 --obs state --out runs/compare
     python benchmarks/compare_hilserl.py --quick          # a tiny version (used by the tests)
+    python benchmarks/compare_hilserl.py --tasks block_relocation_v0 --out runs/cmp_t40 -- --takeover 40
 
+Arguments after `--` go to every run's trainer (`python -m trainers.harc --help`), e.g. the operator's
+rule (`--takeover`, `--patience`) or `--gripper-command-obs`; the demos follow the env options they set.
 Resumable: finished runs (eval.json present) are skipped, interrupted ones continue from their
-checkpoint. Writes <out>/results.json, <out>/results.md (success over the evaluation episodes per
-method and HARC's relative improvement over HIL-SERL), <out>/<task>_curves.png (20-episode running
-averages of success, intervention rate and episode steps, mean and spread over seeds, against env
-steps) and <out>/<task>_expert_data.png (demo vs intervention transitions and episode-equivalents,
-DESIGN §5).
+checkpoint; <out>/settings.json records the budget and the trainer arguments, and a rerun into the same
+<out> with other settings is refused, so one table never mixes runs made differently.
+Writes <out>/results.json, <out>/results.md (success over the evaluation episodes per method and
+HARC's relative improvement over HIL-SERL), <out>/<task>_curves.png (20-episode running averages of
+success, intervention rate and episode steps, mean and spread over seeds, against env steps) and
+<out>/<task>_expert_data.png (demo vs intervention transitions and episode-equivalents, DESIGN §5).
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -44,6 +49,7 @@ LABELS = {
 
 
 def run_one(task: str, method: str, seed: int, run_dir: Path, demos: Path, args, extra: list[str]) -> dict:
+    """Train and evaluate one (task, method, seed), or read its eval.json if it has finished."""
     if (run_dir / "eval.json").exists():
         return json.loads((run_dir / "eval.json").read_text())
     argv = ["--out", str(run_dir), "--no-progress", "--steps", str(args.steps)]
@@ -70,6 +76,19 @@ def run_one(task: str, method: str, seed: int, run_dir: Path, demos: Path, args,
             *extra,
         ]
     return train_main(f"compare_hilserl[{method}]", "", (method,), argv)
+
+
+def check_settings(p: argparse.ArgumentParser, out: Path, settings: dict) -> None:
+    """Record the settings of the runs under `out`; refuse to add runs made with other settings."""
+    path = out / "settings.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        changed = sorted(k for k in set(old) | set(settings) if old.get(k) != settings.get(k))
+        if changed:
+            p.error(f"{out} holds runs made with other settings ({', '.join(changed)}); use another --out")
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(settings, indent=2))
 
 
 def summarize(results: dict, methods: list[str]) -> str:
@@ -136,7 +155,9 @@ def main(argv=None) -> dict:
     p.add_argument("--threads", type=int, default=0)
     p.add_argument("--out", default="runs/compare")
     p.add_argument("--quick", action="store_true", help="tiny budget and networks, one seed (a smoke test)")
-    args = p.parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    cut = argv.index("--") if "--" in argv else len(argv)
+    args, trainer_args = p.parse_args(argv[:cut]), argv[cut + 1 :]
     extra: list[str] = []
     if args.quick:
         args.steps, args.seeds, args.eval_episodes = QUICK["steps"], QUICK["seeds"], QUICK["eval_episodes"]
@@ -145,14 +166,18 @@ def main(argv=None) -> dict:
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
         p.error(f"unknown methods {unknown}; known: {', '.join(METHODS)}")
+    extra = extra + trainer_args
     out = Path(args.out)
+    same_for_all = {k: v for k, v in vars(args).items() if k not in ("tasks", "methods", "seeds", "out", "threads")}
+    check_settings(p, out, {**same_for_all, "trainer_args": trainer_args})
+    env_options = {"gripper_command_in_proprio": True} if "--gripper-command-obs" in trainer_args else {}
     results: dict = {}
     for task in tasks:
         results[task] = {}
         for seed in range(args.seeds):
             demos = out / task / f"demos_s{seed}.npz"
             if not demos.exists():  # one demo set per (task, seed), shared by every method
-                record_demos(task, args.num_demos, demos, args.obs, args.image_size, seed=seed)
+                record_demos(task, args.num_demos, demos, args.obs, args.image_size, seed=seed, env_options=env_options)
         for method in methods:
             evals = [
                 run_one(task, method, s, out / task / method / f"s{s}", out / task / f"demos_s{s}.npz", args, extra)
@@ -169,6 +194,7 @@ def main(argv=None) -> dict:
                 "expert_episodes": [e["expert_episodes"] for e in evals],
                 "env_steps": args.steps,
                 "eval_episodes": args.eval_episodes,
+                "trainer_args": trainer_args,
             }
         groups = {LABELS[m]: [out / task / m / f"s{s}" for s in range(args.seeds)] for m in methods}
         plot_runs(groups, out / f"{task}_curves.png", title=f"{task}, {args.obs} obs, {args.seeds} seeds")

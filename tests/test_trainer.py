@@ -324,7 +324,7 @@ def test_hilserl_cli_shares_the_run_format(tmp_path, demo_file):
     assert learner and "loss/critic_grasp" in learner[0] and "alpha_d" not in learner[0]
 
 
-def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path):
+def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path, capsys):
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("compare_hilserl", Path("benchmarks/compare_hilserl.py"))
@@ -351,6 +351,10 @@ def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path):
     assert (out / "tennis_ball_pnp_v0" / "harc" / "s0" / "eval.json").stat().st_mtime_ns == stamp
     with pytest.raises(SystemExit):
         compare.main(["--quick", "--out", str(out), "--methods", "harc,dqn"])
+    capsys.readouterr()
+    with pytest.raises(SystemExit):  # never mix runs made differently
+        compare.main(["--quick", "--out", str(out), "--methods", "harc", "--", "--takeover", "5"])
+    assert "other settings (trainer_args)" in capsys.readouterr().err
 
     # the gripper-value diagnostic reads these runs (benchmarks/gripper_values.py)
     spec = importlib.util.spec_from_file_location("gripper_values", Path("benchmarks/gripper_values.py"))
@@ -366,6 +370,26 @@ def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path):
     assert "Q_g" in hil["release"] and "p_gripper" not in hil["release"]
     with pytest.raises(SystemExit):  # separate arm and gripper critics: no joint critic to read
         values.main(["--run", str(runs / "harc_independent" / "s0"), "--episodes", "1"])
+
+
+def test_compare_hilserl_forwards_trainer_args_to_every_run(tmp_path, capsys):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("compare_hilserl", Path("benchmarks/compare_hilserl.py"))
+    compare = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(compare)
+    out = tmp_path / "cmp"
+    argv = ["--quick", "--out", str(out), "--methods", "harc,hilserl", "--", "--takeover", "7", "--patience", "3"]
+    results = compare.main(argv)
+    assert results["tennis_ball_pnp_v0"]["harc"]["trainer_args"] == ["--takeover", "7", "--patience", "3"]
+    for m in ("harc", "hilserl"):
+        cfg = json.loads((out / "tennis_ball_pnp_v0" / m / "s0" / "config.json").read_text())
+        assert (cfg["operator"]["takeover"], cfg["operator"]["patience"]) == (7, 3)
+    assert json.loads((out / "settings.json").read_text())["trainer_args"] == argv[-4:]
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        compare.main(["--out", str(out), "--methods", "harc", "--steps", "10", "--", *argv[-4:]])
+    assert "other settings (" in capsys.readouterr().err
 
 
 def test_gripper_command_obs_reaches_the_env_and_the_demos(tmp_path, demo_file):

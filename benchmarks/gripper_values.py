@@ -12,7 +12,9 @@ gripper prefers to stay instead of grasping or releasing (DESIGN §3.2-3.3, §4)
 
 `--outcomes N` also runs N evaluation episodes of the run's own policy (arm sampled, gripper greedy,
 no interventions) and counts how each ended: success; the object held over the target but never
-released; grasped but not brought to the target; never grasped.
+released; grasped but not brought to the target; never grasped; with the mean of the task's progress
+measure at the episodes' ends and at their best (DESIGN §2.4; in `block_relocation_v0` each cube in the
+container counts 1).
 """
 
 from __future__ import annotations
@@ -85,22 +87,24 @@ def moments(env, expert, seed: int):
         obs, *_ = env.step(action)
 
 
-def outcomes(run_dir: Path, cfg: RunConfig, episodes: int, seed: int) -> dict:
-    """How the policy's own evaluation episodes end (one object; multi-object tasks use the active one)."""
+def outcomes(run_dir: Path, cfg: RunConfig, episodes: int, seed: int) -> tuple[dict, dict]:
+    """How the policy's own evaluation episodes end (one object; multi-object tasks use the active one),
+    and the mean progress at their ends and at their best."""
     from trainers.evaluate import load_policy
 
     policy, _ = load_policy(run_dir)
     policy.seed(seed)
     env = make_env(cfg)
     counts = {"success": 0, "held_over_target_not_released": 0, "grasped_not_at_target": 0, "never_grasped": 0}
+    final, best = [], []
     for ep in range(episodes):
-        obs, _ = env.reset(seed=seed + ep)
+        obs, infos = env.reset(seed=seed + ep)
         grasped = over_target = False
-        info = {}
+        info, top = infos, -np.inf
         while env.agents:
             a_c, a_d = policy.act(obs["arm"], obs["gripper"], greedy_gripper=True)
             obs, _, _, _, info = env.step({"arm": a_c, "gripper": np.int64(a_d)})
-            task = env.task
+            task, top = env.task, max(top, float(info["arm"]["progress"]))
             if task.is_grasped():
                 grasped = True
                 xy = task.object_pos(task.active_object())[:2] - task.place_object_pos()[:2]
@@ -113,8 +117,10 @@ def outcomes(run_dir: Path, cfg: RunConfig, episodes: int, seed: int) -> dict:
             counts["grasped_not_at_target"] += 1
         else:
             counts["never_grasped"] += 1
+        final.append(float(info["arm"]["progress"]))
+        best.append(top)
     env.close()
-    return counts
+    return counts, {"final_mean": round(float(np.mean(final)), 4), "best_mean": round(float(np.mean(best)), 4)}
 
 
 def main(argv=None) -> dict:
@@ -149,7 +155,7 @@ def main(argv=None) -> dict:
                 summary[f"advantage_{key}"] = float((values[:, d] - values[:, STAY]).mean().round(4))
         result[name] = {"expert_action": ["open", "stay", "close"][d], "n": len(items), **summary}
     if args.outcomes:
-        result["outcomes"] = outcomes(Path(args.run), cfg, args.outcomes, args.seed + 1000)
+        result["outcomes"], result["progress"] = outcomes(Path(args.run), cfg, args.outcomes, args.seed + 1000)
     print(json.dumps(result, indent=2))
     return result
 

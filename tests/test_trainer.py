@@ -363,6 +363,7 @@ def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path, capsys):
     runs = out / "tennis_ball_pnp_v0"
     harc = values.main(["--run", str(runs / "harc" / "s0"), "--episodes", "1", "--outcomes", "1"])
     assert sum(harc["outcomes"].values()) == 1
+    assert harc["progress"]["best_mean"] >= harc["progress"]["final_mean"]
     assert set(harc["grasp"]) >= {"Q_task", "Q_grasp", "Q_task_expert_arm", "p_gripper", "advantage_Q_task"}
     assert harc["grasp"]["expert_action"] == "close" and harc["release"]["expert_action"] == "open"
     assert sum(harc["release"]["p_gripper"]) == pytest.approx(1.0, abs=1e-3)
@@ -411,3 +412,23 @@ def test_gripper_command_obs_reaches_the_env_and_the_demos(tmp_path, demo_file):
     )
     assert read_header(tmp_path / "b" / "demos.npz")["obs_spec"]["proprio"][0] == [18]
     assert json.loads((tmp_path / "b" / "config.json").read_text())["train"]["gripper_command_obs"] is True
+
+
+def test_operator_success_measures_what_the_rule_alone_achieves(capsys):
+    import importlib.util
+
+    from harc_marl.config import OperatorConfig
+
+    spec = importlib.util.spec_from_file_location("operator_success", Path("benchmarks/operator_success.py"))
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    never = bench.assisted_episodes("tennis_ball_pnp_v0", "passive", OperatorConfig(patience=10_000), 1)
+    assert never == {"success_rate": 0.0, "intervention_rate": 0.0}  # a still arm never succeeds alone
+    # the rule fires on the second step and the expert keeps control to the end: the expert's own success
+    whole = bench.assisted_episodes("tennis_ball_pnp_v0", "passive", OperatorConfig(patience=1, takeover=10_000), 1)
+    assert whole["success_rate"] == 1.0 and 0.9 < whole["intervention_rate"] < 1.0
+    with pytest.raises(ValueError, match="unknown policy 'sleepy'"):
+        bench.assisted_episodes("tennis_ball_pnp_v0", "sleepy", OperatorConfig(), 1)
+    rows = bench.main(["--env", "tennis_ball_pnp_v0", "--policy", "random", "--takeover", "5", "--episodes", "1"])
+    assert [(r["policy"], r["takeover"], r["patience"]) for r in rows] == [("random", 5, 20)]
+    assert "| `tennis_ball_pnp_v0` | random | 5 | 20 |" in capsys.readouterr().out

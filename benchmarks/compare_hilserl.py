@@ -102,8 +102,10 @@ def summarize(results: dict, methods: list[str]) -> str:
             r = per_method[m]
             cell = f"{100 * r['mean']:.0f} +- {100 * r['std']:.0f}"
             if m != "hilserl" and base is not None:
-                rel = (r["mean"] - base) / base * 100 if base > 0 else float("inf") if r["mean"] > 0 else 0.0
-                cell += f" ({rel:+.0f}%)" if np.isfinite(rel) else " (+inf%)"
+                if base > 0:
+                    cell += f" ({(r['mean'] - base) / base * 100:+.0f}%)"
+                else:  # no relative change from a baseline at 0
+                    cell += " (+inf%)" if r["mean"] > 0 else " (n/a)"
             cells.append(cell)
         lines.append(f"| `{task}` | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

@@ -432,3 +432,18 @@ def test_operator_success_measures_what_the_rule_alone_achieves(capsys):
     rows = bench.main(["--env", "tennis_ball_pnp_v0", "--policy", "random", "--takeover", "5", "--episodes", "1"])
     assert [(r["policy"], r["takeover"], r["patience"]) for r in rows] == [("random", 5, 20)]
     assert "| `tennis_ball_pnp_v0` | random | 5 | 20 |" in capsys.readouterr().out
+
+
+def test_compare_summary_gives_the_change_relative_to_hilserl():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("compare_hilserl", Path("benchmarks/compare_hilserl.py"))
+    compare = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(compare)
+
+    def table(harc, hil):
+        return compare.summarize({"t": {"harc": harc, "hilserl": hil}}, ["harc", "hilserl"]).splitlines()[-1]
+
+    assert table({"mean": 0.95, "std": 0.05}, {"mean": 0.25, "std": 0.1}) == "| `t` | 95 +- 5 (+280%) | 25 +- 10 |"
+    assert table({"mean": 0.0, "std": 0.0}, {"mean": 0.0, "std": 0.0}) == "| `t` | 0 +- 0 (n/a) | 0 +- 0 |"
+    assert table({"mean": 0.1, "std": 0.0}, {"mean": 0.0, "std": 0.0}) == "| `t` | 10 +- 0 (+inf%) | 0 +- 0 |"

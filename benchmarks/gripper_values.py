@@ -98,9 +98,9 @@ def outcomes(run_dir: Path, cfg: RunConfig, episodes: int, seed: int) -> tuple[d
     counts = {"success": 0, "held_over_target_not_released": 0, "grasped_not_at_target": 0, "never_grasped": 0}
     final, best = [], []
     for ep in range(episodes):
-        obs, infos = env.reset(seed=seed + ep)
+        obs, _ = env.reset(seed=seed + ep)
         grasped = over_target = False
-        info, top = infos, -np.inf
+        info, top = {}, -np.inf
         while env.agents:
             a_c, a_d = policy.act(obs["arm"], obs["gripper"], greedy_gripper=True)
             obs, _, _, _, info = env.step({"arm": a_c, "gripper": np.int64(a_d)})

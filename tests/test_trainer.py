@@ -20,6 +20,16 @@ from trainers.common import record_demos
 SMALL = ["--hidden-dim", "32", "--batch-size", "32", "--vector-features", "16", "--no-progress", "--threads", "1"]
 
 
+def _benchmark(name: str):
+    """Import benchmarks/<name>.py (a script folder, not a package)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, Path("benchmarks") / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def _run(tmp: Path, *extra: str) -> dict:
     return harc_cli.main(["--out", str(tmp), *SMALL, *extra])
 
@@ -325,11 +335,7 @@ def test_hilserl_cli_shares_the_run_format(tmp_path, demo_file):
 
 
 def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path, capsys):
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("compare_hilserl", Path("benchmarks/compare_hilserl.py"))
-    compare = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(compare)
+    compare = _benchmark("compare_hilserl")
     out = tmp_path / "cmp"
     results = compare.main(["--quick", "--out", str(out), "--methods", "harc,hilserl,harc_independent"])
     task = results["tennis_ball_pnp_v0"]
@@ -357,9 +363,7 @@ def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path, capsys):
     assert "other settings (trainer_args)" in capsys.readouterr().err
 
     # the gripper-value diagnostic reads these runs (benchmarks/gripper_values.py)
-    spec = importlib.util.spec_from_file_location("gripper_values", Path("benchmarks/gripper_values.py"))
-    values = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(values)
+    values = _benchmark("gripper_values")
     runs = out / "tennis_ball_pnp_v0"
     harc = values.main(["--run", str(runs / "harc" / "s0"), "--episodes", "1", "--outcomes", "1"])
     assert sum(harc["outcomes"].values()) == 1
@@ -374,11 +378,7 @@ def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path, capsys):
 
 
 def test_compare_hilserl_forwards_trainer_args_to_every_run(tmp_path, capsys):
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("compare_hilserl", Path("benchmarks/compare_hilserl.py"))
-    compare = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(compare)
+    compare = _benchmark("compare_hilserl")
     out = tmp_path / "cmp"
     argv = ["--quick", "--out", str(out), "--methods", "harc,hilserl", "--", "--takeover", "7", "--patience", "3"]
     results = compare.main(argv)
@@ -415,13 +415,7 @@ def test_gripper_command_obs_reaches_the_env_and_the_demos(tmp_path, demo_file):
 
 
 def test_operator_success_measures_what_the_rule_alone_achieves(capsys):
-    import importlib.util
-
-    from harc_marl.config import OperatorConfig
-
-    spec = importlib.util.spec_from_file_location("operator_success", Path("benchmarks/operator_success.py"))
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = _benchmark("operator_success")
     never = bench.assisted_episodes("tennis_ball_pnp_v0", "passive", OperatorConfig(patience=10_000), 1)
     assert never == {"success_rate": 0.0, "intervention_rate": 0.0}  # a still arm never succeeds alone
     # the rule fires on the second step and the expert keeps control to the end: the expert's own success
@@ -435,11 +429,7 @@ def test_operator_success_measures_what_the_rule_alone_achieves(capsys):
 
 
 def test_compare_summary_gives_the_change_relative_to_hilserl():
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("compare_hilserl", Path("benchmarks/compare_hilserl.py"))
-    compare = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(compare)
+    compare = _benchmark("compare_hilserl")
 
     def table(harc, hil):
         return compare.summarize({"t": {"harc": harc, "hilserl": hil}}, ["harc", "hilserl"]).splitlines()[-1]

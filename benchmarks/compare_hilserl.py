@@ -30,7 +30,7 @@ import numpy as np  # noqa: E402
 
 from harc_marl.config import METHODS  # noqa: E402
 from harc_marl.report import plot_runs  # noqa: E402
-from trainers.common import record_demos, train_main  # noqa: E402
+from trainers.common import build_parser, config_from_args, env_kwargs, record_demos, train_main  # noqa: E402
 
 QUICK = {
     "steps": 60,
@@ -172,7 +172,9 @@ def main(argv=None) -> dict:
     out = Path(args.out)
     same_for_all = {k: v for k, v in vars(args).items() if k not in ("tasks", "methods", "seeds", "out", "threads")}
     check_settings(p, out, {**same_for_all, "trainer_args": trainer_args})
-    env_options = {"gripper_command_in_proprio": True} if "--gripper-command-obs" in trainer_args else {}
+    # the env options the trainer arguments set, read as the trainer reads them (the demos must match)
+    trainer_cfg = config_from_args(build_parser(p.prog, "", METHODS).parse_args(trainer_args))
+    env_options = env_kwargs(trainer_cfg)
     results: dict = {}
     for task in tasks:
         results[task] = {}

@@ -9,7 +9,7 @@ import torch
 
 from harc_marl import checkpoint
 from harc_marl.config import OperatorConfig
-from harc_marl.demos import DemoWriter, load_demos
+from harc_marl.demos import DemoWriter, load_demos, read_header
 from harc_marl.loop import InProcessTransport, Learner
 from harc_marl.operator import ScriptedOperator
 from harc_marl.replay import MixedSampler, ReplayBuffer
@@ -387,6 +387,10 @@ def test_compare_hilserl_forwards_trainer_args_to_every_run(tmp_path, capsys):
         cfg = json.loads((out / "tennis_ball_pnp_v0" / m / "s0" / "config.json").read_text())
         assert (cfg["operator"]["takeover"], cfg["operator"]["patience"]) == (7, 3)
     assert json.loads((out / "settings.json").read_text())["trainer_args"] == argv[-4:]
+    cmd = tmp_path / "cmd"  # an env option in the trainer arguments reaches the shared demos too
+    compare.main(["--quick", "--out", str(cmd), "--methods", "harc", "--", "--gripper-command-obs"])
+    assert read_header(cmd / "tennis_ball_pnp_v0" / "demos_s0.npz")["obs_spec"]["proprio"][0] == [18]
+    assert read_header(out / "tennis_ball_pnp_v0" / "demos_s0.npz")["obs_spec"]["proprio"][0] == [17]
     capsys.readouterr()
     with pytest.raises(SystemExit):
         compare.main(["--out", str(out), "--methods", "harc", "--steps", "10", "--", *argv[-4:]])
@@ -394,8 +398,6 @@ def test_compare_hilserl_forwards_trainer_args_to_every_run(tmp_path, capsys):
 
 
 def test_gripper_command_obs_reaches_the_env_and_the_demos(tmp_path, demo_file):
-    from harc_marl.demos import read_header
-
     with pytest.raises(SystemExit, match="do not match"):  # demos recorded without the extra proprio entry
         _run(tmp_path / "a", "--steps", "5", "--demos", str(demo_file), "--gripper-command-obs")
     _run(

@@ -1,11 +1,14 @@
-"""What the scripted operator alone achieves: success of operator-assisted episodes under a trivial policy.
+"""What the scripted operator alone achieves: success and operator share under policies of rising quality.
 
-The stuck rule (DESIGN §2.4) hands control back after `takeover` steps, so how often a training episode
-can succeed depends on the task's length as much as on the learner. This measures it with a policy that
-learns nothing: `passive` (arm still, gripper "stay") or `random` (uniform arm and gripper actions),
-per task and rule setting, to size the rule before a comparison.
+The operator's rule (DESIGN §2.4) decides whether a training episode can succeed before anything is
+learned. This measures it with policies that learn nothing: `passive` (arm still, gripper "stay"),
+`random` (uniform arm and gripper actions), `expert50` (each step the scripted expert's action with
+probability 0.5, else a random one) and `expert` (the scripted expert itself), per task and rule
+setting. Targets: random + default rule >= 80 % success on every task, passive >= 90 %, and the
+operator's share falls as the policy improves (0 for the expert: it never takes over from progress).
 
-    python benchmarks/operator_success.py --env tennis_ball_pnp_v0 block_relocation_v0 --takeover 20 40
+    python benchmarks/operator_success.py                       # every task, the default (stage) rule
+    python benchmarks/operator_success.py --env block_relocation_v0 --release steps --takeover 20 40
 """
 
 from __future__ import annotations
@@ -17,56 +20,77 @@ import numpy as np
 
 import envs
 from harc_marl.config import OperatorConfig
-from harc_marl.operator import ScriptedOperator
+from harc_marl.operator import ScriptedOperator, with_task_defaults
 
-POLICIES = ("passive", "random")
+POLICIES = ("passive", "random", "expert50", "expert")
+
+
+def _policy_action(policy: str, expert, rng: np.random.Generator) -> dict:
+    if policy == "passive":
+        return {"arm": np.zeros(6, np.float32), "gripper": 1}
+    if policy == "expert" or (policy == "expert50" and rng.random() < 0.5):
+        return expert.act()
+    return {"arm": rng.uniform(-1, 1, 6).astype(np.float32), "gripper": int(rng.integers(3))}
 
 
 def assisted_episodes(env_id: str, policy: str, rule: OperatorConfig, episodes: int, seed: int = 0) -> dict:
     """Success rate and operator share of `episodes` seeded episodes of `policy` under the scripted operator."""
     if policy not in POLICIES:
         raise ValueError(f"unknown policy {policy!r}; known: {', '.join(POLICIES)}")
-    env = envs.make(env_id)
+    env = envs.make(env_id, obs_mode="state")
+    rule = with_task_defaults(rule, env.operator_defaults)
     operator = ScriptedOperator(envs.make_expert(env), rule)
+    own_expert = envs.make_expert(env)  # the policy's own copy (its wait counter is its own)
     rng = np.random.default_rng(seed)
-    successes, shares = [], []
+    successes, shares, steps = [], [], []
     for ep in range(episodes):
         _, infos = env.reset(seed=seed + ep)
         operator.reset()
+        own_expert.reset()
         info, intervened = infos["arm"], 0
         while env.agents:
             action = operator.act(info)
             if action is None:
-                if policy == "passive":
-                    action = {"arm": np.zeros(6, np.float32), "gripper": 1}
-                else:
-                    action = {"arm": rng.uniform(-1, 1, 6).astype(np.float32), "gripper": int(rng.integers(3))}
+                action = _policy_action(policy, own_expert, rng)
             else:
                 intervened += 1
             _, _, _, _, infos = env.step(action)
             info = infos["arm"]
         successes.append(float(info["is_success"]))
         shares.append(intervened / env.num_cycles)
+        steps.append(env.num_cycles)
     env.close()
-    return {"success_rate": float(np.mean(successes)), "intervention_rate": float(np.mean(shares))}
+    return {
+        "success_rate": float(np.mean(successes)),
+        "intervention_rate": float(np.mean(shares)),
+        "episode_steps": float(np.mean(steps)),
+        "patience": rule.patience,
+        "takeover": rule.takeover,
+    }
 
 
 def main(argv=None) -> list[dict]:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", nargs="*", default=list(envs.ENV_IDS), help="env ids (default: all)")
-    p.add_argument("--policy", nargs="*", default=list(POLICIES), choices=POLICIES)
-    p.add_argument("--takeover", nargs="*", type=int, default=[20], help="steps the operator keeps control")
-    p.add_argument("--patience", nargs="*", type=int, default=[20], help="steps without progress before it does")
+    p.add_argument("--policy", nargs="*", default=list(POLICIES), choices=POLICIES, help="policies (default: all)")
+    p.add_argument("--release", nargs="*", default=["stage"], choices=["stage", "steps"], help="hand-back rules")
+    p.add_argument("--takeover", nargs="*", type=int, default=[0], help="takeover lengths (0: the task's default)")
+    p.add_argument("--patience", nargs="*", type=int, default=[0], help="patience values (0: the task's default)")
     p.add_argument("--episodes", type=int, default=20, help="seeded episodes per setting (seeds 0..N-1)")
     args = p.parse_args(argv)
     rows = []
-    print("| env | policy | takeover | patience | success | operator share |\n|---|---|---|---|---|---|")
-    for env_id, policy, takeover, patience in itertools.product(args.env, args.policy, args.takeover, args.patience):
-        r = assisted_episodes(env_id, policy, OperatorConfig(patience=patience, takeover=takeover), args.episodes)
-        rows.append({"env": env_id, "policy": policy, "takeover": takeover, "patience": patience, **r})
+    print(
+        "| env | policy | release | takeover | patience | success | operator share | episode steps |\n"
+        "|---|---|---|---|---|---|---|---|"
+    )
+    settings = itertools.product(args.env, args.release, args.takeover, args.patience, args.policy)
+    for env_id, release, takeover, patience, policy in settings:
+        rule = OperatorConfig(patience=patience, takeover=takeover, release=release)
+        r = assisted_episodes(env_id, policy, rule, args.episodes)
+        rows.append({"env": env_id, "policy": policy, "release": release, **r})
         print(
-            f"| `{env_id}` | {policy} | {takeover} | {patience} | {r['success_rate']:.2f} | "
-            f"{r['intervention_rate']:.2f} |",
+            f"| `{env_id}` | {policy} | {release} | {r['takeover']} | {r['patience']} | {r['success_rate']:.2f} | "
+            f"{r['intervention_rate']:.2f} | {r['episode_steps']:.0f} |",
             flush=True,
         )
     return rows

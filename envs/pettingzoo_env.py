@@ -46,7 +46,9 @@ class HarcParallelEnv(ParallelEnv):
         shaping_gamma: float = 0.97,
         switch_penalty: float = -0.02,
         render_size: tuple[int, int] = (480, 640),
-        gripper_command_in_proprio: bool = False,
+        gripper_command_in_proprio: bool = True,
+        proprio_noise_std: float = 0.0,
+        state_noise_std: float = 0.0,
     ):
         if obs_mode not in OBS_MODES:
             raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {obs_mode!r}")
@@ -54,8 +56,18 @@ class HarcParallelEnv(ParallelEnv):
             raise ValueError(f"image_size must be an int in [16, 480], got {image_size!r}")
         if not isinstance(visual_randomization, (bool, np.bool_)):
             raise ValueError(f"visual_randomization must be a bool, got {visual_randomization!r}")
-        if not np.isfinite(image_noise_std) or image_noise_std < 0:
-            raise ValueError(f"image_noise_std must be a finite number >= 0, got {image_noise_std!r}")
+        for name, value in (
+            ("image_noise_std", image_noise_std),
+            ("proprio_noise_std", proprio_noise_std),
+            ("state_noise_std", state_noise_std),
+        ):
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float, np.number))
+                or not np.isfinite(value)
+                or value < 0
+            ):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         if max_cycles is not None and (
             isinstance(max_cycles, bool) or not isinstance(max_cycles, (int, np.integer)) or max_cycles < 1
         ):
@@ -77,6 +89,7 @@ class HarcParallelEnv(ParallelEnv):
         self.render_mode, self.render_size = render_mode, tuple(render_size)
         self.shaping_gamma, self.switch_penalty = float(shaping_gamma), float(switch_penalty)
         self.gripper_command_in_proprio = bool(gripper_command_in_proprio)
+        self.proprio_noise_std, self.state_noise_std = float(proprio_noise_std), float(state_noise_std)
         self.metadata = {**self.metadata, "name": f"{task.name}_v0"}
 
         root, arm, gripper = task.build_scene()
@@ -106,6 +119,12 @@ class HarcParallelEnv(ParallelEnv):
         self._act_spaces = {ARM: spaces.Box(-1.0, 1.0, (6,), np.float32), GRIPPER: spaces.Discrete(3)}
         n_state = self.state().shape[0]
         self.state_space = spaces.Box(-np.inf, np.inf, (n_state,), np.float32)
+
+    @property
+    def operator_defaults(self) -> dict:
+        """The task's defaults for the scripted operator's rule (DESIGN §2.4)."""
+        c = self.task.config
+        return {"patience": c.operator_patience, "takeover": c.operator_takeover}
 
     # ------------------------------------------------------------------ spaces
     @staticmethod
@@ -224,11 +243,8 @@ class HarcParallelEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ rewards
     def _potential(self) -> float:
-        """Phi(s) = clip((x - x_min) / (x_max - x_min), 0, 1) (DESIGN §2.3)."""
-        g = self.robot.gripper
-        x = self.robot.gripper_force() if g.force_sensor else g.width_open - self.robot.gripper_width()
-        lo, hi = g.potential_bounds
-        return float(np.clip((x - lo) / (hi - lo), 0.0, 1.0))
+        """Phi(s), the task's grasp potential (DESIGN §2.3)."""
+        return self.task.grasp_potential()
 
     def _info(self, r_task, r_grasp, phi, phi_next, penalty, success) -> dict:
         return {
@@ -239,25 +255,36 @@ class HarcParallelEnv(ParallelEnv):
             "switch_penalty": float(penalty),
             "is_success": float(success),
             "progress": float(self.task.progress()),
+            "stage": float(self.task.stage()),
             "object_in_workspace": float(self.task.object_in_workspace()),
         }
 
     # ------------------------------------------------------------------ observations
     def proprio(self) -> np.ndarray:
         """TCP pos (3), 6-D rotation (6), linear and angular velocity (6), opening (1), force (1, optional),
-        and, with `gripper_command_in_proprio`, the commanded gripper state (1: 0 open, 1 closed)."""
+        and, with `gripper_command_in_proprio` (default), the commanded gripper state (1: 0 open, 1 closed).
+
+        `proprio_noise_std` adds Gaussian noise to the measured entries (not to the command, which the
+        robot knows exactly)."""
         r = self.robot
         parts = [r.tcp_pos, rot6d(r.tcp_mat), r.tcp_velocity(), [r.gripper_opening()]]
         if self.task.config.gripper_force_in_proprio:
             parts.append([r.gripper_force()])
+        measured = self._noisy(np.concatenate(parts), self.proprio_noise_std)
         if self.gripper_command_in_proprio:
-            parts.append([float(self.gripper_closed)])
-        return np.concatenate(parts).astype(np.float32)
+            measured = np.append(measured, float(self.gripper_closed))
+        return measured.astype(np.float32)
+
+    def _noisy(self, x: np.ndarray, std: float) -> np.ndarray:
+        """x plus seeded Gaussian noise (the episode's noise stream, like `image_noise_std`)."""
+        return x + self._noise_rng.normal(0.0, std, x.shape) if std > 0 else x
 
     def _state_features(self) -> tuple[np.ndarray, np.ndarray]:
-        """Privileged features: object poses + target in the base frame; object poses in the TCP frame.
+        """Privileged features (DESIGN §2.2): object poses + target in the base frame for the arm; object
+        poses + target in the TCP frame for the gripper (what its wrist camera would show).
 
         Rotations are left out for objects whose orientation carries no task information (a ball).
+        `state_noise_std` adds Gaussian noise to every feature.
         """
         tcp, tcp_mat = self.robot.tcp_pos, self.robot.tcp_mat
         scene, wrist = [], []
@@ -269,8 +296,14 @@ class HarcParallelEnv(ParallelEnv):
             if with_rotation[i]:
                 scene.append(rot6d(m))
                 wrist.append(rot6d(tcp_mat.T @ m))
-        scene.append(self.task.target_pos())
-        return np.concatenate(scene).astype(np.float32), np.concatenate(wrist).astype(np.float32)
+        target = self.task.target_pos()
+        scene.append(target)
+        wrist.append(tcp_mat.T @ (target - tcp))
+        std = self.state_noise_std
+        return (
+            self._noisy(np.concatenate(scene), std).astype(np.float32),
+            self._noisy(np.concatenate(wrist), std).astype(np.float32),
+        )
 
     def _camera_image(self, camera: str) -> np.ndarray:
         img = self.robot.render(camera, self.image_size, self.image_size)

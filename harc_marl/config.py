@@ -63,9 +63,13 @@ class AgentConfig:
 class OperatorConfig:
     """The scripted operator's stuck rule (DESIGN §2.4)."""
 
-    patience: int = _f(20, "take over when progress has not improved for this many steps")
-    takeover: int = _f(20, "steps the operator keeps control once it takes over")
+    patience: int = _f(0, "take over when progress has not improved for this many steps (0: the task's default)")
+    takeover: int = _f(0, "most steps one takeover lasts; exact length with --release steps (0: the task's default)")
+    release: str = _f(
+        "stage", "hand back at the next new stage (stage) or after takeover steps (steps)", ("stage", "steps")
+    )
     min_improvement: float = _f(0.01, "progress must rise by this much to count as an improvement")
+    loss_patience: int = _f(3, "release=stage: take over once the stage has stayed below its best for this many steps")
     budget: int = _f(-1, "max intervened steps per episode (-1: unlimited)")
 
 
@@ -92,7 +96,9 @@ class TrainConfig:
     checkpoint_every: int = _f(5000, "env steps between checkpoints")
     threads: int = _f(0, "torch CPU threads (0: torch's default)")
     progress: bool = _f(True, "show a progress bar")
-    gripper_command_obs: bool = _f(False, "env option: append the commanded gripper state to proprio (not in v0)")
+    gripper_command_obs: bool = _f(True, "env option: the commanded gripper state in proprio (DESIGN §2.2)")
+    proprio_noise_std: float = _f(0.0, "env option: Gaussian noise (std) on the measured proprio entries")
+    state_noise_std: float = _f(0.0, "env option: Gaussian noise (std) on the privileged state features")
 
 
 @dataclass
@@ -135,10 +141,9 @@ def validate(cfg: RunConfig) -> None:
         "vector_features": a.vector_features,
         "buffer_capacity": t.buffer_capacity,
         "sync_every": t.sync_every,
+        "loss_patience": o.loss_patience,
         "image_size": t.image_size,
         "eval_episodes": t.eval_episodes,
-        "takeover": o.takeover,
-        "patience": o.patience,
     }
     for name, value in positive.items():
         if value < 1:
@@ -152,8 +157,10 @@ def validate(cfg: RunConfig) -> None:
         "checkpoint_every",
         "threads",
         "drq_pad",
+        "patience",
+        "takeover",
     ):
-        section = a if hasattr(a, name) else t
+        section = next(x for x in (a, t, o) if hasattr(x, name))
         if getattr(section, name) < 0:
             raise ValueError(f"{name} must be >= 0, got {getattr(section, name)}")
     if not 0.0 <= a.demo_fraction <= 1.0:
@@ -162,6 +169,9 @@ def validate(cfg: RunConfig) -> None:
         raise ValueError(f"gamma must be in (0, 1), got {a.gamma}")
     if not 0.0 < a.tau <= 1.0:
         raise ValueError(f"tau must be in (0, 1], got {a.tau}")
+    for name in ("proprio_noise_std", "state_noise_std"):
+        if getattr(t, name) < 0:
+            raise ValueError(f"{name} must be >= 0, got {getattr(t, name)}")
     for name in ("critic_lr", "actor_lr", "gripper_lr", "temperature_lr", "init_alpha_c", "init_alpha_d"):
         if getattr(a, name) <= 0:
             raise ValueError(f"{name} must be > 0, got {getattr(a, name)}")

@@ -1,4 +1,4 @@
-"""Interventions: the operator interface and the scripted operator with the stuck rule (DESIGN §2.4).
+"""Interventions: the operator interface and the scripted operator with its hand-back rules (DESIGN §2.4).
 
 An operator returns a joint action or None each step; a non-None action replaces the policy's and
 the step is flagged `intervened`. The rule is the same for every method compared.
@@ -6,6 +6,7 @@ the step is flagged `intervened`. The rule is the same for every method compared
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Protocol
 
 from harc_marl.config import OperatorConfig
@@ -62,9 +63,24 @@ class StuckRule:
 
 
 class ScriptedOperator:
-    """Plays the human with a scripted expert: takes over for `takeover` steps when the rule fires."""
+    """Plays the human with a scripted expert (DESIGN §2.4), with one of two hand-back rules.
+
+    Both take over when progress has not improved for `patience` steps (or an object left the workspace).
+    - `release="stage"` (default): also take over when the stage (`info["stage"]`: grasped, then placed,
+      per object) has stayed below the highest the policy reached since it got control for `loss_patience`
+      steps (it dropped the object, knocked a placed one out); once in control, hold it until the episode
+      reaches a stage it has not reached before, or for at most `takeover` steps. Every takeover so adds
+      a milestone, so the expert can finish against an unhelpful policy, and a policy that makes
+      progress is never interrupted.
+    - `release="steps"`: keep control for exactly `takeover` steps (the first version's rule).
+    """
 
     def __init__(self, expert, cfg: OperatorConfig):
+        if cfg.patience < 1 or cfg.takeover < 1:
+            raise ValueError(
+                f"the operator needs patience and takeover >= 1 (got {cfg.patience}, {cfg.takeover}): "
+                "resolve the task's defaults first (with_task_defaults)"
+            )
         self.expert, self.cfg = expert, cfg
         self.rule = StuckRule(cfg)
         self.reset()
@@ -73,30 +89,71 @@ class ScriptedOperator:
         self.rule.reset()
         self.remaining = 0
         self.used = 0
+        self.best_stage = -1  # highest stage of the episode so far
+        self.held = -1  # highest stage since the policy got control
+        self.below = 0  # consecutive policy steps below it
+
+    def _take_over(self, info: dict) -> bool:
+        stuck = self.rule.stuck(info)
+        if self.cfg.release == "stage":
+            stage = int(info["stage"])
+            self.below = self.below + 1 if stage < self.held else 0
+            self.held = max(self.held, stage)
+            lost = self.below >= self.cfg.loss_patience  # not a contact flicker or a bounce
+            stuck = stuck or lost
+        return stuck and (self.cfg.budget < 0 or self.used < self.cfg.budget)
+
+    def _hand_back(self) -> None:
+        self.remaining = 0
+        self.rule.reset()  # the policy gets `patience` fresh steps after a takeover
+        self.held, self.below = -1, 0
 
     def act(self, info: dict) -> dict | None:
-        if self.remaining == 0:
-            stuck = self.rule.stuck(info)
-            within_budget = self.cfg.budget < 0 or self.used < self.cfg.budget
-            if stuck and within_budget:
-                self.remaining = (
-                    self.cfg.takeover if self.cfg.budget < 0 else min(self.cfg.takeover, self.cfg.budget - self.used)
-                )
-                self.expert.reset()
+        stage = int(info.get("stage", 0))
+        reached_new = stage > self.best_stage
+        self.best_stage = max(self.best_stage, stage)
+        if self.remaining > 0 and self.cfg.release == "stage" and reached_new:
+            self._hand_back()  # the operator's takeover reached a new milestone
+        if self.remaining == 0 and self._take_over(info):
+            self.remaining = self.cfg.takeover
+            if self.cfg.budget >= 0:
+                self.remaining = min(self.remaining, self.cfg.budget - self.used)
+            self.expert.reset()
         if self.remaining == 0:
             return None
         self.remaining -= 1
         self.used += 1
         if self.remaining == 0:
-            self.rule.reset()  # the policy gets `patience` fresh steps after a takeover
+            self._hand_back()
         return self.expert.act()
 
     def state_dict(self) -> dict:
         expert = self.expert.state_dict() if hasattr(self.expert, "state_dict") else {}
-        return {"rule": self.rule.state_dict(), "remaining": self.remaining, "used": self.used, "expert": expert}
+        return {
+            "rule": self.rule.state_dict(),
+            "remaining": self.remaining,
+            "used": self.used,
+            "best_stage": self.best_stage,
+            "held": self.held,
+            "below": self.below,
+            "expert": expert,
+        }
 
     def load_state_dict(self, s: dict) -> None:
         self.rule.load_state_dict(s["rule"])
         self.remaining, self.used = int(s["remaining"]), int(s["used"])
+        self.best_stage, self.held = int(s.get("best_stage", -1)), int(s.get("held", -1))
+        self.below = int(s.get("below", 0))
         if hasattr(self.expert, "load_state_dict"):
             self.expert.load_state_dict(s["expert"])
+
+
+def with_task_defaults(cfg: OperatorConfig, defaults: dict) -> OperatorConfig:
+    """`cfg` with its 0 (= task default) fields taken from the task's `defaults` (`patience`, `takeover`)."""
+    values = dataclasses.asdict(cfg)
+    for name in ("patience", "takeover"):
+        if values[name] == 0:
+            if name not in defaults:
+                raise ValueError(f"operator {name} is 0 (the task's default) but the env names no default")
+            values[name] = int(defaults[name])
+    return OperatorConfig(**values)

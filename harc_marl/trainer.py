@@ -21,7 +21,7 @@ from harc_marl.config import RunConfig, validate
 from harc_marl.demos import load_demos
 from harc_marl.loop import ActorWorker, InProcessTransport, Learner
 from harc_marl.metrics import MetricsLogger, RunningAverage, expert_episodes, truncate_jsonl
-from harc_marl.operator import NoOperator, ScriptedOperator
+from harc_marl.operator import NoOperator, ScriptedOperator, with_task_defaults
 from harc_marl.replay import MixedSampler, ReplayBuffer
 
 CKPT = "checkpoint.pt"
@@ -100,6 +100,8 @@ class Trainer:
         self.policy = Policy(self.spec, a, self.device)
         self.policy.seed(t.seed + 1)
         self.transport = InProcessTransport()
+        # the operator's 0 fields take the task's defaults; config.json records the numbers used
+        cfg.operator = with_task_defaults(cfg.operator, getattr(self.env, "operator_defaults", {}))
         operator = ScriptedOperator(make_expert(self.env), cfg.operator) if t.operator == "scripted" else NoOperator()
         self.actor = ActorWorker(self.env, self.policy, operator, self.transport, seed=t.seed)
         sampler = MixedSampler(

@@ -156,21 +156,109 @@ def test_potential_rises_on_grasp_falls_on_release_and_switch_penalty_only_on_fl
     env.close()
 
 
-def test_empty_close_potential_follows_the_sensed_quantity(env_id):
-    """Force-sensing grippers: closing on nothing gives no potential. Closure-based ones (DESIGN §2.3:
-    no force in proprio) read the closure, which is full when the fingers close on nothing."""
+def test_empty_closure_has_no_potential(env_id):
+    """An empty, fully closed gripper is outside every object's band (DESIGN §2.3), whatever it senses."""
     env = envs.make(env_id, obs_mode="state")
     env.reset(seed=0)
     for _ in range(8):
         _, _, _, _, info = env.step({"arm": np.zeros(6, np.float32), "gripper": 2})
     assert env.robot.gripper_opening() < 0.05
-    if env.robot.gripper.force_sensor is not None:
-        assert info["arm"]["next_potential"] < 0.05
-        assert env.observation_space("arm")["proprio"].shape == (17,)  # force is the last entry
-    else:
-        assert info["arm"]["next_potential"] == 1.0
-        assert env.observation_space("arm")["proprio"].shape == (16,)  # no force entry
+    assert info["arm"]["next_potential"] == 0.0
+    assert env.task.grasp_potential(needs_contact=False) == 0.0
+    n = 18 if env.robot.gripper.force_sensor is not None else 17  # force entry only where it is sensed
+    assert env.observation_space("arm")["proprio"].shape == (n,)
     env.close()
+
+
+def test_potential_needs_the_opening_band_and_two_fingers(env_id):
+    """Phi counts a reading only inside an object's opening band and, in sim, with both fingers on it."""
+    env = envs.make(env_id, obs_mode="state")
+    env.reset(seed=0)
+    task, robot = env.task, env.robot
+    band = task.config.grasp_bands[0]
+    x_full = band.bounds[1] + 0.01
+    x_of = (
+        (lambda: x_full) if robot.gripper.force_sensor else (lambda: robot.gripper.width_open - robot.gripper_width())
+    )
+    inside = 0.5 * sum(band.opening)
+    fake = {"opening": inside, "contacts": 2}
+    robot.gripper_opening = lambda: fake["opening"]
+    robot.gripper_force = lambda: x_full
+    robot.gripper_width = lambda: robot.gripper.width_open * fake["opening"]
+    robot.contacts_with_fingers = lambda body: fake["contacts"]
+    expected = float(np.clip((x_of() - band.bounds[0]) / (band.bounds[1] - band.bounds[0]), 0, 1))
+    assert task.grasp_potential() == pytest.approx(expected) and expected > 0.5
+    fake["contacts"] = 1  # one finger pushing the object
+    assert task.grasp_potential() == 0.0
+    assert task.grasp_potential(needs_contact=False) == pytest.approx(expected)
+    fake["contacts"] = 2
+    for outside in (band.opening[0] - 0.02, band.opening[1] + 0.02):  # past the band: pressed open, or empty
+        fake["opening"] = outside
+        others = [b for b in task.config.grasp_bands if b.opening[0] <= outside <= b.opening[1]]
+        if not others:
+            assert task.grasp_potential() == 0.0
+    env.close()
+
+
+def test_every_task_has_one_grasp_band_per_object(env_id):
+    import dataclasses
+
+    env = envs.make(env_id, obs_mode="state")
+    task = env.task
+    assert len(task.config.grasp_bands) == len(task.object_ids)
+    for band in task.config.grasp_bands:
+        assert 0.0 < band.opening[0] < band.opening[1] < 1.0 and band.bounds[0] < band.bounds[1]
+    bad = dataclasses.replace(task.config, grasp_bands=task.config.grasp_bands[:-1] or ())
+    with pytest.raises(ValueError, match="one GraspBand per object"):
+        envs.registry.HarcParallelEnv(type(task)(bad), obs_mode="state")
+    env.close()
+
+
+def test_expert_grasp_gives_full_potential_and_fakes_none(env_id):
+    """benchmarks/grasp_potential.py on one seed: every expert grasp >= 0.9, every fake case <= 0.1."""
+    bench = _load_benchmark("grasp_potential")
+    env = envs.make(env_id, obs_mode="state")
+    real = bench.expert_grasps(env, seed=3)
+    assert len(real) == len(env.task.object_ids)
+    assert all(phi >= 0.9 for phi, _ in real.values()), real
+    fakes = {**bench.fake_cases(env, seed=3), **bench.beside_cases(env, seed=3)}
+    assert all(phi <= 0.1 for phi, _ in fakes.values()), fakes
+    env.close()
+
+
+def _load_benchmark(name: str):
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(name, Path("benchmarks") / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_sensor_noise_is_seeded_off_by_default_and_spares_the_command(env_id):
+    plain = envs.make(env_id, obs_mode="state")
+    noisy = envs.make(env_id, obs_mode="state", proprio_noise_std=0.01, state_noise_std=0.02)
+    again = envs.make(env_id, obs_mode="state", proprio_noise_std=0.01, state_noise_std=0.02)
+    ref, _ = plain.reset(seed=4)
+    obs, _ = noisy.reset(seed=4)
+    same, _ = again.reset(seed=4)
+    for agent in ("arm", "gripper"):
+        for key in obs[agent]:
+            np.testing.assert_array_equal(obs[agent][key], same[agent][key])  # deterministic
+
+    def rms(a, b):
+        return float(np.sqrt(np.mean((a.astype(np.float64) - b) ** 2)))
+
+    assert 0.002 < rms(obs["arm"]["proprio"][:-1], ref["arm"]["proprio"][:-1]) < 0.04  # std 0.01
+    assert obs["arm"]["proprio"][-1] == ref["arm"]["proprio"][-1] == 0.0  # the command is exact
+    assert 0.004 < rms(obs["arm"]["scene_state"], ref["arm"]["scene_state"]) < 0.08  # std 0.02
+    np.testing.assert_array_equal(obs["arm"]["proprio"], obs["gripper"]["proprio"])  # one sensor, one reading
+    for kw in ({"proprio_noise_std": -1.0}, {"state_noise_std": float("nan")}, {"proprio_noise_std": "x"}):
+        with pytest.raises(ValueError, match=next(iter(kw))):
+            envs.make(env_id, obs_mode="state", **kw)
+    for e in (plain, noisy, again):
+        e.close()
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -221,9 +309,9 @@ def test_render_pictures_script_makes_one_strip_per_task(tmp_path):
     assert strip.shape == (96, 320 + 96 * (n_views - 1), 3) and strip.dtype == np.uint8  # render view 320 wide
 
 
-def test_gripper_command_in_proprio_is_opt_in_and_tracks_the_command(env_id):
-    plain = envs.make(env_id, obs_mode="state")
-    env = envs.make(env_id, obs_mode="state", gripper_command_in_proprio=True)
+def test_gripper_command_in_proprio_by_default_and_tracks_the_command(env_id):
+    plain = envs.make(env_id, obs_mode="state", gripper_command_in_proprio=False)
+    env = envs.make(env_id, obs_mode="state")
     n = plain.observation_space("arm")["proprio"].shape[0]
     assert env.observation_space("gripper")["proprio"].shape == (n + 1,)
     obs, _ = env.reset(seed=0)

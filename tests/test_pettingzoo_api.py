@@ -79,7 +79,7 @@ def test_observation_split_and_spaces(env_id):
         assert env.observation_space(agent).contains(obs[agent])
         assert obs[agent]["wrist"].shape == (32, 32, 3) and obs[agent]["wrist"].dtype == np.uint8
     np.testing.assert_array_equal(obs["arm"]["wrist"], obs["gripper"]["wrist"])
-    n_proprio = 17 if env.task.config.gripper_force_in_proprio else 16
+    n_proprio = 18 if env.task.config.gripper_force_in_proprio else 17  # + the commanded gripper state
     assert obs["arm"]["proprio"].shape == (n_proprio,)
     env.close()
 

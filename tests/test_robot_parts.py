@@ -133,6 +133,9 @@ def test_observation_split_per_task(env_id, obs_mode):
         assert set(obs["arm"]) == {"scene_state", "wrist_state", "proprio"}
         n_objects = len(env.task.object_names())
         assert obs["arm"]["scene_state"].shape[0] >= 3 * n_objects + 3  # every object's position + the target
+        # the gripper's features end with the target in the TCP frame (what its wrist camera would show)
+        target_in_tcp = env.robot.tcp_mat.T @ (env.task.target_pos() - env.robot.tcp_pos)
+        np.testing.assert_allclose(obs["gripper"]["wrist_state"][-3:], target_in_tcp, atol=1e-5)
     else:
         assert set(obs["gripper"]) == {"wrist", "proprio"}
         assert set(obs["arm"]) == {*env.scene_camera_keys, "wrist", "proprio"}
@@ -140,6 +143,6 @@ def test_observation_split_per_task(env_id, obs_mode):
             assert not np.array_equal(obs["arm"][key], obs["arm"]["wrist"])
     expected = {"block_relocation_v0": ["head"]}.get(env_id, ["side"])
     assert env.scene_camera_keys == expected
-    proprio = 17 if env.task.config.gripper_force_in_proprio else 16
+    proprio = 18 if env.task.config.gripper_force_in_proprio else 17  # + the commanded gripper state
     assert obs["arm"]["proprio"].shape == obs["gripper"]["proprio"].shape == (proprio,)
     env.close()

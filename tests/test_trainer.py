@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 import torch
 
+import envs
 from harc_marl import checkpoint
 from harc_marl.config import OperatorConfig
 from harc_marl.demos import DemoWriter, load_demos, read_header
 from harc_marl.loop import InProcessTransport, Learner
-from harc_marl.operator import ScriptedOperator
+from harc_marl.operator import ScriptedOperator, with_task_defaults
 from harc_marl.replay import MixedSampler, ReplayBuffer
 from tests.agent_fixtures import STATE_SPEC, tiny_core
 from trainers import harc as harc_cli
@@ -141,7 +142,7 @@ def test_resume_is_exact(tmp_path, demo_file):
 
 
 def test_demo_file_checks(tmp_path, demo_file):
-    spec = {"proprio": ((17,), np.float32), "scene_state": ((6,), np.float32), "wrist_state": ((3,), np.float32)}
+    spec = {"proprio": ((18,), np.float32), "scene_state": ((6,), np.float32), "wrist_state": ((6,), np.float32)}
     buf = ReplayBuffer(1000, spec)
     header = load_demos(demo_file, buf, "tennis_ball_pnp_v0", "state")
     assert header["episodes"] == 2 and len(buf) == header["transitions"]
@@ -149,7 +150,7 @@ def test_demo_file_checks(tmp_path, demo_file):
         load_demos(demo_file, ReplayBuffer(1000, spec), "banana_pnp_v0", "state")
     with pytest.raises(ValueError, match="obs_mode"):
         load_demos(demo_file, ReplayBuffer(1000, spec), "tennis_ball_pnp_v0", "pixels")
-    wrong = dict(spec, proprio=((16,), np.float32))
+    wrong = dict(spec, proprio=((17,), np.float32))
     with pytest.raises(ValueError, match="do not match"):
         load_demos(demo_file, ReplayBuffer(1000, wrong), "tennis_ball_pnp_v0", "state")
     bogus = tmp_path / "bogus.npz"
@@ -228,20 +229,57 @@ class _FakeExpert:
 
 
 def test_scripted_operator_stuck_rule():
+    """The first version's rule (`release="steps"`): exactly `takeover` steps after `patience` without gain."""
     expert = _FakeExpert()
-    op = ScriptedOperator(expert, OperatorConfig(patience=3, takeover=2, min_improvement=0.01))
+    op = ScriptedOperator(expert, OperatorConfig(patience=3, takeover=2, min_improvement=0.01, release="steps"))
     op.reset()
-    info = {"progress": 0.0, "object_in_workspace": 1.0}
+    info = {"progress": 0.0, "object_in_workspace": 1.0, "stage": 0.0}
     acts = [op.act(dict(info, progress=0.0)) for _ in range(6)]
     assert [a is not None for a in acts] == [False, False, False, True, True, False]  # 3 steps without gain
     assert expert.resets == 1
     improving = [op.act(dict(info, progress=0.1 * i)) for i in range(1, 6)]
     assert all(a is None for a in improving)
     assert op.act(dict(info, progress=10.0, object_in_workspace=0.0)) is not None  # object left: at once
-    budget = ScriptedOperator(_FakeExpert(), OperatorConfig(patience=1, takeover=5, budget=3))
+    budget = ScriptedOperator(_FakeExpert(), OperatorConfig(patience=1, takeover=5, budget=3, release="steps"))
     budget.reset()
     taken = sum(budget.act(dict(info)) is not None for _ in range(20))
     assert taken == 3
+
+
+def test_scripted_operator_stage_rule_hands_back_at_a_new_stage_and_catches_losses():
+    """`release="stage"` (default): hold control until a stage the episode never reached, take over when the
+    policy loses a stage for `loss_patience` steps, never while the policy makes progress (DESIGN §2.4)."""
+    expert = _FakeExpert()
+    op = ScriptedOperator(expert, OperatorConfig(patience=3, takeover=50, loss_patience=2))
+    op.reset()
+
+    def step(progress, stage, workspace=1.0):
+        return op.act({"progress": progress, "object_in_workspace": workspace, "stage": float(stage)}) is not None
+
+    assert [step(0.0, 0) for _ in range(4)] == [False, False, False, True]  # stuck for 3 steps
+    assert all(step(0.0, 0) for _ in range(10))  # no new stage yet: the operator keeps control
+    assert not step(0.5, 1)  # grasped: a stage the episode had not reached, control goes back at once
+    assert expert.resets == 1
+    assert [step(0.5 + 0.1 * i, 1) for i in range(1, 30)] == [False] * 29  # progress: never interrupted
+    assert [step(3.0, 0) for _ in range(3)] == [False, True, True]  # dropped: a loss, after 2 steps
+    assert step(3.0, 1) and step(3.0, 0)  # re-grasped: not new (1 was reached), so it keeps control
+    assert not step(3.0, 2)  # placed: new, handed back
+    limited = ScriptedOperator(_FakeExpert(), OperatorConfig(patience=1, takeover=4))
+    limited.reset()
+    held = [limited.act({"progress": 0.0, "object_in_workspace": 1.0, "stage": 0.0}) is not None for _ in range(8)]
+    assert held[:6] == [False, True, True, True, True, False]  # the step limit ends a takeover with no new stage
+    with pytest.raises(ValueError, match="task's defaults"):
+        ScriptedOperator(_FakeExpert(), OperatorConfig())  # 0 = the task's default, unresolved
+
+
+def test_operator_defaults_come_from_the_task():
+    env = envs.make("block_relocation_v0", obs_mode="state")
+    cfg = with_task_defaults(OperatorConfig(), env.operator_defaults)
+    assert (cfg.patience, cfg.takeover) == (env.task.config.operator_patience, env.task.config.operator_takeover)
+    assert with_task_defaults(OperatorConfig(patience=7, takeover=9), env.operator_defaults).patience == 7
+    with pytest.raises(ValueError, match="names no default"):
+        with_task_defaults(OperatorConfig(), {})
+    env.close()
 
 
 def test_intervened_transitions_go_to_both_buffers_and_are_counted():
@@ -388,9 +426,9 @@ def test_compare_hilserl_forwards_trainer_args_to_every_run(tmp_path, capsys):
         assert (cfg["operator"]["takeover"], cfg["operator"]["patience"]) == (7, 3)
     assert json.loads((out / "settings.json").read_text())["trainer_args"] == argv[-4:]
     cmd = tmp_path / "cmd"  # an env option in the trainer arguments reaches the shared demos too
-    compare.main(["--quick", "--out", str(cmd), "--methods", "harc", "--", "--gripper-command-obs"])
-    assert read_header(cmd / "tennis_ball_pnp_v0" / "demos_s0.npz")["obs_spec"]["proprio"][0] == [18]
-    assert read_header(out / "tennis_ball_pnp_v0" / "demos_s0.npz")["obs_spec"]["proprio"][0] == [17]
+    compare.main(["--quick", "--out", str(cmd), "--methods", "harc", "--", "--no-gripper-command-obs"])
+    assert read_header(cmd / "tennis_ball_pnp_v0" / "demos_s0.npz")["obs_spec"]["proprio"][0] == [17]
+    assert read_header(out / "tennis_ball_pnp_v0" / "demos_s0.npz")["obs_spec"]["proprio"][0] == [18]
     capsys.readouterr()
     with pytest.raises(SystemExit):
         compare.main(["--out", str(out), "--methods", "harc", "--steps", "10", "--", *argv[-4:]])
@@ -398,8 +436,8 @@ def test_compare_hilserl_forwards_trainer_args_to_every_run(tmp_path, capsys):
 
 
 def test_gripper_command_obs_reaches_the_env_and_the_demos(tmp_path, demo_file):
-    with pytest.raises(SystemExit, match="do not match"):  # demos recorded without the extra proprio entry
-        _run(tmp_path / "a", "--steps", "5", "--demos", str(demo_file), "--gripper-command-obs")
+    with pytest.raises(SystemExit, match="do not match"):  # demos recorded with the commanded gripper state
+        _run(tmp_path / "a", "--steps", "5", "--demos", str(demo_file), "--no-gripper-command-obs")
     _run(
         tmp_path / "b",
         "--steps",
@@ -410,24 +448,46 @@ def test_gripper_command_obs_reaches_the_env_and_the_demos(tmp_path, demo_file):
         "1",
         "--eval-episodes",
         "1",
-        "--gripper-command-obs",
+        "--no-gripper-command-obs",
+        "--proprio-noise-std",
+        "0.01",
     )
-    assert read_header(tmp_path / "b" / "demos.npz")["obs_spec"]["proprio"][0] == [18]
-    assert json.loads((tmp_path / "b" / "config.json").read_text())["train"]["gripper_command_obs"] is True
+    assert read_header(tmp_path / "b" / "demos.npz")["obs_spec"]["proprio"][0] == [17]
+    train = json.loads((tmp_path / "b" / "config.json").read_text())["train"]
+    assert train["gripper_command_obs"] is False and train["proprio_noise_std"] == 0.01
 
 
 def test_operator_success_measures_what_the_rule_alone_achieves(capsys):
     bench = _benchmark("operator_success")
-    never = bench.assisted_episodes("tennis_ball_pnp_v0", "passive", OperatorConfig(patience=10_000), 1)
-    assert never == {"success_rate": 0.0, "intervention_rate": 0.0}  # a still arm never succeeds alone
+    never = bench.assisted_episodes("tennis_ball_pnp_v0", "passive", OperatorConfig(patience=10_000, takeover=1), 1)
+    assert (never["success_rate"], never["intervention_rate"]) == (0.0, 0.0)  # a still arm never succeeds alone
     # the rule fires on the second step and the expert keeps control to the end: the expert's own success
-    whole = bench.assisted_episodes("tennis_ball_pnp_v0", "passive", OperatorConfig(patience=1, takeover=10_000), 1)
+    whole = bench.assisted_episodes(
+        "tennis_ball_pnp_v0", "passive", OperatorConfig(patience=1, takeover=10_000, release="steps"), 1
+    )
     assert whole["success_rate"] == 1.0 and 0.9 < whole["intervention_rate"] < 1.0
+    # the default (stage) rule finishes against a passive policy, and never takes over from the expert
+    staged = bench.assisted_episodes("tennis_ball_pnp_v0", "passive", OperatorConfig(), 2)
+    assert staged["success_rate"] == 1.0 and 0.2 < staged["intervention_rate"] < 0.8
+    assert bench.assisted_episodes("tennis_ball_pnp_v0", "expert", OperatorConfig(), 2)["intervention_rate"] == 0.0
     with pytest.raises(ValueError, match="unknown policy 'sleepy'"):
         bench.assisted_episodes("tennis_ball_pnp_v0", "sleepy", OperatorConfig(), 1)
-    rows = bench.main(["--env", "tennis_ball_pnp_v0", "--policy", "random", "--takeover", "5", "--episodes", "1"])
+    rows = bench.main(
+        [
+            "--env",
+            "tennis_ball_pnp_v0",
+            "--policy",
+            "random",
+            "--release",
+            "steps",
+            "--takeover",
+            "5",
+            "--episodes",
+            "1",
+        ]
+    )
     assert [(r["policy"], r["takeover"], r["patience"]) for r in rows] == [("random", 5, 20)]
-    assert "| `tennis_ball_pnp_v0` | random | 5 | 20 |" in capsys.readouterr().out
+    assert "| `tennis_ball_pnp_v0` | random | steps | 5 | 20 |" in capsys.readouterr().out
 
 
 def test_compare_summary_gives_the_change_relative_to_hilserl():

@@ -69,8 +69,13 @@ def default_run_dir(cfg: RunConfig) -> Path:
 
 
 def env_kwargs(cfg: RunConfig) -> dict:
-    """The env options a run config sets beyond the env id."""
-    return {"gripper_command_in_proprio": True} if cfg.train.gripper_command_obs else {}
+    """The env options a run config sets beyond the env id and observation mode."""
+    t = cfg.train
+    return {
+        "gripper_command_in_proprio": t.gripper_command_obs,
+        "proprio_noise_std": t.proprio_noise_std,
+        "state_noise_std": t.state_noise_std,
+    }
 
 
 def make_env(cfg: RunConfig):

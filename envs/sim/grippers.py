@@ -39,7 +39,6 @@ class GripperSpec:
     opening_range: tuple[float, float]  # its reading when fully open, and when fully closed on nothing
     force_sensor: str | None  # actuatorfrc sensor; None where the gripper senses no force
     force_limit: float  # |actuator force| that normalizes the force reading to [0, 1]
-    potential_bounds: tuple[float, float]  # (x_min, x_max) of DESIGN §2.3 for force (or closure in m)
     fingers: tuple[tuple[str, ...], ...]  # the bodies of each finger
     width_open: float  # distance between the pads when open (m)
 
@@ -144,7 +143,6 @@ def compliant_gripper(name: str = "gripper") -> GripperSpec:
         opening_range=(0.0, empty_closure),
         force_sensor=None,
         force_limit=pull,
-        potential_bounds=(0.006, 0.02),  # closure (m) of DESIGN §2.3: from first touch to a firm grasp
         fingers=(("proximal_left", "distal_left"), ("proximal_right", "distal_right")),
         width_open=2 * (hinge_x - 0.010),
     )
@@ -254,7 +252,6 @@ def _coupled_servo_gripper(
         opening_range=(0.0, stroke),
         force_sensor=force_sensor,
         force_limit=force_limit,
-        potential_bounds=(0.25, 0.75),
         fingers=((fingers[0],), (fingers[1],)),
         width_open=width_open,
     )

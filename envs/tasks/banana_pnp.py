@@ -16,7 +16,7 @@ from envs.sim.arms import ur5e_like
 from envs.sim.geometry import symmetric_yaw
 from envs.sim.grippers import compliant_gripper
 from envs.sim.props import banana, flat_marker
-from envs.tasks.base import Task, TaskConfig, add_prop, mount_robot
+from envs.tasks.base import GraspBand, Task, TaskConfig, add_prop, mount_robot
 from envs.tasks.expert import PickPlaceExpert
 
 
@@ -32,6 +32,8 @@ class BananaConfig(TaskConfig):
     success_radius: float = 0.05
     rest_speed: float = 0.05
     gripper_force_in_proprio: bool = False
+    # closure (m): the expert holds the banana at opening ~0.65 (closure ~2.2 cm); empty closures end near 0
+    grasp_bands: tuple[GraspBand, ...] = (GraspBand(opening=(0.55, 0.78), bounds=(0.006, 0.016)),)
 
 
 SIDE_CAMERA = CameraSpec("side", pos=(1.05, -0.3, 0.7), target=(0.5, 0.08, 0.0), fovy=55.0)
@@ -79,7 +81,7 @@ class BananaPnP(Task):
         return self.pick_place_progress(0, self.object_pos(0), self.config.marker_pos)
 
     # --- expert hooks
-    def grasp_pose(self) -> tuple[np.ndarray, float]:
+    def grasp_pose(self, i: int | None = None) -> tuple[np.ndarray, float]:
         """The arc's middle, fingers closing across the banana (tool x normal to its tangent); the TCP
         stays at the workspace floor, which puts the fingertips just above the table."""
         p = self.object_pos(0)

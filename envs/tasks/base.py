@@ -18,6 +18,19 @@ from envs.sim.robot import SimRobot
 
 
 @dataclass(frozen=True)
+class GraspBand:
+    """Where one object's grasp potential is non-zero, and its ramp (DESIGN §2.3).
+
+    A reading counts only while the gripper's opening (1 open .. 0 closed on nothing) lies in the band
+    of widths at which this object is held: an open gripper pressed on something and an empty, fully
+    closed gripper both fall outside it.
+    """
+
+    opening: tuple[float, float]  # (low, high) gripper opening while it holds the object
+    bounds: tuple[float, float]  # (x_min, x_max): normalized force, or closure in m where no force is sensed
+
+
+@dataclass(frozen=True)
 class TaskConfig:
     """One task's numbers, in one place (DESIGN §2.1). Lengths in metres, angles in radians."""
 
@@ -37,6 +50,13 @@ class TaskConfig:
     gripper_force_in_proprio: bool = True  # False where the task excludes torque (DESIGN §2.1)
     object_leave_margin: float = 0.05  # the object "left the workspace" beyond the box by this
     object_orientation_in_state: tuple[bool, ...] = (True,)  # per object: is its rotation a state feature?
+    grasp_bands: tuple[GraspBand, ...] = ()  # per object: the grasp potential's band and bounds (DESIGN §2.3)
+    # the potential also needs both fingers on that object (sim ground truth): one finger pushing a cube
+    # blocks a parallel gripper at the same opening and force as a real grasp of the small cube
+    grasp_needs_contact: bool = True
+    # the scripted operator's rule (DESIGN §2.4): its defaults for this task, and its stages
+    operator_patience: int = 20  # steps without progress before it takes over
+    operator_takeover: int = 60  # most steps one takeover lasts (it hands back at the next stage)
 
 
 def mount_robot(arena: mjcf.RootElement, arm: ArmSpec, gripper: GripperSpec, base_pos=(0.0, 0.0, 0.0)) -> None:
@@ -77,6 +97,11 @@ class Task:
         self.object_ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in self.object_names()]
         self.object_qpos = [m.jnt_qposadr[m.body_jntadr[b]] for b in self.object_ids]
         self.object_dofs = [m.jnt_dofadr[m.body_jntadr[b]] for b in self.object_ids]
+        if len(self.config.grasp_bands) != len(self.object_ids):
+            raise ValueError(
+                f"{self.name}: grasp_bands has {len(self.config.grasp_bands)} entries for "
+                f"{len(self.object_ids)} objects (one GraspBand per object, DESIGN §2.3)"
+            )
 
     def object_names(self) -> list[str]:
         """Full names of the free bodies whose poses are privileged state, main object first."""
@@ -101,12 +126,58 @@ class Task:
         """Index of the object to move now (tasks with several objects move them in turn)."""
         return 0
 
+    def grasp_pose(self, i: int | None = None) -> tuple[np.ndarray, float]:
+        """Where the expert grasps object i (default: the active one): TCP position and tool yaw."""
+        raise NotImplementedError
+
     def progress(self) -> float:
         """A scalar that rises as the task advances (the operator's stuck rule, DESIGN §2.4)."""
         raise NotImplementedError
 
     def make_expert(self, env):
         raise NotImplementedError
+
+    def place_object_pos(self) -> np.ndarray:
+        """Where the active object goes."""
+        raise NotImplementedError
+
+    def object_placed(self) -> bool:
+        """Is every object where it belongs (held or not)?"""
+        raise NotImplementedError
+
+    def objects_done(self) -> int:
+        """How many objects are where they belong, held or not (single-object tasks: 0 or 1)."""
+        return int(self.object_placed())
+
+    def stage(self) -> int:
+        """The milestones the episode has reached (DESIGN §2.4): per object in turn, 1 once it is grasped
+        and 2 once it is at its goal (released or not: the release itself is no loss). The scripted
+        operator hands control back when a takeover reaches a stage the episode had not reached, and takes
+        over when the stage falls (a dropped object, one knocked off its goal)."""
+        done = self.objects_done()
+        if done >= len(self.object_ids):
+            return 2 * done
+        return 2 * done + int(self.is_grasped())
+
+    def grasp_potential(self, needs_contact: bool | None = None) -> float:
+        """Phi (DESIGN §2.3): max over objects of clip((x - x_min) / (x_max - x_min), 0, 1), counted only while
+        the gripper's opening is inside that object's band and, with `grasp_needs_contact` (sim), both
+        fingers touch that object; else 0. x is the normalized force where the gripper senses it, else the
+        closure (m). `needs_contact=False` gives the sensor-only value (what a real gripper can report)."""
+        r, cfg = self.robot, self.config
+        needs_contact = cfg.grasp_needs_contact if needs_contact is None else needs_contact
+        opening = r.gripper_opening()
+        x = r.gripper_force() if r.gripper.force_sensor else r.gripper.width_open - r.gripper_width()
+        phi = 0.0
+        for i, band in enumerate(cfg.grasp_bands):
+            lo, hi = band.opening
+            if not lo <= opening <= hi:
+                continue
+            if needs_contact and r.contacts_with_fingers(self.object_ids[i]) < 2:
+                continue
+            x_min, x_max = band.bounds
+            phi = max(phi, float(np.clip((x - x_min) / (x_max - x_min), 0.0, 1.0)))
+        return phi
 
     # --- helpers shared by tasks
     def object_pos(self, i: int = 0) -> np.ndarray:

@@ -17,7 +17,7 @@ from envs.sim.arms import humanoid_upper_body
 from envs.sim.geometry import symmetric_yaw
 from envs.sim.grippers import parallel_gripper
 from envs.sim.props import cube, open_box
-from envs.tasks.base import Task, TaskConfig, add_prop, mount_robot
+from envs.tasks.base import GraspBand, Task, TaskConfig, add_prop, mount_robot
 from envs.tasks.expert import PickPlaceExpert
 
 
@@ -43,6 +43,14 @@ class BlockRelocationConfig(TaskConfig):
     drop_offsets: tuple[tuple[float, float], ...] = ((0.0, -0.035), (0.0, 0.04))  # where each cube goes
     rest_speed: float = 0.05
     object_orientation_in_state: tuple[bool, ...] = (True, True)
+    operator_patience: int = 10  # two objects: 20 would spend most of 200 steps waiting (operator_success.py)
+    # normalized servo force: the large cube is held at opening ~0.55 (force saturates), the small one at
+    # ~0.244 where the position servo pushes with only ~0.52 of its limit; the small cube's band is narrow
+    # because a tilted closure on the container's 1.2 cm wall reads opening 0.20-0.22 with force ~0.45
+    grasp_bands: tuple[GraspBand, ...] = (
+        GraspBand(opening=(0.45, 0.65), bounds=(0.25, 0.6)),
+        GraspBand(opening=(0.23, 0.28), bounds=(0.15, 0.45)),
+    )
 
 
 RENDER_CAMERA = CameraSpec("render", pos=(0.95, 0.45, 0.7), target=(0.25, -0.2, 0.05), fovy=50.0)
@@ -86,10 +94,12 @@ class BlockRelocation(Task):
     def _half(self, i: int) -> float:
         return (self.config.large_half, self.config.small_half)[i]
 
-    def in_container(self, i: int) -> bool:
+    def in_container(self, i: int, settled: bool = True) -> bool:
+        """Cube i inside the container: down on its floor, or (`settled=False`) anywhere below the rim."""
         c, p = self.config, self.object_pos(i)
         inside = np.all(np.abs(p[:2] - np.array(c.container_pos)) < c.container_inner_half - 0.5 * self._half(i))
-        return bool(inside and p[2] < self._half(i) + 0.01)  # down on the container floor
+        top = self._half(i) + 0.01 if settled else c.container_height
+        return bool(inside and p[2] < top)
 
     def active_object(self) -> int:
         """The large cube first, then the small one (the last once both are in)."""
@@ -97,6 +107,10 @@ class BlockRelocation(Task):
 
     def is_grasped(self) -> bool:
         return self.grasped_by_both_fingers(self.active_object())
+
+    def objects_done(self) -> int:
+        """Cubes in the container, falling into it included (a drop is no loss to the operator)."""
+        return int(self.in_container(0, settled=False)) + int(self.in_container(1, settled=False))
 
     def object_placed(self) -> bool:
         """Both cubes inside the container."""
@@ -111,17 +125,19 @@ class BlockRelocation(Task):
         )
 
     def progress(self) -> float:
-        """Cubes in the container count 1 each; the active one adds its grasp and distance to its slot."""
+        """Cubes in the container count 2 each; the active one adds its grasp and distance to its slot. A
+        cube in the container outweighs any state of the one before it (at most +0.5), so the measure
+        does not fall when the next cube starts."""
         i = self.active_object()
-        done = float(self.in_container(0)) + float(self.in_container(1))
+        done = 2.0 * (float(self.in_container(0)) + float(self.in_container(1)))
         if self.in_container(i):
             return done
         return done + self.pick_place_progress(i, self.object_pos(i), self.place_object_pos()[:2])
 
     # --- expert hooks
-    def grasp_pose(self) -> tuple[np.ndarray, float]:
-        """The active cube's centre (fingertips at its middle height), square to its faces."""
-        i = self.active_object()
+    def grasp_pose(self, i: int | None = None) -> tuple[np.ndarray, float]:
+        """Cube i's (default: the active cube's) centre, fingertips at its middle height, square to its faces."""
+        i = self.active_object() if i is None else i
         p = self.object_pos(i)
         p[2] = max(p[2], self.config.workspace_low[2] + 0.002)
         return p, symmetric_yaw(self.object_yaw(i), np.pi / 2)

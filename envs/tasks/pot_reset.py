@@ -18,7 +18,7 @@ from envs.sim.arms import panda_like
 from envs.sim.geometry import symmetric_yaw
 from envs.sim.grippers import compliant_gripper
 from envs.sim.props import flat_marker, pot
-from envs.tasks.base import Task, TaskConfig, add_prop, mount_robot
+from envs.tasks.base import GraspBand, Task, TaskConfig, add_prop, mount_robot
 from envs.tasks.expert import PickPlaceExpert
 
 
@@ -39,6 +39,8 @@ class PotConfig(TaskConfig):
     workspace_high: tuple[float, float, float] = (0.9, 0.5, 0.40)
     max_reach: float = 0.85
     gripper_force_in_proprio: bool = False
+    # closure (m): the expert holds the handle at opening ~0.57-0.59 (closure ~2.7 cm)
+    grasp_bands: tuple[GraspBand, ...] = (GraspBand(opening=(0.48, 0.68), bounds=(0.006, 0.016)),)
     grasp_depth: float = 0.0  # the TCP this far below the handle, so the fingertips curl under it
 
 
@@ -95,7 +97,7 @@ class PotReset(Task):
         return self.pick_place_progress(0, self.handle_pos(), self.config.marker_pos)
 
     # --- expert hooks
-    def grasp_pose(self) -> tuple[np.ndarray, float]:
+    def grasp_pose(self, i: int | None = None) -> tuple[np.ndarray, float]:
         """The handle's middle, fingers closing across its width."""
         return self.handle_pos() - np.array([0.0, 0.0, self.config.grasp_depth]), symmetric_yaw(
             self.object_yaw(0) + np.pi / 2, np.pi

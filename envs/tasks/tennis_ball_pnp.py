@@ -14,7 +14,7 @@ from envs.sim.arena import CameraSpec, build_arena
 from envs.sim.arms import ur5e_like
 from envs.sim.grippers import revolute_jaw_gripper
 from envs.sim.props import flat_marker, tennis_ball
-from envs.tasks.base import Task, TaskConfig, add_prop, mount_robot
+from envs.tasks.base import GraspBand, Task, TaskConfig, add_prop, mount_robot
 from envs.tasks.expert import PickPlaceExpert
 
 
@@ -30,6 +30,9 @@ class TennisBallConfig(TaskConfig):
     success_radius: float = 0.04  # ball centre within this of the marker centre (xy)
     rest_speed: float = 0.05  # m/s: "resting"
     object_orientation_in_state: tuple[bool, ...] = (False,)  # a ball's spin says nothing about the task
+    # the expert holds the ball at opening ~0.72 with the servo saturated; a tilted gripper pressed on the
+    # table saturates it at opening ~0.97, an empty closure ends at ~0.004 (benchmarks/grasp_potential.py)
+    grasp_bands: tuple[GraspBand, ...] = (GraspBand(opening=(0.55, 0.9), bounds=(0.25, 0.75)),)
 
 
 SIDE_CAMERA = CameraSpec("side", pos=(1.05, -0.3, 0.7), target=(0.45, 0.06, 0.0), fovy=55.0)
@@ -79,7 +82,7 @@ class TennisBallPnP(Task):
         return self.pick_place_progress(0, self.object_pos(0), self.config.marker_pos)
 
     # --- expert hooks
-    def grasp_pose(self) -> tuple[np.ndarray, float]:
+    def grasp_pose(self, i: int | None = None) -> tuple[np.ndarray, float]:
         return self.object_pos(0), 0.0
 
     def place_object_pos(self) -> np.ndarray:

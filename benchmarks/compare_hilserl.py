@@ -6,9 +6,10 @@
     python benchmarks/compare_hilserl.py --tasks block_relocation_v0 --out runs/cmp_t40 -- --takeover 40
 
 Arguments after `--` go to every run's trainer (`python -m trainers.harc --help`), e.g. the operator's
-rule (`--takeover`, `--patience`) or `--gripper-command-obs`; the demos follow the env options they set.
-Resumable: finished runs (eval.json present) are skipped, interrupted ones continue from their
-checkpoint; <out>/settings.json records the budget and the trainer arguments, and a rerun into the same
+rule (`--takeover`, `--patience`) or `--no-gripper-command-obs`; the demos follow the env options they set.
+`--jobs N` runs N (task, method, seed) runs at once, each in its own process with one torch thread
+(results identical to `--jobs 1`). Resumable: finished runs (eval.json present) are skipped,
+interrupted ones continue from their checkpoint; <out>/settings.json records the budget and the trainer arguments, and a rerun into the same
 <out> with other settings is refused, so one table never mixes runs made differently.
 Writes <out>/results.json, <out>/results.md (success over the evaluation episodes per method and
 HARC's relative improvement over HIL-SERL), <out>/<task>_curves.png (20-episode running averages of
@@ -19,7 +20,9 @@ success, intervention rate and episode steps, mean and spread over seeds, agains
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import json
+import multiprocessing
 import os
 import sys
 from pathlib import Path
@@ -48,10 +51,10 @@ LABELS = {
 }
 
 
-def run_one(task: str, method: str, seed: int, run_dir: Path, demos: Path, args, extra: list[str]) -> dict:
-    """Train and evaluate one (task, method, seed), or read its eval.json if it has finished."""
+def run_argv(task: str, seed: int, run_dir: Path, demos: Path, args, extra: list[str]) -> list[str] | None:
+    """The trainer arguments of one (task, method, seed) run; None once it has finished (eval.json)."""
     if (run_dir / "eval.json").exists():
-        return json.loads((run_dir / "eval.json").read_text())
+        return None
     argv = ["--out", str(run_dir), "--no-progress", "--steps", str(args.steps)]
     if (run_dir / "checkpoint.pt").exists():
         argv.append("--resume")
@@ -75,7 +78,29 @@ def run_one(task: str, method: str, seed: int, run_dir: Path, demos: Path, args,
             str(args.threads),
             *extra,
         ]
-    return train_main(f"compare_hilserl[{method}]", "", (method,), argv)
+    return argv
+
+
+def run_all(jobs: list[tuple[str, list[str]]], workers: int) -> None:
+    """Run (method, trainer argv) jobs: in this process one after another, or `workers` at once in
+    separate processes (each run is seeded and single-threaded, so the results are the same)."""
+    if workers <= 1:
+        for method, argv in jobs:
+            train_main(f"compare_hilserl[{method}]", "", (method,), argv)
+        return
+    context = multiprocessing.get_context("spawn")  # no forked torch / GL state
+    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        futures = {
+            pool.submit(train_main, f"compare_hilserl[{method}]", "", (method,), argv): argv for method, argv in jobs
+        }
+        failed = []
+        for future in concurrent.futures.as_completed(futures):
+            try:
+                future.result()
+            except (Exception, SystemExit) as err:  # finish the other runs, then report
+                failed.append(f"{futures[future][1]}: {err!r}")
+    if failed:
+        raise RuntimeError("runs failed (rerun to resume the others):\n" + "\n".join(failed))
 
 
 def check_settings(p: argparse.ArgumentParser, out: Path, settings: dict) -> None:
@@ -154,7 +179,8 @@ def main(argv=None) -> dict:
     p.add_argument("--eval-episodes", type=int, default=20)
     p.add_argument("--eval-every", type=int, default=4000)
     p.add_argument("--num-demos", type=int, default=20)
-    p.add_argument("--threads", type=int, default=0)
+    p.add_argument("--threads", type=int, default=1, help="torch threads per run (0: torch's default)")
+    p.add_argument("--jobs", type=int, default=1, help="runs at once, each in its own process (e.g. one per core)")
     p.add_argument("--out", default="runs/compare")
     p.add_argument("--quick", action="store_true", help="tiny budget and networks, one seed (a smoke test)")
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -170,23 +196,33 @@ def main(argv=None) -> dict:
         p.error(f"unknown methods {unknown}; known: {', '.join(METHODS)}")
     extra = extra + trainer_args
     out = Path(args.out)
-    same_for_all = {k: v for k, v in vars(args).items() if k not in ("tasks", "methods", "seeds", "out", "threads")}
+    if args.jobs < 1:
+        p.error("--jobs must be >= 1")
+    if args.jobs > 1 and args.threads != 1:
+        p.error("--jobs > 1 runs one torch thread per run: leave --threads at 1")
+    ignored = ("tasks", "methods", "seeds", "out", "threads", "jobs")
+    same_for_all = {k: v for k, v in vars(args).items() if k not in ignored}
     check_settings(p, out, {**same_for_all, "trainer_args": trainer_args})
     # the env options the trainer arguments set, read as the trainer reads them (the demos must match)
     trainer_cfg = config_from_args(build_parser(p.prog, "", METHODS).parse_args(trainer_args))
     env_options = env_kwargs(trainer_cfg)
-    results: dict = {}
+    jobs = []
     for task in tasks:
-        results[task] = {}
         for seed in range(args.seeds):
             demos = out / task / f"demos_s{seed}.npz"
             if not demos.exists():  # one demo set per (task, seed), shared by every method
                 record_demos(task, args.num_demos, demos, args.obs, args.image_size, seed=seed, env_options=env_options)
         for method in methods:
-            evals = [
-                run_one(task, method, s, out / task / method / f"s{s}", out / task / f"demos_s{s}.npz", args, extra)
-                for s in range(args.seeds)
-            ]
+            for s in range(args.seeds):
+                argv = run_argv(task, s, out / task / method / f"s{s}", out / task / f"demos_s{s}.npz", args, extra)
+                if argv is not None:
+                    jobs.append((method, argv))
+    run_all(jobs, args.jobs)
+    results: dict = {}
+    for task in tasks:
+        results[task] = {}
+        for method in methods:
+            evals = [json.loads((out / task / method / f"s{s}" / "eval.json").read_text()) for s in range(args.seeds)]
             rates = [e["success_rate"] for e in evals]
             results[task][method] = {
                 "success_rates": rates,

@@ -7,6 +7,9 @@ default agent (vectorized ensemble: one batched matmul per layer for all heads x
 pixel inputs, bfloat16 autocast with channels-last convolutions, and optionally `torch.compile`.
 
     python benchmarks/learner_throughput.py [--modes state pixels64 pixels128] [--compile] [--device auto]
+
+A third column runs the optimized side with the plain (for-each) Adam, so the fused-Adam gain is
+measured side by side. Set the thread count with --threads (default 1, the trainer's default).
 """
 
 from __future__ import annotations
@@ -102,8 +105,9 @@ def reference_core(spec: AgentSpec, device) -> AgentCore:
     return core
 
 
-def optimized_core(spec: AgentSpec, device, compile_: bool) -> AgentCore:
-    return AgentCore(spec, AgentConfig(bf16_autocast=bool(spec.image_keys), compile=compile_), device)
+def optimized_core(spec: AgentSpec, device, compile_: bool, fused_adam: bool = True) -> AgentCore:
+    cfg = AgentConfig(bf16_autocast=bool(spec.image_keys), compile=compile_, fused_adam=fused_adam)
+    return AgentCore(spec, cfg, device)
 
 
 def _sync(device):
@@ -144,28 +148,35 @@ def main() -> None:
     p.add_argument("--compile", action="store_true", help="also torch.compile the optimized side's MLPs")
     p.add_argument("--steps", type=int, default=0, help="critic steps per measurement (0: by mode)")
     p.add_argument("--repeats", type=int, default=2, help="alternating reference/optimized rounds (best of)")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (0: torch's default)")
     args = p.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
     device = resolve_device(args.device)
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
     name = torch.cuda.get_device_name(0) if device.type == "cuda" else f"cpu, {torch.get_num_threads()} threads"
     print(f"device: {name}; batch 256; critic = 2 heads x 2 members, 256 x 256")
-    print(f"{'mode':10s} {'':10s} {'ref /s':>8s} {'ours /s':>8s} {'ours/ref':>9s}")
+    print(f"{'mode':10s} {'':10s} {'ref /s':>8s} {'unfused':>8s} {'ours /s':>8s} {'ours/ref':>9s} {'fused gain':>10s}")
     for mode in args.modes:
         spec = MODES[mode]
         n = args.steps or {"state": 40, "pixels64": 6, "pixels128": 2}[mode] * (10 if device.type == "cuda" else 1)
         batches = [make_batch(spec, 256, rng) for _ in range(3)]
-        ref, ours = reference_core(spec, device), optimized_core(spec, device, args.compile)
-        measure(ref, batches, 2, device)  # warm-up (and compilation)
-        measure(ours, batches, 2, device)
-        best = {"ref": [0.0, 0.0], "ours": [0.0, 0.0]}
+        cores = {
+            "ref": reference_core(spec, device),
+            "unfused": optimized_core(spec, device, args.compile, fused_adam=False),
+            "ours": optimized_core(spec, device, args.compile),
+        }
+        for core in cores.values():
+            measure(core, batches, 2, device)  # warm-up (and compilation)
+        best = {key: [0.0, 0.0] for key in cores}
         for _ in range(args.repeats):
-            for key, core in (("ref", ref), ("ours", ours)):
+            for key, core in cores.items():
                 c, f = measure(core, batches, n, device)
                 best[key] = [max(best[key][0], c), max(best[key][1], f)]
         for j, what in enumerate(("critic step", "iteration")):
-            r, o = best["ref"][j], best["ours"][j]
-            print(f"{mode:10s} {what:10s} {r:8.2f} {o:8.2f} {o / r:9.2f}")
+            r, u, o = best["ref"][j], best["unfused"][j], best["ours"][j]
+            print(f"{mode:10s} {what:10s} {r:8.2f} {u:8.2f} {o:8.2f} {o / r:9.2f} {o / u:10.2f}")
 
 
 if __name__ == "__main__":

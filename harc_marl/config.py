@@ -55,6 +55,7 @@ class AgentConfig:
     log_std_min: float = _f(-11.5129, "arm actor log-std lower clip (std 1e-5)")
     log_std_max: float = _f(1.6094, "arm actor log-std upper clip (std 5)")
     drq_pad: int = _f(4, "DrQ random-shift padding in pixels (0 disables)")
+    fused_adam: bool = _f(True, "fused Adam kernels (the same update rule in one kernel per step; ~1.1x on CPU)")
     compile: bool = _f(False, "torch.compile the critic and actor MLPs (about 1.1x on 2 CPU cores after ~20 s)")
     bf16_autocast: bool = _f(False, "bfloat16 autocast + channels-last for the conv encoders (fast on AMX CPUs, GPUs)")
 
@@ -94,7 +95,9 @@ class TrainConfig:
     eval_every: int = _f(5000, "env steps between evaluations (0: only at the end)")
     eval_episodes: int = _f(20, "episodes per evaluation (no interventions)")
     checkpoint_every: int = _f(5000, "env steps between checkpoints")
-    threads: int = _f(0, "torch CPU threads (0: torch's default)")
+    threads: int = _f(
+        1, "torch CPU threads (0: torch's default, which slows down sharply when other processes are busy)"
+    )
     progress: bool = _f(True, "show a progress bar")
     gripper_command_obs: bool = _f(True, "env option: the commanded gripper state in proprio (DESIGN §2.2)")
     proprio_noise_std: float = _f(0.0, "env option: Gaussian noise (std) on the measured proprio entries")

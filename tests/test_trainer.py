@@ -415,6 +415,25 @@ def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path, capsys):
         values.main(["--run", str(runs / "harc_independent" / "s0"), "--episodes", "1"])
 
 
+def test_compare_hilserl_jobs_give_the_serial_results(tmp_path, capsys):
+    """--jobs 2 runs the (task, method, seed) runs in two processes at once; every figure matches --jobs 1."""
+    compare = _benchmark("compare_hilserl")
+    argv = ["--quick", "--methods", "harc,hilserl"]
+    serial = compare.main([*argv, "--out", str(tmp_path / "serial")])
+    parallel = compare.main([*argv, "--out", str(tmp_path / "parallel"), "--jobs", "2"])
+    assert parallel == serial
+    for m in ("harc", "hilserl"):
+        runs = [tmp_path / part / "tennis_ball_pnp_v0" / m / "s0" for part in ("serial", "parallel")]
+        lines = [[json.loads(x) for x in (r / "metrics.jsonl").read_text().splitlines()] for r in runs]
+        for a, b in zip(*lines, strict=True):
+            assert {k: v for k, v in a.items() if "time" not in k and "per_s" not in k} == {
+                k: v for k, v in b.items() if "time" not in k and "per_s" not in k
+            }
+    with pytest.raises(SystemExit):
+        compare.main([*argv, "--out", str(tmp_path / "x"), "--jobs", "2", "--threads", "2"])
+    capsys.readouterr()
+
+
 def test_compare_hilserl_forwards_trainer_args_to_every_run(tmp_path, capsys):
     compare = _benchmark("compare_hilserl")
     out = tmp_path / "cmp"

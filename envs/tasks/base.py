@@ -146,12 +146,16 @@ class Task:
         raise NotImplementedError
 
     def objects_done(self) -> int:
-        """How many objects are where they belong, held or not (single-object tasks: 0 or 1)."""
-        return int(self.object_placed())
+        """How many objects are where they belong and let go (single-object tasks: 0 or 1)."""
+        return int(self.object_placed() and self.let_go(0))
+
+    def let_go(self, i: int) -> bool:
+        """Object i is let go: the gripper is commanded open (it may still be opening) or no finger touches it."""
+        return not self.robot.gripper_commanded_closed or self.robot.contacts_with_fingers(self.object_ids[i]) == 0
 
     def stage(self) -> int:
         """The milestones the episode has reached (DESIGN §2.4): per object in turn, 1 once it is grasped
-        and 2 once it is at its goal (released or not: the release itself is no loss). The scripted
+        and 2 once it is at its goal and let go (commanded open or untouched). The scripted
         operator hands control back when a takeover reaches a stage the episode had not reached, and takes
         over when the stage falls (a dropped object, one knocked off its goal)."""
         done = self.objects_done()

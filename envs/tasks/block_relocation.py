@@ -109,8 +109,8 @@ class BlockRelocation(Task):
         return self.grasped_by_both_fingers(self.active_object())
 
     def objects_done(self) -> int:
-        """Cubes in the container, falling into it included (a drop is no loss to the operator)."""
-        return int(self.in_container(0, settled=False)) + int(self.in_container(1, settled=False))
+        """Cubes in the container and let go, falling into it included (a drop is no loss to the operator)."""
+        return sum(int(self.in_container(i, settled=False) and self.let_go(i)) for i in (0, 1))
 
     def object_placed(self) -> bool:
         """Both cubes inside the container."""

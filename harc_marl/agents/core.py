@@ -8,6 +8,7 @@ actor-every-4th schedule, NaN checks, checkpoint state — lives here, once.
 from __future__ import annotations
 
 import copy
+import functools
 from contextlib import contextmanager
 from dataclasses import dataclass
 
@@ -149,13 +150,12 @@ class AgentCore(nn.Module):
             self._target += list(self.target_gripper.parameters())
         critic_params = list(self.encoder.parameters()) + list(self.critics.parameters())
         critic_params += self.method.extra_critic_params(self)
-        self.opt_critic = torch.optim.Adam(critic_params, lr=cfg.critic_lr)
-        self.opt_arm = torch.optim.Adam(self.arm_actor.parameters(), lr=cfg.actor_lr)
+        adam = functools.partial(torch.optim.Adam, fused=True) if cfg.fused_adam else torch.optim.Adam
+        self.opt_critic = adam(critic_params, lr=cfg.critic_lr)
+        self.opt_arm = adam(self.arm_actor.parameters(), lr=cfg.actor_lr)
         grip_params = self.method.gripper_actor_params(self)
-        self.opt_gripper = torch.optim.Adam(grip_params, lr=cfg.gripper_lr) if grip_params else None
-        self.opt_temp = torch.optim.Adam(
-            [*self.alpha_c.parameters(), *self.alpha_d.parameters()], lr=cfg.temperature_lr
-        )
+        self.opt_gripper = adam(grip_params, lr=cfg.gripper_lr) if grip_params else None
+        self.opt_temp = adam([*self.alpha_c.parameters(), *self.alpha_d.parameters()], lr=cfg.temperature_lr)
         self.critic_steps = 0
         self.actor_steps = 0
         self.iterations = 0

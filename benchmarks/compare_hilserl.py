@@ -9,8 +9,9 @@ Arguments after `--` go to every run's trainer (`python -m trainers.harc --help`
 rule (`--takeover`, `--patience`) or `--no-gripper-command-obs`; the demos follow the env options they set.
 `--jobs N` runs N (task, method, seed) runs at once, each in its own process with one torch thread
 (results identical to `--jobs 1`). Resumable: finished runs (eval.json present) are skipped,
-interrupted ones continue from their checkpoint; <out>/settings.json records the budget and the trainer arguments, and a rerun into the same
-<out> with other settings is refused, so one table never mixes runs made differently.
+interrupted ones continue from their checkpoint; <out>/settings.json records the budget and the trainer
+arguments, and a rerun into the same <out> with other settings is refused, so one table never mixes runs
+made differently.
 Writes <out>/results.json, <out>/results.md (success over the evaluation episodes per method and
 HARC's relative improvement over HIL-SERL), <out>/<task>_curves.png (20-episode running averages of
 success, intervention rate and episode steps, mean and spread over seeds, against env steps) and

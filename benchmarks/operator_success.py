@@ -2,7 +2,8 @@
 
 The operator's rule (DESIGN §2.4) decides whether a training episode can succeed before anything is
 learned. This measures it with policies that learn nothing: `passive` (arm still, gripper "stay"),
-`random` (uniform arm and gripper actions), `expert50` (each step the scripted expert's action with
+`random` (uniform arm and gripper actions), `drift` (one uniform arm action held for the whole
+episode, uniform gripper actions: a young policy with a biased mean), `expert50` (each step the scripted expert's action with
 probability 0.5, else a random one) and `expert` (the scripted expert itself), per task and rule
 setting. Targets: random + default rule >= 80 % success on every task, passive >= 90 %, and the
 operator's share falls as the policy improves (0 for the expert: it never takes over from progress).
@@ -22,12 +23,14 @@ import envs
 from harc_marl.config import OperatorConfig
 from harc_marl.operator import ScriptedOperator, with_task_defaults
 
-POLICIES = ("passive", "random", "expert50", "expert")
+POLICIES = ("passive", "random", "drift", "expert50", "expert")
 
 
-def _policy_action(policy: str, expert, rng: np.random.Generator) -> dict:
+def _policy_action(policy: str, expert, rng: np.random.Generator, drift: np.ndarray) -> dict:
     if policy == "passive":
         return {"arm": np.zeros(6, np.float32), "gripper": 1}
+    if policy == "drift":
+        return {"arm": drift, "gripper": int(rng.integers(3))}
     if policy == "expert" or (policy == "expert50" and rng.random() < 0.5):
         return expert.act()
     return {"arm": rng.uniform(-1, 1, 6).astype(np.float32), "gripper": int(rng.integers(3))}
@@ -48,10 +51,11 @@ def assisted_episodes(env_id: str, policy: str, rule: OperatorConfig, episodes: 
         operator.reset()
         own_expert.reset()
         info, intervened = infos["arm"], 0
+        drift = rng.uniform(-1, 1, 6).astype(np.float32)
         while env.agents:
             action = operator.act(info)
             if action is None:
-                action = _policy_action(policy, own_expert, rng)
+                action = _policy_action(policy, own_expert, rng, drift)
             else:
                 intervened += 1
             _, _, _, _, infos = env.step(action)

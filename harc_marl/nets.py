@@ -210,8 +210,8 @@ class EnsembleNorm(nn.Module):
         self.bias = nn.Parameter(torch.zeros(members, 1, dim)) if kind == "layer" else None
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if self.kind == "rms":
-            return x * torch.rsqrt(x.pow(2).mean(-1, keepdim=True) + 1e-6) * self.weight
+        if self.kind == "rms":  # x * rsqrt(mean(x^2) + eps) * weight, the normalization in one fused kernel
+            return F.rms_norm(x, x.shape[-1:], eps=1e-6) * self.weight
         return F.layer_norm(x, x.shape[-1:], eps=1e-5) * self.weight + self.bias
 
 
@@ -228,9 +228,11 @@ class EnsembleMLP(nn.Module):
         self.n2 = EnsembleNorm(members, hidden, norm)
         self.out = EnsembleLinear(members, hidden, out_dim)
         self.register_buffer("input_mask", input_mask if input_mask is not None else torch.ones(members, 1, in_dim))
+        self.masked = input_mask is not None  # an all-ones mask is skipped (x * 1 == x)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x = x.unsqueeze(0) * self.input_mask  # (M, B, in)
+        if self.masked:
+            x = x.unsqueeze(0) * self.input_mask  # (M, B, in); else l1 broadcasts x (B, in) to every member
         x = torch.tanh(self.n1(self.l1(x)))
         x = torch.tanh(self.n2(self.l2(x)))
         return self.out(x)

@@ -3,8 +3,9 @@
 The operator's rule (DESIGN §2.4) decides whether a training episode can succeed before anything is
 learned. This measures it with policies that learn nothing: `passive` (arm still, gripper "stay"),
 `random` (uniform arm and gripper actions), `drift` (one uniform arm action held for the whole
-episode, uniform gripper actions: a young policy with a biased mean), `expert50` (each step the scripted expert's action with
-probability 0.5, else a random one) and `expert` (the scripted expert itself), per task and rule
+episode, uniform gripper actions: a young policy with a biased mean), `expert50` (each step the
+scripted expert's action with probability 0.5, else a random one) and `expert` (the scripted expert
+itself), per task and rule
 setting. Targets: random + default rule >= 80 % success on every task, passive >= 90 %, and the
 operator's share falls as the policy improves (0 for the expert: it never takes over from progress).
 

@@ -45,7 +45,24 @@ class AgentConfig:
     init_alpha_d: float = _f(0.01, "initial gripper temperature alpha_d")
     target_entropy_c: float = _f(-3.0, "arm target entropy Hbar_c (nats)")
     target_entropy_d: float = _f(0.1, "gripper target entropy Hbar_d (nats; max ln 3)")
-    grasp_value_coef: float = _f(1.0, "lambda_g: weight of the grasp head in the actors' Q_mix")
+    grasp_value_coef: float = _f(1.0, "lambda_g: weight of the grasp head in the gripper's Q_mix")
+    arm_grasp_value_coef: float = _f(1.0, "lambda_g in the arm's Q_mix (DESIGN §3.3: the paper's acts on the gripper)")
+    grasp_head: str = _f("direct", "grasp head: direct, or -Phi(s) + a learned residual", ("direct", "residual"))
+    arm_objective: str = _f(
+        "expected", "the arm climbs Q_mix under the gripper's p, or at the batch's a_d", ("expected", "executed")
+    )
+    critic_gripper_input: str = _f(
+        "outputs", "the critic sees a_d as one output per action, or as a one-hot input", ("outputs", "input")
+    )
+    next_gripper_value: str = _f(
+        "expected",
+        "V(s') under p', or at the gripper action greedy on p' or on the target critic",
+        ("expected", "policy_greedy", "critic_greedy"),
+    )
+    gripper_update_every: int = _f(0, "gripper actor and alpha_d update every N-th critic step (0: with the arm)")
+    gripper_collect: str = _f(
+        "sample", "the gripper samples or acts greedily while collecting data", ("sample", "greedy")
+    )
     grasp_reward_coef: float = _f(1.0, "c_g: r_grasp = c_g (gamma Phi' - Phi) + P")
     entropy_backup: bool = _f(False, "add the arm's entropy to the critic target (Table I: False)")
     actor_ensemble_agg: str = _f("mean", "how actors aggregate the ensemble", ("mean", "min"))
@@ -160,6 +177,7 @@ def validate(cfg: RunConfig) -> None:
         "checkpoint_every",
         "threads",
         "drq_pad",
+        "gripper_update_every",
         "patience",
         "takeover",
     ):

@@ -81,6 +81,7 @@ class ActorWorker:
         self.episode_steps = 0
         self.episode_intervened = 0
         self.episode_return = 0.0
+        self.episode_max_stage = 0.0
 
     def _sync(self) -> None:
         latest = self.transport.latest(self.policy.version)
@@ -92,6 +93,7 @@ class ActorWorker:
         self.operator.reset()
         self.obs, self.info = obs, infos["arm"]
         self.episode_steps = self.episode_intervened = 0
+        self.episode_max_stage = float(self.info.get("stage", 0.0))
         self.episode_return = 0.0
         self.transport.send(("start", joint_obs(obs)))
 
@@ -105,7 +107,8 @@ class ActorWorker:
         if intervened:
             action = {"arm": np.asarray(override["arm"], np.float32), "gripper": int(override["gripper"])}
         else:
-            a_c, a_d = self.policy.act(self.obs["arm"], self.obs["gripper"])
+            greedy = self.policy.cfg.gripper_collect == "greedy"
+            a_c, a_d = self.policy.act(self.obs["arm"], self.obs["gripper"], greedy_gripper=greedy)
             action = {"arm": a_c, "gripper": a_d}
         obs, rewards, terms, truncs, infos = self.env.step(action)
         info = infos["arm"]
@@ -115,6 +118,7 @@ class ActorWorker:
         self.episode_steps += 1
         self.episode_intervened += intervened
         self.episode_return += float(rewards["arm"])
+        self.episode_max_stage = max(self.episode_max_stage, float(info.get("stage", 0.0)))
         if self.env.agents:
             return None
         self.episodes += 1
@@ -123,6 +127,7 @@ class ActorWorker:
             "intervention_rate": self.episode_intervened / self.episode_steps,
             "episode_steps": self.episode_steps,
             "return": self.episode_return,
+            "max_stage": self.episode_max_stage,
             "episode": self.episodes,
         }
 
@@ -136,6 +141,7 @@ class ActorWorker:
             "policy_version": self.policy.version,
             "generator": self.policy.generator.get_state(),
             "counters": [self.episodes, self.episode_steps, self.episode_intervened, self.episode_return],
+            "max_stage": self.episode_max_stage,
         }
 
     def load_state_dict(self, s: dict) -> None:
@@ -152,6 +158,7 @@ class ActorWorker:
             int(iv),
             float(ret),
         )
+        self.episode_max_stage = float(s.get("max_stage", 0.0))
 
 
 class Learner:

@@ -259,10 +259,12 @@ class Critic(nn.Module):
         super().__init__()
         self.heads, self.ensemble, self.num_outputs = tuple(heads), ensemble, num_outputs
         in_dim = feature_dim + action_dim
-        mask = torch.ones(len(heads) * ensemble, 1, in_dim)
-        for h, name in enumerate(heads):
-            if head_feature_masks and name in head_feature_masks:
-                mask[h * ensemble : (h + 1) * ensemble, 0, :feature_dim] = head_feature_masks[name]
+        mask = None  # every head sees every feature
+        if head_feature_masks:
+            mask = torch.ones(len(heads) * ensemble, 1, in_dim)
+            for h, name in enumerate(heads):
+                if name in head_feature_masks:
+                    mask[h * ensemble : (h + 1) * ensemble, 0, :feature_dim] = head_feature_masks[name]
         self.net = EnsembleMLP(len(heads) * ensemble, in_dim, hidden, num_outputs, norm, mask)
 
     def forward(self, z: torch.Tensor, a_c: torch.Tensor) -> torch.Tensor:

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from harc_marl import checkpoint
-from harc_marl.agents.core import AgentCore, AgentSpec, NonFiniteLossError, Policy, resolve_device
+from harc_marl.agents.core import AgentCore, AgentSpec, NonFiniteLossError, Policy, resolve_device, to_torch
 from harc_marl.config import RunConfig, validate
 from harc_marl.demos import load_demos
 from harc_marl.loop import ActorWorker, InProcessTransport, Learner
@@ -53,19 +53,40 @@ def spec_from_env(env) -> tuple[AgentSpec, dict]:
 def evaluate(policy: Policy, env, episodes: int, seed: int, deterministic_arm: bool = False) -> dict:
     """Success over `episodes` episodes without interventions; arm sampled (or its mean), gripper greedy (§5)."""
     successes, steps = 0, []
+    outcomes = dict.fromkeys(OUTCOMES, 0)
     saved = policy.generator.get_state()
     policy.seed(seed)
     for i in range(episodes):
-        obs, _ = env.reset(seed=seed + i)
-        info = {}
+        obs, infos = env.reset(seed=seed + i)
+        info, max_stage = infos["arm"], float(infos["arm"].get("stage", 0.0))
         while env.agents:
             a_c, a_d = policy.act(obs["arm"], obs["gripper"], deterministic_arm=deterministic_arm, greedy_gripper=True)
             obs, _, _, _, infos = env.step({"arm": a_c, "gripper": a_d})
             info = infos["arm"]
-        successes += int(info.get("is_success", 0.0) > 0.5)
+            max_stage = max(max_stage, float(info.get("stage", 0.0)))
+        success = info.get("is_success", 0.0) > 0.5
+        successes += int(success)
+        outcomes[episode_outcome(max_stage, success)] += 1
         steps.append(env.num_cycles if hasattr(env, "num_cycles") else 0)
     policy.generator.set_state(saved)
-    return {"success_rate": successes / episodes, "episodes": episodes, "mean_steps": float(np.mean(steps))}
+    return {
+        "success_rate": successes / episodes,
+        "episodes": episodes,
+        "mean_steps": float(np.mean(steps)),
+        **{f"outcome/{k}": v for k, v in outcomes.items()},
+    }
+
+
+OUTCOMES = ("never_grasped", "grasped_not_placed", "placed_not_finished", "success")
+
+
+def episode_outcome(max_stage: float, success: bool) -> str:
+    """What an episode reached, from the env's `stage` info (per object: 1 grasped, 2 placed and let go)."""
+    if success:
+        return "success"
+    if max_stage < 1:
+        return "never_grasped"
+    return "grasped_not_placed" if int(max_stage) % 2 == 1 else "placed_not_finished"
 
 
 class Trainer:
@@ -96,6 +117,11 @@ class Trainer:
             self.demo_header = load_demos(demo_path, self.demo_buf, t.env, t.obs)
         self.demo_transitions = len(self.demo_buf)
         self.demo_episodes = int(self.demo_header["episodes"]) if self.demo_header else 0
+        self.demo_starts: list[int] = []  # buffer indices of the demos' first transitions (value probe, §5)
+        if demo_path is not None and not resume:
+            with np.load(demo_path, allow_pickle=False) as z:
+                lengths = z["episode_lengths"]
+            self.demo_starts = [int(i) for i in np.concatenate([[0], np.cumsum(lengths)[:-1]])]
         self.core = AgentCore(self.spec, a, self.device)
         self.policy = Policy(self.spec, a, self.device)
         self.policy.seed(t.seed + 1)
@@ -133,6 +159,7 @@ class Trainer:
             "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
             "demo_transitions": self.demo_transitions,
             "demo_episodes": self.demo_episodes,
+            "demo_starts": self.demo_starts,
             "episodes_done": self.episodes_done,
         }
         checkpoint.save(self.run_dir / CKPT, payload)
@@ -161,6 +188,7 @@ class Trainer:
         self.env_step = int(ck["env_step"])
         self.demo_transitions = int(ck["demo_transitions"])
         self.demo_episodes = int(ck.get("demo_episodes", 20))
+        self.demo_starts = [int(i) for i in ck.get("demo_starts", [])]
         self.episodes_done = int(ck["episodes_done"])
         # the weight slot as it was: published this step (newer than the actor's copy) or the actor's copy
         if self.core.iterations % self.cfg.train.sync_every == 0 and self.core.iterations > self.policy.version:
@@ -223,6 +251,8 @@ class Trainer:
                     values["updates_per_s"] = (self.core.iterations - it_log) / max(now - t_log, 1e-9)
                     values["critic_steps"] = self.core.critic_steps
                     values["demo_buffer"], values["policy_buffer"] = len(self.demo_buf), len(self.policy_buf)
+                    if self.demo_starts:
+                        values["value/demo_start_task"] = self.demo_start_value()
                     logger.log("learner", self.env_step, values)
                     sums, n_metrics, t_log, it_log = {}, 0, now, self.core.iterations
                 if t.checkpoint_every and self.env_step % t.checkpoint_every == 0:
@@ -260,6 +290,13 @@ class Trainer:
         logger.close()
         return result
 
+    def demo_start_value(self) -> float:
+        """The critic's task value at the demos' first states under the current actors (arm mean)."""
+        starts = np.asarray(self.demo_starts, np.int64)
+        obs = to_torch({"obs": self.demo_buf.gather(starts)["obs"]}, self.device)["obs"]
+        with torch.no_grad():
+            return float(self.core.method.task_value(self.core, obs).mean())
+
     def _evaluate(self) -> dict:
         t = self.cfg.train
         env = self.eval_env_factory()
@@ -280,6 +317,7 @@ class Trainer:
             "success_rate_deterministic_arm": det["success_rate"],
             "mean_steps": sampled["mean_steps"],
             "eval_episodes": t.eval_episodes,
+            **{k: v for k, v in sampled.items() if k.startswith("outcome/")},
         }
 
     def policy_for_eval(self) -> Policy:

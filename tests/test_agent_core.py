@@ -58,7 +58,7 @@ def test_schedule_two_critic_steps_per_iteration_actors_every_fourth():
     calls = []
     orig_c, orig_a = core.critic_step, core.actor_step
     core.critic_step = lambda b: (calls.append("c"), orig_c(b))[1]
-    core.actor_step = lambda b: (calls.append("a"), orig_a(b))[1]
+    core.actor_step = lambda b, **kw: (calls.append("a"), orig_a(b, **kw))[1]
     batches = []
 
     def sample():

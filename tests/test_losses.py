@@ -8,9 +8,22 @@ from harc_marl.agents.core import to_torch
 from tests.agent_fixtures import hand_batch, softmax, tiny_core, to_np
 
 
-def _member_q(critic, z, a_c, head, member):
-    """Q-values (B, 3) of one head's member, read from the critic's full output."""
-    return to_np(critic(z, a_c)[head, member])
+def _member_q(critic, z, a_c, head, member, cfg=None, phi=None):
+    """Q-values (B, 3) of one head's member, read from the critic's raw output: one call per gripper
+    action with a one-hot input (`critic_gripper_input="input"`), else its three outputs; the residual
+    grasp head adds -Phi(s)."""
+    if cfg is not None and cfg.critic_gripper_input == "input":
+        cols = []
+        for d in range(3):
+            onehot = torch.zeros(z.shape[0], 3)
+            onehot[:, d] = 1.0
+            cols.append(to_np(critic(z, torch.cat([a_c, onehot], -1))[head, member, :, 0]))
+        q = np.stack(cols, -1)
+    else:
+        q = to_np(critic(z, a_c)[head, member])
+    if cfg is not None and cfg.grasp_head == "residual" and head == 1:
+        q = q - to_np(phi)[:, None]
+    return q
 
 
 @pytest.mark.parametrize(
@@ -21,6 +34,11 @@ def _member_q(critic, z, a_c, head, member):
         {"bootstrap_truncation": False},
         {"terminal_potential_zero": True},
         {"grasp_reward_coef": 0.5},
+        {"grasp_head": "residual"},
+        {"critic_gripper_input": "input"},
+        {"next_gripper_value": "policy_greedy"},
+        {"next_gripper_value": "critic_greedy", "grasp_value_coef": 0.5},
+        {"grasp_head": "residual", "critic_gripper_input": "input", "next_gripper_value": "critic_greedy"},
     ],
 )
 def test_harc_critic_loss_matches_independent_computation(flags):
@@ -43,14 +61,29 @@ def test_harc_critic_loss_matches_independent_computation(flags):
         logp_next = to_np(logp_next)
         n = len(b["a_d"])
         expected = {}
+
+        def m_of(h, j):  # min over members of the target critic at (s'_j, a'_j): (3,)
+            return np.min(
+                [_member_q(tcrit, z_next, a_next, h, e, cfg, b["next_potential"])[j] for e in range(cfg.ensemble_size)],
+                axis=0,
+            )
+
         for h, head in enumerate(("task", "grasp")):
             total = 0.0
             for i in range(cfg.ensemble_size):
-                q_online = _member_q(crit, z, b["a_c"], h, i)
+                q_online = _member_q(crit, z, b["a_c"], h, i, cfg, b["potential"])
                 for j in range(n):
                     p = softmax(logits[j])
                     logp = np.log(p)
-                    m = np.min([_member_q(tcrit, z_next, a_next, h, e)[j] for e in range(cfg.ensemble_size)], axis=0)
+                    m = m_of(h, j)
+                    if cfg.next_gripper_value != "expected":  # a one-hot greedy backup, no entropy term
+                        score = (
+                            p
+                            if cfg.next_gripper_value == "policy_greedy"
+                            else m_of(0, j) + cfg.grasp_value_coef * m_of(1, j)
+                        )
+                        p = np.eye(3)[int(np.argmax(score))]
+                        logp = np.zeros(3)
                     term, trunc = float(b["terminated"][j]), float(b["truncated"][j])
                     mask = 1.0 - term if cfg.bootstrap_truncation else 1.0 - max(term, trunc)
                     if head == "task":
@@ -73,7 +106,17 @@ def test_harc_critic_loss_matches_independent_computation(flags):
     assert float(losses["critic_grasp"]) == pytest.approx(expected["grasp"], rel=1e-4, abs=1e-6)
 
 
-@pytest.mark.parametrize("flags", [{}, {"actor_ensemble_agg": "min"}, {"grasp_value_coef": 0.3}])
+@pytest.mark.parametrize(
+    "flags",
+    [
+        {},
+        {"actor_ensemble_agg": "min"},
+        {"grasp_value_coef": 0.3},
+        {"arm_grasp_value_coef": 0.0},
+        {"arm_grasp_value_coef": 0.2, "grasp_value_coef": 0.7, "arm_objective": "executed"},
+        {"grasp_head": "residual", "critic_gripper_input": "input"},
+    ],
+)
 def test_harc_actor_and_temperature_losses_match_independent_computation(flags):
     core = tiny_core(**flags)
     cfg, spec = core.cfg, core.spec
@@ -86,21 +129,31 @@ def test_harc_actor_and_temperature_losses_match_independent_computation(flags):
         a_c, logp_c = core.arm_actor.sample(core.cat(f, spec.arm_keys))
         logits = to_np(core.gripper(core.cat(f, spec.gripper_keys)))
         z = core.cat(f, spec.all_keys)
-        q = to_np(core.critics["critic"](z, a_c))  # (H, E, B, 3)
+        crit = core.critics["critic"]
+        q = np.stack(
+            [
+                np.stack([_member_q(crit, z, a_c, h, i, cfg, b["potential"]) for i in range(cfg.ensemble_size)])
+                for h in range(2)
+            ]
+        )  # (H, E, B, 3)
         alpha_c, alpha_d = float(core.alpha_c()), float(core.alpha_d())
     logp_c = to_np(logp_c)
     n = q.shape[2]
     arm = grip = ent_d = 0.0
     for j in range(n):
         p = softmax(logits[j])
-        mix = np.zeros(3)
+        mix, arm_mix = np.zeros(3), np.zeros(3)
         for d in range(3):
             heads = []
             for h in range(2):
                 vals = [q[h, i, j, d] for i in range(cfg.ensemble_size)]
                 heads.append(np.mean(vals) if cfg.actor_ensemble_agg == "mean" else np.min(vals))
             mix[d] = heads[0] + cfg.grasp_value_coef * heads[1]
-        arm += alpha_c * logp_c[j] - sum(p[d] * mix[d] for d in range(3))
+            arm_mix[d] = heads[0] + cfg.arm_grasp_value_coef * heads[1]
+        if cfg.arm_objective == "executed":
+            arm += alpha_c * logp_c[j] - arm_mix[int(b["a_d"][j])]
+        else:
+            arm += alpha_c * logp_c[j] - sum(p[d] * arm_mix[d] for d in range(3))
         grip += sum(p[d] * (alpha_d * np.log(p[d]) - mix[d]) for d in range(3))
         ent_d += -sum(p[d] * np.log(p[d]) for d in range(3))
     ent_c = -logp_c.mean()
@@ -140,3 +193,41 @@ def test_arm_log_prob_matches_change_of_variables():
     std = np.exp(log_std)
     ref = (-0.5 * ((u - mean) / std) ** 2 - log_std - 0.5 * np.log(2 * np.pi) - np.log(1 - np.tanh(u) ** 2)).sum(-1)
     np.testing.assert_allclose(to_np(logp), ref, rtol=1e-3, atol=1e-3)
+
+
+def test_residual_grasp_head_shifts_values_by_minus_phi_only():
+    """`grasp_head="residual"`: the same network, the grasp head's values lowered by Phi(s), the task head's
+    unchanged, and no effect on the actors' gradients (a per-state constant)."""
+    direct, residual = tiny_core(), tiny_core(grasp_head="residual")
+    residual.load_state_dict(direct.state_dict())
+    b = to_torch(hand_batch(), direct.device)
+    z = direct.cat(direct.encode(b["obs"]), direct.spec.all_keys)
+    qd = direct.method.q_values(direct, direct.critics["critic"], z, b["a_c"], b["potential"])
+    qr = residual.method.q_values(residual, residual.critics["critic"], z, b["a_c"], b["potential"])
+    torch.testing.assert_close(qr[0], qd[0])
+    torch.testing.assert_close(qr[1], qd[1] - b["potential"][None, :, None].expand_as(qd[1]))
+    grads = []
+    for core in (direct, residual):
+        torch.manual_seed(5)
+        losses, _ = core.method.actor_losses(core, b)
+        core.arm_actor.zero_grad()
+        losses["arm"].backward()
+        grads.append(torch.cat([p.grad.flatten() for p in core.arm_actor.parameters()]))
+    torch.testing.assert_close(grads[0], grads[1])
+
+
+def test_gripper_update_every_schedules_the_gripper_apart_from_the_arm():
+    """`gripper_update_every=1`: the gripper actor and alpha_d step every critic step, the arm every 4th."""
+    core = tiny_core(gripper_update_every=1, actor_update_every=4, utd=4)
+    batch = hand_batch()
+    arm0 = [p.detach().clone() for p in core.arm_actor.parameters()]
+    grip0 = [p.detach().clone() for p in core.gripper.parameters()]
+    core.update(lambda: batch)  # one iteration = 4 critic steps
+    assert any(not torch.equal(a, p) for a, p in zip(arm0, core.arm_actor.parameters(), strict=True))
+    assert any(not torch.equal(a, p) for a, p in zip(grip0, core.gripper.parameters(), strict=True))
+    assert core.actor_steps == 4  # the gripper's four steps, the arm's one among them
+    only_gripper = tiny_core(gripper_update_every=1, actor_update_every=4)
+    before = [p.detach().clone() for p in only_gripper.arm_actor.parameters()]
+    b = to_torch(batch, only_gripper.device)
+    only_gripper.actor_step(b, arm=False, gripper=True)
+    assert all(torch.equal(a, p) for a, p in zip(before, only_gripper.arm_actor.parameters(), strict=True))

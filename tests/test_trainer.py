@@ -13,6 +13,7 @@ from harc_marl.config import OperatorConfig
 from harc_marl.demos import DemoWriter, load_demos, read_header
 from harc_marl.loop import InProcessTransport, Learner
 from harc_marl.operator import ScriptedOperator, with_task_defaults
+from harc_marl.trainer import OUTCOMES, episode_outcome
 from harc_marl.replay import MixedSampler, ReplayBuffer
 from tests.agent_fixtures import STATE_SPEC, tiny_core
 from trainers import harc as harc_cli
@@ -70,9 +71,12 @@ def test_cli_smoke_run_writes_a_complete_run_directory(tmp_path):
     kinds = {r["kind"] for r in records}
     assert {"episode", "learner", "eval"} <= kinds
     episode = next(r for r in records if r["kind"] == "episode")
-    assert {"success", "intervention_rate", "episode_steps", "avg20/success"} <= set(episode)
+    assert {"success", "intervention_rate", "episode_steps", "avg20/success", "max_stage"} <= set(episode)
     learner = next(r for r in records if r["kind"] == "learner")
     for key in (
+        "bound/q_grasp_plus_phi",  # how far the grasp head breaks Q_grasp <= -Phi (DESIGN §3.3)
+        "bound/q_grasp_plus_phi_above_0",
+        "value/demo_start_task",  # the task value at the demos' first states
         "loss/critic_task",
         "loss/critic_grasp",
         "q/task",
@@ -88,6 +92,8 @@ def test_cli_smoke_run_writes_a_complete_run_directory(tmp_path):
     ev = json.loads((run / "eval.json").read_text())
     assert ev["eval_episodes"] == 2 and 0.0 <= ev["success_rate"] <= 1.0 and ev["env_steps"] == 300
     assert "success_rate_deterministic_arm" in ev
+    outcomes = {k: v for k, v in ev.items() if k.startswith("outcome/")}
+    assert set(outcomes) == {f"outcome/{k}" for k in OUTCOMES} and sum(outcomes.values()) == 2
     ck = checkpoint.load(run / "checkpoint.pt")  # weights_only=True
     assert ck["env_step"] == 300
     assert sorted(p.name for p in run.glob("*_buffer_*.npz")) == [  # only the latest checkpoint's buffers
@@ -518,3 +524,54 @@ def test_compare_summary_gives_the_change_relative_to_hilserl():
     assert table({"mean": 0.95, "std": 0.05}, {"mean": 0.25, "std": 0.1}) == "| `t` | 95 +- 5 (+280%) | 25 +- 10 |"
     assert table({"mean": 0.0, "std": 0.0}, {"mean": 0.0, "std": 0.0}) == "| `t` | 0 +- 0 (n/a) | 0 +- 0 |"
     assert table({"mean": 0.1, "std": 0.0}, {"mean": 0.0, "std": 0.0}) == "| `t` | 10 +- 0 (+inf%) | 0 +- 0 |"
+
+
+def test_episode_outcomes_follow_the_stage_milestones():
+    assert episode_outcome(0.0, False) == "never_grasped"
+    assert episode_outcome(1.0, False) == "grasped_not_placed"
+    assert episode_outcome(2.0, False) == "placed_not_finished"  # one object of two placed, or not released
+    assert episode_outcome(3.0, False) == "grasped_not_placed"  # the second object grasped, not placed
+    assert episode_outcome(2.0, True) == "success"
+
+
+def test_gripper_collect_greedy_acts_on_the_argmax_while_collecting():
+    """`gripper_collect="greedy"`: the actor's training-time gripper action is argmax p (HIL-SERL's way)."""
+    from harc_marl.agents.core import Policy
+    from harc_marl.loop import ActorWorker
+    from tests.agent_fixtures import tiny_config
+
+    class Env:
+        def __init__(self):
+            self.actions, self.agents = [], []
+
+        def reset(self, seed=None):
+            self.agents = ["arm", "gripper"]
+            obs = {k: np.zeros(s, np.float32) for k, s in STATE_SPEC.obs_shapes.items()}
+            return {"arm": obs, "gripper": obs}, {"arm": {"stage": 0.0}}
+
+        def step(self, action):
+            self.actions.append(action["gripper"])
+            obs, info = self.reset()
+            zero = {"arm": 0.0, "gripper": 0.0}
+            info = {"reward_task": 0.0, "potential": 0.0, "next_potential": 0.0, "switch_penalty": 0.0}
+            return obs, zero, {"arm": False}, {"arm": False}, {"arm": {**info, "is_success": 0.0, "stage": 0.0}}
+
+    for collect, distinct in (("greedy", 1), ("sample", 3)):
+        policy = Policy(STATE_SPEC, tiny_config(gripper_collect=collect))
+        policy.seed(0)
+        env = Env()
+        worker = ActorWorker(env, policy, _NoOp(), InProcessTransport(), seed=0)
+        for _ in range(60):
+            worker.step()
+        assert len(set(env.actions)) == distinct, collect
+
+
+class _NoOp:
+    def reset(self):
+        pass
+
+    def act(self, info):
+        return None
+
+    def state_dict(self):
+        return {}

@@ -218,8 +218,12 @@ class AgentCore(nn.Module):
         self.critic_steps += 1
         return {**{f"loss/{k}": v.detach() for k, v in losses.items()}, **metrics}
 
-    def actor_step(self, b: dict) -> dict:
+    GRIPPER_LOSSES = ("gripper", "alpha_d")  # the gripper actor's part of the actor losses
+
+    def actor_step(self, b: dict, arm: bool = True, gripper: bool = True) -> dict:
+        """Update the actors and temperatures; `arm` / `gripper` pick which agent's losses are used."""
         losses, metrics = self.method.actor_losses(self, b)
+        losses = {k: v for k, v in losses.items() if (gripper if k in self.GRIPPER_LOSSES else arm)}
         self._check(losses)
         opts = [o for o in (self.opt_arm, self.opt_gripper, self.opt_temp) if o is not None]
         for o in opts:
@@ -236,8 +240,10 @@ class AgentCore(nn.Module):
         for _ in range(self.cfg.utd):
             b = self.augment(to_torch(sample(), self.device))
             metrics.update(self.critic_step(b))
-            if self.critic_steps % self.cfg.actor_update_every == 0:
-                metrics.update(self.actor_step(b))
+            arm_due = self.critic_steps % self.cfg.actor_update_every == 0
+            gripper_due = self.critic_steps % (self.cfg.gripper_update_every or self.cfg.actor_update_every) == 0
+            if arm_due or gripper_due:
+                metrics.update(self.actor_step(b, arm=arm_due, gripper=gripper_due))
         self.iterations += 1
         return metrics
 

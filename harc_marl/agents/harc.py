@@ -1,7 +1,12 @@
 """HARC losses: centralized two-head critic, hybrid SAC actors (DESIGN §3.2, §3.3).
 
 `decomposed=False` is the `harc_no_hra` ablation: one head regresses r_task + r_grasp, with the
-same discrete-entropy backup the task head has.
+same discrete-entropy backup the task head has. The open choices of DESIGN §3.3 are config flags
+(paper-literal defaults): `arm_grasp_value_coef` (lambda_g in the arm's objective, apart from the
+gripper's `grasp_value_coef`), `grasp_head` (direct, or -Phi(s) + a learned residual),
+`arm_objective` (under the gripper's p, or at the batch's executed a_d), `critic_gripper_input`
+(three outputs, one per a_d, or a_d one-hot as an input), `next_gripper_value` (the expectation
+under p', or the action greedy on p' or on the target critic).
 """
 
 from __future__ import annotations
@@ -34,17 +39,37 @@ class HARC:
         if cfg.grasp_head_input == "wrist" and self.decomposed:
             mask = torch.cat([torch.full((enc.dims[k],), float(k in spec.gripper_keys)) for k in spec.all_keys])
             masks = {"grasp": mask}
+        n_d = spec.num_gripper_actions
+        as_input = cfg.critic_gripper_input == "input"
         critic = Critic(
             enc.dim(spec.all_keys),
-            spec.action_dim,
+            spec.action_dim + (n_d if as_input else 0),
             self.heads,
             cfg.ensemble_size,
             cfg.hidden_dim,
-            spec.num_gripper_actions,
+            1 if as_input else n_d,
             cfg.norm,
             masks,
         )
         return nn.ModuleDict({"critic": critic})
+
+    def q_values(self, core, critic: nn.Module, z: torch.Tensor, a_c: torch.Tensor, phi: torch.Tensor):
+        """Q^k_i(s, a_c, d) for every head k, member i and gripper action d: (H, E, B, 3).
+
+        `critic_gripper_input="input"` evaluates the critic once per d on [z, a_c, onehot(d)];
+        `grasp_head="residual"` adds -Phi(s) to the grasp head's output (its fixed point built in)."""
+        cfg, n_d = core.cfg, core.spec.num_gripper_actions
+        if cfg.critic_gripper_input == "input":
+            batch = z.shape[0]
+            onehot = torch.eye(n_d, device=z.device, dtype=z.dtype).expand(batch, n_d, n_d)
+            zz = z.unsqueeze(1).expand(batch, n_d, z.shape[-1]).reshape(batch * n_d, -1)
+            aa = torch.cat([a_c.unsqueeze(1).expand(batch, n_d, a_c.shape[-1]), onehot], -1).reshape(batch * n_d, -1)
+            q = critic(zz, aa).reshape(len(self.heads), cfg.ensemble_size, batch, n_d)
+        else:
+            q = critic(z, a_c)
+        if cfg.grasp_head == "residual" and self.decomposed:
+            q = torch.cat([q[:1], q[1:] - phi[None, None, :, None]])
+        return q
 
     def extra_critic_params(self, core) -> list:
         return []
@@ -80,33 +105,66 @@ class HARC:
         cfg, keys = core.cfg, core.spec.all_keys
         with torch.no_grad():
             a_next, logp_next, p_next, logp_d_next, z_next = self._next_state(core, b)
-            q_next = core.target_critics["critic"](z_next, a_next).min(dim=1).values  # m^k(d): (H, B, 3)
+            q_next = self.q_values(core, core.target_critics["critic"], z_next, a_next, b["next_potential"])
+            q_next = q_next.min(dim=1).values  # m^k(d): (H, B, 3)
             alpha_c, alpha_d = core.alpha_c(), core.alpha_d()
             mask = core.bootstrap_mask(b)
-            v_first = (p_next * (q_next[0] - alpha_d * logp_d_next)).sum(-1)
+            weights, entropy = self.next_gripper_weights(core, p_next, logp_d_next, q_next)
+            v_first = (weights * q_next[0]).sum(-1) + alpha_d * entropy
             if cfg.entropy_backup:
                 v_first = v_first - alpha_c * logp_next
             r_grasp = core.grasp_reward(b)
             if self.decomposed:
-                v_grasp = (p_next * q_next[1]).sum(-1)
+                v_grasp = (weights * q_next[1]).sum(-1)
                 targets = torch.stack([b["r_task"] + cfg.gamma * mask * v_first, r_grasp + cfg.gamma * mask * v_grasp])
             else:
                 targets = (b["r_task"] + r_grasp + cfg.gamma * mask * v_first)[None]
         z = core.cat(core.encode(b["obs"]), keys)
-        q_all = core.critics["critic"](z, b["a_c"])  # (H, E, B, 3)
+        q_all = self.q_values(core, core.critics["critic"], z, b["a_c"], b["potential"])  # (H, E, B, 3)
         index = b["a_d"].long()[None, None, :, None].expand(*q_all.shape[:3], 1)
         q = q_all.gather(-1, index).squeeze(-1)  # (H, E, B)
         per_head = ((q - targets[:, None]) ** 2).mean(dim=(1, 2))
         losses = {f"critic_{h}": per_head[i] for i, h in enumerate(self.heads)}
         metrics = {f"q/{h}": q[i].mean().detach() for i, h in enumerate(self.heads)}
         metrics.update({f"target/{h}": targets[i].mean() for i, h in enumerate(self.heads)})
+        if self.decomposed:  # the grasp head's exact value is <= -Phi(s) (DESIGN §3.3): how far it breaks that
+            excess = q[1].detach().mean(0) + b["potential"]
+            metrics["bound/q_grasp_plus_phi"] = excess.mean()
+            metrics["bound/q_grasp_plus_phi_above_0"] = (excess > 0).float().mean()
         return losses, metrics
 
+    @staticmethod
+    def next_gripper_weights(core, p_next, logp_d_next, q_next):
+        """How V(s') weighs the next gripper actions, and the entropy term the task head backs up.
+
+        `expected` (DESIGN §3.2): p'(d) and H(p'); `policy_greedy`: one-hot argmax p'; `critic_greedy`:
+        one-hot argmax_d of m^task(d) + lambda_g m^grasp(d) (a greedy backup has no entropy term)."""
+        choice = core.cfg.next_gripper_value
+        if choice == "expected":
+            return p_next, -(p_next * logp_d_next).sum(-1)
+        if choice == "policy_greedy":
+            best = p_next.argmax(-1)
+        else:
+            mix = q_next[0] + core.cfg.grasp_value_coef * q_next[1] if q_next.shape[0] > 1 else q_next[0]
+            best = mix.argmax(-1)
+        return F.one_hot(best, p_next.shape[-1]).to(p_next.dtype), torch.zeros_like(p_next[:, 0])
+
+    def task_value(self, core, obs: dict) -> torch.Tensor:
+        """V_task(s) = sum_d p(d) mean_i Q^task_i(s, mu_c(s), d) at the arm's mean action (B,): a probe (§5)."""
+        feats = core.encode(obs)
+        a_c, _ = core.arm_actor.sample(core.cat(feats, core.spec.arm_keys), deterministic=True)
+        p = F.softmax(core.gripper(core.cat(feats, core.spec.gripper_keys)), dim=-1)
+        z = core.cat(feats, core.spec.all_keys)
+        q = self.q_values(core, core.critics["critic"], z, a_c, torch.zeros_like(z[:, 0]))
+        return (p * q[0].mean(dim=0)).sum(-1)
+
     # ------------------------------------------------------------------ DESIGN §3.3
-    def q_mix(self, core, q: torch.Tensor) -> torch.Tensor:
-        """Aggregate the ensemble (mean | min) and mix the heads: Q_task + lambda_g Q_grasp -> (B, 3)."""
+    def q_mix(self, core, q: torch.Tensor, grasp_coef: float | None = None) -> torch.Tensor:
+        """Aggregate the ensemble (mean | min) and mix the heads: Q_task + lambda_g Q_grasp -> (B, 3).
+        `grasp_coef` defaults to the gripper's lambda_g (`grasp_value_coef`)."""
         agg = q.mean(dim=1) if core.cfg.actor_ensemble_agg == "mean" else q.min(dim=1).values
-        return agg[0] + core.cfg.grasp_value_coef * agg[1] if self.decomposed else agg[0]
+        coef = core.cfg.grasp_value_coef if grasp_coef is None else grasp_coef
+        return agg[0] + coef * agg[1] if self.decomposed else agg[0]
 
     def actor_losses(self, core, b: dict):
         with torch.no_grad():
@@ -114,8 +172,17 @@ class HARC:
         z = core.cat(feats, core.spec.all_keys)
         a_c, logp_c, p, logp_d = self._policies(core, feats)
         with frozen(core.critics):
-            q_mix = self.q_mix(core, core.critics["critic"](z, a_c))
-        return self.hybrid_actor_losses(core, logp_c, p, logp_d, (p.detach() * q_mix).sum(-1), q_mix)
+            q = self.q_values(core, core.critics["critic"], z, a_c, b["potential"])
+        q_gripper = self.q_mix(core, q)
+        q_arm = self.q_mix(core, q, core.cfg.arm_grasp_value_coef)
+        return self.hybrid_actor_losses(core, logp_c, p, logp_d, self.arm_value(core, q_arm, p, b), q_gripper)
+
+    @staticmethod
+    def arm_value(core, q_arm: torch.Tensor, p: torch.Tensor, b: dict) -> torch.Tensor:
+        """What the arm climbs (B,): sum_d sg(p(d)) Q_mix(d) (DESIGN §3.3), or Q_mix at the batch's a_d."""
+        if core.cfg.arm_objective == "executed":
+            return q_arm.gather(-1, b["a_d"].long()[:, None]).squeeze(-1)
+        return (p.detach() * q_arm).sum(-1)
 
     @staticmethod
     def hybrid_actor_losses(core, logp_c, p, logp_d, arm_value, gripper_values):

@@ -72,12 +72,18 @@ class IndependentHARC(HARC):
         }
         return losses, metrics
 
+    def task_value(self, core, obs: dict) -> torch.Tensor:
+        """The arm critic's task value at the arm's mean action (B,)."""
+        feats = core.encode(obs)
+        a_c, _ = core.arm_actor.sample(core.cat(feats, core.spec.arm_keys), deterministic=True)
+        return core.critics["arm"](core.cat(feats, core.spec.all_keys), a_c)[0, :, :, 0].mean(dim=0)
+
     def actor_losses(self, core, b: dict):
         with torch.no_grad():
             feats = core.encode(b["obs"])
         z = core.cat(feats, core.spec.all_keys)
         a_c, logp_c, p, logp_d = self._policies(core, feats)
         with frozen(core.critics):
-            qc = self.q_mix(core, core.critics["arm"](z, a_c))[:, 0]  # (B,): the arm's own critic
+            qc = self.q_mix(core, core.critics["arm"](z, a_c), core.cfg.arm_grasp_value_coef)[:, 0]  # the arm's own
             qd = self.q_mix(core, core.critics["gripper"](z, self._no_action(z)))  # (B, 3): the gripper's
         return self.hybrid_actor_losses(core, logp_c, p, logp_d, qc, qd)

@@ -13,8 +13,8 @@ from harc_marl.config import OperatorConfig
 from harc_marl.demos import DemoWriter, load_demos, read_header
 from harc_marl.loop import InProcessTransport, Learner
 from harc_marl.operator import ScriptedOperator, with_task_defaults
-from harc_marl.trainer import OUTCOMES, episode_outcome
 from harc_marl.replay import MixedSampler, ReplayBuffer
+from harc_marl.trainer import OUTCOMES, episode_outcome
 from tests.agent_fixtures import STATE_SPEC, tiny_core
 from trainers import harc as harc_cli
 from trainers.common import record_demos

@@ -60,6 +60,8 @@ def run_argv(task: str, seed: int, run_dir: Path, demos: Path, args, extra: list
     if (run_dir / "checkpoint.pt").exists():
         argv.append("--resume")
     else:
+        if run_dir.exists():
+            argv.append("--overwrite")  # logs of a run killed before its first checkpoint
         argv += [
             "--env",
             task,

@@ -49,4 +49,15 @@ def save(path: str | os.PathLike, payload: dict) -> None:
 
 
 def load(path: str | os.PathLike, map_location="cpu") -> dict:
-    return torch.load(path, map_location=map_location, weights_only=True)
+    """The checkpoint at `path`; a missing, empty, truncated or foreign file raises ValueError naming it."""
+    if not os.path.exists(path):
+        raise ValueError(f"{path}: no such checkpoint")
+    try:
+        payload = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as err:  # torch raises RuntimeError / EOFError / UnpicklingError for damaged files
+        raise ValueError(
+            f"{path}: not a readable harc checkpoint (empty, truncated or damaged file; {type(err).__name__})"
+        ) from None
+    if not isinstance(payload, dict):
+        raise ValueError(f"{path}: not a harc checkpoint (holds a {type(payload).__name__})")
+    return payload

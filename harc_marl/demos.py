@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from harc_marl.replay import FIELDS, ReplayBuffer
+from harc_marl.safe_io import open_npz
 
 FORMAT, VERSION = "harc-demos", 1
 
@@ -67,7 +68,7 @@ class DemoWriter:
 
 
 def read_header(path: str | os.PathLike) -> dict:
-    with np.load(path, allow_pickle=False) as z:
+    with open_npz(path, f"{FORMAT} file") as z:
         if "header" not in z:
             raise ValueError(f"{path}: not a {FORMAT} file (no header)")
         header = json.loads(z["header"].tobytes().decode())
@@ -90,7 +91,7 @@ def load_demos(path: str | os.PathLike, buffer: ReplayBuffer, env_id: str, obs_m
         theirs = {k: v[0] for k, v in spec.items()}
         ours = {k: v[0] for k, v in buffer.obs_spec.items()}
         raise ValueError(f"{path}: observation shapes {theirs} do not match the env's {ours}")
-    with np.load(path, allow_pickle=False) as z:
+    with open_npz(path, f"{FORMAT} file") as z:
         frames = {k: z[f"frame/{k}"] for k in spec}
         fields = {k: z[f"field/{k}"] for k in FIELDS}
         lengths = z["episode_lengths"]

@@ -54,6 +54,10 @@ class MetricsLogger:
     def log(self, kind: str, step: int, values: dict) -> None:
         clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in values.items()}
         self._file.write(json.dumps({"kind": kind, "step": int(step), **clean}) + "\n")
+        self.log_tensorboard(kind, step, values)
+
+    def log_tensorboard(self, kind: str, step: int, values: dict) -> None:
+        """Mirror one record to TensorBoard only (rebuilding tb/ from metrics.jsonl on resume)."""
         if self._tb is not None:
             for k, v in values.items():
                 if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
@@ -70,12 +74,32 @@ class MetricsLogger:
             self._tb.close()
 
 
-def truncate_jsonl(path: Path, max_step: int) -> None:
-    """Drop records logged after `max_step` (a resumed run re-logs them), atomically."""
+def read_jsonl(path: Path) -> list[dict]:
+    """The records of a metrics.jsonl; a torn last line (a run killed mid-write) is dropped, a damaged
+    line before it is an error naming the file and the line."""
+    path = Path(path)
+    lines = [line for line in path.read_text().splitlines() if line.strip()]
+    records = []
+    for i, line in enumerate(lines):
+        try:
+            record = json.loads(line)
+            if not isinstance(record, dict) or not isinstance(record.get("step"), int):
+                raise ValueError("not a metrics record")
+        except ValueError as err:
+            if i == len(lines) - 1:
+                break  # torn by an interruption: the run re-logs it
+            raise ValueError(f"{path}: line {i + 1} is not a metrics record ({err}); the log is damaged") from err
+        records.append(record)
+    return records
+
+
+def truncate_jsonl(path: Path, max_step: int) -> list[dict]:
+    """Drop records logged after `max_step` (a resumed run re-logs them), atomically; returns those kept."""
     path = Path(path)
     if not path.exists():
-        return
-    kept = [line for line in path.read_text().splitlines() if line and json.loads(line)["step"] <= max_step]
+        return []
+    kept = [r for r in read_jsonl(path) if r["step"] <= max_step]
     tmp = path.with_suffix(".tmp")
-    tmp.write_text("".join(line + "\n" for line in kept))
+    tmp.write_text("".join(json.dumps(r) + "\n" for r in kept))
     tmp.replace(path)
+    return kept

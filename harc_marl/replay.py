@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from harc_marl.safe_io import open_npz
+
 FORMAT = "harc-replay"
 VERSION = 1
 FIELDS = {  # per-transition arrays: dtype, shape after the batch axis
@@ -169,7 +171,7 @@ class ReplayBuffer:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> ReplayBuffer:
-        with np.load(path, allow_pickle=False) as z:
+        with open_npz(path, f"{FORMAT} buffer file") as z:
             header = json.loads(z["header"].tobytes().decode())
             if header.get("format") != FORMAT or header.get("version") != VERSION:
                 raise ValueError(f"{path}: not a {FORMAT} v{VERSION} file")

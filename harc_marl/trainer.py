@@ -8,6 +8,9 @@ learner iteration once `training_starts` steps are collected, deterministically 
 from __future__ import annotations
 
 import json
+import shutil
+import signal
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -23,6 +26,7 @@ from harc_marl.loop import ActorWorker, InProcessTransport, Learner
 from harc_marl.metrics import MetricsLogger, RunningAverage, expert_episodes, truncate_jsonl
 from harc_marl.operator import NoOperator, ScriptedOperator, with_task_defaults
 from harc_marl.replay import MixedSampler, ReplayBuffer
+from harc_marl.safe_io import open_npz
 
 CKPT = "checkpoint.pt"
 
@@ -89,6 +93,36 @@ def episode_outcome(max_stage: float, success: bool) -> str:
     return "grasped_not_placed" if int(max_stage) % 2 == 1 else "placed_not_finished"
 
 
+class RunInterrupted(SystemExit):
+    """SIGINT / SIGTERM: the step finished, a checkpoint was written; exit code 128 + signal (130, 143)."""
+
+    def __init__(self, step: int, signum: int, run_dir: Path):
+        self.step, self.signum, self.run_dir = step, signum, run_dir
+        super().__init__(128 + signum)
+
+
+class StopSignals:
+    """Within the block, SIGINT and SIGTERM only set `signal`; the loop stops after its current step."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.signal: int | None = None
+        self._old: dict = {}
+
+    def _handle(self, signum, frame) -> None:
+        self.signal = signum
+
+    def __enter__(self) -> StopSignals:
+        if threading.current_thread() is threading.main_thread():
+            self._old = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, handler in self._old.items():
+            signal.signal(s, handler)
+
+
 class Trainer:
     def __init__(
         self,
@@ -119,7 +153,7 @@ class Trainer:
         self.demo_episodes = int(self.demo_header["episodes"]) if self.demo_header else 0
         self.demo_starts: list[int] = []  # buffer indices of the demos' first transitions (value probe, §5)
         if demo_path is not None and not resume:
-            with np.load(demo_path, allow_pickle=False) as z:
+            with open_npz(demo_path, "harc-demos file") as z:
                 lengths = z["episode_lengths"]
             self.demo_starts = [int(i) for i in np.concatenate([[0], np.cumsum(lengths)[:-1]])]
         self.core = AgentCore(self.spec, a, self.device)
@@ -200,11 +234,28 @@ class Trainer:
     def run(self) -> dict:
         t = self.cfg.train
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        kept: list[dict] = []
         if self.resume:
             self.load_checkpoint()
-            truncate_jsonl(self.run_dir / "metrics.jsonl", self.env_step)
+            if t.steps < self.env_step:
+                raise ValueError(
+                    f"--steps {t.steps} is below the checkpoint's step {self.env_step}: pass --steps >= {self.env_step}"
+                )
+            kept = truncate_jsonl(self.run_dir / "metrics.jsonl", self.env_step)
+            shutil.rmtree(self.run_dir / "tb", ignore_errors=True)  # rebuilt below from the kept records
         (self.run_dir / "config.json").write_text(json.dumps(self.cfg.to_dict(), indent=2))
         logger = MetricsLogger(self.run_dir)
+        for r in kept:
+            logger.log_tensorboard(r["kind"], r["step"], {k: v for k, v in r.items() if k not in ("kind", "step")})
+        evaluated = {r["step"] for r in kept if r["kind"] == "eval"}
+        if self.resume and t.eval_every and self.env_step % t.eval_every == 0 and 0 < self.env_step < t.steps:
+            if self.env_step not in evaluated:  # the run was stopped during this evaluation: redo it
+                logger.log("eval", self.env_step, self._evaluate())
+        with StopSignals() as stop:
+            return self._train(logger, stop)
+
+    def _train(self, logger: MetricsLogger, stop: StopSignals) -> dict:
+        t = self.cfg.train
         bar = None
         if t.progress:
             from tqdm import tqdm
@@ -261,6 +312,11 @@ class Trainer:
                     logger.log("eval", self.env_step, self._evaluate())
                 if bar is not None:
                     bar.update(1)
+                if stop.signal is not None:
+                    self.save_checkpoint()
+                    logger.log("interrupted", self.env_step, {"signal": stop.signal})
+                    logger.close()
+                    raise RunInterrupted(self.env_step, stop.signal, self.run_dir)
         except NonFiniteLossError as err:
             logger.log("error", self.env_step, {"message": str(err)})
             logger.close()

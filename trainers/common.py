@@ -5,14 +5,18 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import shutil
 import sys
 from pathlib import Path
 
 import envs
+from harc_marl import checkpoint
 from harc_marl.config import AgentConfig, OperatorConfig, RunConfig, TrainConfig, validate
 from harc_marl.demos import DemoWriter, read_header
 from harc_marl.loop import joint_obs, transition_fields
-from harc_marl.trainer import Trainer, spec_from_env
+from harc_marl.trainer import RunInterrupted, Trainer, spec_from_env
+
+RUN_LOGS = ("metrics.jsonl", "tb", "eval.json")  # what a run writes besides its checkpoint
 
 
 def add_dataclass_flags(parser: argparse.ArgumentParser, cls, title: str, skip: tuple[str, ...] = ()) -> None:
@@ -37,6 +41,9 @@ def build_parser(prog: str, description: str, method_choices: tuple[str, ...]) -
         prog=prog, description=description, formatter_class=argparse.ArgumentDefaultsHelpFormatter
     )
     p.add_argument("--resume", action="store_true", help="continue the run in --out exactly from its checkpoint")
+    p.add_argument(
+        "--overwrite", action="store_true", help="start over in an --out that holds logs of a run without a checkpoint"
+    )
     add_dataclass_flags(p, TrainConfig, "run")
     add_dataclass_flags(p, AgentConfig, "agent (Table I)")
     add_dataclass_flags(p, OperatorConfig, "operator (DESIGN §2.4)")
@@ -140,9 +147,27 @@ RESUME_OVERRIDABLE = {
 }
 
 
-def resume_config(run_dir: Path, cfg: RunConfig, explicit: set[str], prog: str) -> RunConfig:
+def saved_config(run_dir: Path, prog: str) -> dict:
+    """The run's config: config.json, or the copy inside its checkpoint when config.json is gone."""
+    path = run_dir / "config.json"
+    try:
+        if path.exists():
+            return json.loads(path.read_text())
+        return checkpoint.load(run_dir / "checkpoint.pt")["config"]
+    except (ValueError, KeyError) as err:
+        raise SystemExit(f"{prog}: error: {path}: cannot read the run's config ({err})") from err
+
+
+def resume_config(
+    run_dir: Path, cfg: RunConfig, explicit: set[str], prog: str, method_choices: tuple[str, ...]
+) -> RunConfig:
     """The run's saved config; only bookkeeping flags (--steps, logging, device) may change on resume."""
-    saved = RunConfig.from_dict(json.loads((run_dir / "config.json").read_text()))
+    saved = RunConfig.from_dict(saved_config(run_dir, prog))
+    if saved.agent.method not in method_choices:
+        module = "trainers.hilserl" if saved.agent.method == "hilserl" else "trainers.harc"
+        raise SystemExit(
+            f"{prog}: error: {run_dir} is a {saved.agent.method!r} run; resume it with python -m {module} --resume"
+        )
     for section in ("train", "agent", "operator"):
         mine, theirs = getattr(cfg, section), getattr(saved, section)
         for f in dataclasses.fields(mine):
@@ -175,8 +200,17 @@ def train_main(prog: str, description: str, method_choices: tuple[str, ...], arg
         raise SystemExit(f"{prog}: error: --resume needs a checkpoint in {run_dir}")
     if not args.resume and (run_dir / "checkpoint.pt").exists():
         raise SystemExit(f"{prog}: error: {run_dir} already holds a run; pass --resume or another --out")
+    earlier = [n for n in RUN_LOGS if (run_dir / n).exists()]
+    if not args.resume and earlier:
+        if not args.overwrite:
+            raise SystemExit(
+                f"{prog}: error: {run_dir} holds logs of an earlier run without a checkpoint ({', '.join(earlier)}); "
+                "pass --overwrite to start over, or another --out"
+            )
+        for name in earlier:
+            shutil.rmtree(run_dir / name) if (run_dir / name).is_dir() else (run_dir / name).unlink()
     if args.resume:
-        cfg = resume_config(run_dir, cfg, explicit, prog)
+        cfg = resume_config(run_dir, cfg, explicit, prog, method_choices)
         cfg.train.out = str(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     demo_path = Path(cfg.train.demos) if cfg.train.demos else run_dir / "demos.npz"
@@ -208,6 +242,14 @@ def train_main(prog: str, description: str, method_choices: tuple[str, ...], arg
             resume=args.resume,
         )
         result = trainer.run()
+    except RunInterrupted as stop:
+        module = "trainers.hilserl" if cfg.agent.method == "hilserl" else "trainers.harc"
+        print(
+            f"{prog}: interrupted (signal {stop.signum}) after env step {stop.step}; checkpoint written. "
+            f"Resume with: python -m {module} --resume --out {run_dir}",
+            file=sys.stderr,
+        )
+        raise
     except ValueError as err:
         raise SystemExit(f"{prog}: error: {err}") from err
     print(

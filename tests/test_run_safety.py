@@ -1,0 +1,138 @@
+"""Nothing lost: interrupted runs checkpoint and resume, earlier logs are never appended to, resume refuses
+what it cannot continue, a torn log line is tolerated (issue #12, DESIGN §3.5)."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from harc_marl.metrics import read_jsonl
+from trainers import harc as harc_cli
+from trainers import hilserl as hilserl_cli
+
+SMALL = ["--hidden-dim", "32", "--batch-size", "32", "--vector-features", "16", "--no-progress", "--threads", "1"]
+QUICK = [*SMALL, "--training-starts", "50", "--num-demos", "1", "--eval-episodes", "1", "--log-every", "50"]
+
+
+def _run(out: Path, *extra: str) -> dict:
+    return harc_cli.main(["--out", str(out), *QUICK, *extra])
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory) -> Path:
+    """A 120-step run with a checkpoint and an evaluation at its end."""
+    out = tmp_path_factory.mktemp("runs") / "done"
+    _run(out, "--steps", "120", "--eval-every", "60", "--checkpoint-every", "60")
+    return out
+
+
+def _copy(src: Path, dst: Path) -> Path:
+    import shutil
+
+    shutil.copytree(src, dst)
+    return dst
+
+
+def test_sigint_checkpoints_says_how_to_resume_and_exits_130(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "trainers.harc", "--out", str(out), *QUICK, "--steps", "100000"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=Path.cwd())
+    deadline = time.time() + 120
+    while time.time() < deadline:  # wait for training to be under way (the first learner record)
+        log = out / "metrics.jsonl"
+        if log.exists() and '"learner"' in log.read_text():
+            break
+        time.sleep(0.5)
+    else:
+        proc.kill()
+        pytest.fail("the run never started training")
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "Resume with: python -m trainers.harc --resume --out" in err
+    records = read_jsonl(out / "metrics.jsonl")
+    stopped = records[-1]
+    assert stopped["kind"] == "interrupted" and stopped["signal"] == signal.SIGINT
+    resumed = _run(out, "--resume", "--steps", str(stopped["step"] + 20))
+    assert resumed["env_steps"] == stopped["step"] + 20
+    steps = [r["step"] for r in read_jsonl(out / "metrics.jsonl") if r["kind"] == "episode"]
+    assert steps == sorted(steps)  # no episode logged twice
+
+
+def test_logs_without_a_checkpoint_are_never_appended_to(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "metrics.jsonl").write_text('{"kind": "episode", "step": 3}\n')
+    with pytest.raises(SystemExit, match="logs of an earlier run without a checkpoint"):
+        _run(out, "--steps", "60")
+    _run(out, "--steps", "60", "--overwrite")
+    assert all(r["step"] != 3 or r["kind"] != "episode" for r in read_jsonl(out / "metrics.jsonl"))
+
+
+def test_resume_refuses_fewer_steps_and_another_method(finished_run, tmp_path):
+    run = _copy(finished_run, tmp_path / "r")
+    config = (run / "config.json").read_text()
+    with pytest.raises(SystemExit, match="--steps 60 is below the checkpoint's step 120"):
+        _run(run, "--resume", "--steps", "60")
+    assert (run / "config.json").read_text() == config  # nothing rewritten
+    with pytest.raises(SystemExit, match="is a 'harc' run; resume it with python -m trainers.harc"):
+        hilserl_cli.main(["--out", str(run), "--resume", *SMALL, "--steps", "200"])
+
+
+def test_resume_tolerates_a_torn_last_line_rebuilds_tb_and_redoes_a_lost_evaluation(finished_run, tmp_path):
+    run = _copy(finished_run, tmp_path / "r")
+    records = read_jsonl(run / "metrics.jsonl")
+    kept = [r for r in records if not (r["kind"] == "eval" and r["step"] == 120)]  # as if killed mid-eval
+    (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in kept) + '{"kind": "epis')
+    _run(run, "--resume", "--steps", "140", "--eval-every", "60")
+    after = read_jsonl(run / "metrics.jsonl")
+    assert [r["step"] for r in after if r["kind"] == "eval"] == [60, 120, 140]  # 120 redone, then the end
+    events = [p for p in (run / "tb").iterdir() if p.name.startswith("events.")]
+    assert len(events) == 1  # tb/ rebuilt from the kept records, not appended to
+    (run / "metrics.jsonl").write_text('{"kind": "episode", "step": 1}\nnot json\n{"kind": "episode", "step": 2}\n')
+    with pytest.raises(ValueError, match=r"metrics.jsonl: line 2 is not a metrics record"):
+        read_jsonl(run / "metrics.jsonl")
+    assert os.path.getsize(run / "metrics.jsonl") > 0
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [
+        lambda p: p.write_text("a text file, not an archive"),
+        lambda p: p.write_bytes(p.read_bytes()[: len(p.read_bytes()) // 2]),
+        lambda p: p.write_bytes(b""),
+    ],
+    ids=["text", "truncated", "empty"],
+)
+def test_damaged_demo_buffer_and_checkpoint_files_are_one_clear_error(finished_run, tmp_path, damage):
+    from harc_marl import checkpoint
+    from harc_marl.demos import read_header
+    from harc_marl.replay import ReplayBuffer
+
+    run = _copy(finished_run, tmp_path / "r")
+    demos = run / "demos.npz"
+    buffer = next(run.glob("policy_buffer_*.npz"))
+    for path in (demos, buffer, run / "checkpoint.pt"):
+        damage(path)
+    for read, path in ((read_header, demos), (ReplayBuffer.load, buffer), (checkpoint.load, run / "checkpoint.pt")):
+        with pytest.raises(ValueError) as err:
+            read(path)
+        message = str(err.value)
+        assert message.startswith(str(path)) and "pickle" not in message.lower() and "weights_only" not in message
+    with pytest.raises(SystemExit) as stop:  # the CLI: one line naming the file, no traceback
+        _run(tmp_path / "new", "--steps", "60", "--demos", str(demos))
+    assert str(demos) in str(stop.value) and "pickle" not in str(stop.value).lower()
+    with pytest.raises(SystemExit, match="checkpoint.pt: not a readable harc checkpoint"):
+        _run(run, "--resume", "--steps", "200")
+
+
+def test_resume_without_config_json_uses_the_checkpoints_copy(finished_run, tmp_path):
+    run = _copy(finished_run, tmp_path / "r")
+    (run / "config.json").unlink()
+    result = _run(run, "--resume", "--steps", "130")
+    assert result["env_steps"] == 130 and (run / "config.json").exists()

@@ -11,6 +11,6 @@ import sys
 if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
     os.environ.setdefault("MUJOCO_GL", "egl")  # headless Linux: offscreen EGL unless the user chose a backend
 
-from envs.registry import ENV_IDS, make, make_aec, make_expert  # noqa: E402
+from envs.registry import ENV_IDS, make, make_aec, make_expert, make_gymnasium  # noqa: E402
 
-__all__ = ["ENV_IDS", "make", "make_aec", "make_expert"]
+__all__ = ["ENV_IDS", "make", "make_aec", "make_expert", "make_gymnasium"]

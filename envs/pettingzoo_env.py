@@ -106,6 +106,7 @@ class HarcParallelEnv(ParallelEnv):
 
         self.possible_agents = [ARM, GRIPPER]
         self.agents: list[str] = []
+        self._has_reset = False
         self._rng = np.random.default_rng()
         self.gripper_closed = False
         self.num_cycles = 0
@@ -133,16 +134,29 @@ class HarcParallelEnv(ParallelEnv):
             return spaces.Box(0, 255, value.shape, np.uint8)
         return spaces.Box(-np.inf, np.inf, value.shape, np.float32)
 
+    def _known(self, agent: str) -> str:
+        if agent not in self._act_spaces:
+            raise ValueError(f"unknown agent {agent!r}; the agents are {self.possible_agents}")
+        return agent
+
     def observation_space(self, agent: str) -> gymnasium.Space:
-        return self._obs_spaces[agent]
+        return self._obs_spaces[self._known(agent)]
 
     def action_space(self, agent: str) -> gymnasium.Space:
-        return self._act_spaces[agent]
+        return self._act_spaces[self._known(agent)]
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The env's random stream (seeded by `reset(seed=...)`), as Gymnasium and SuperSuit expect."""
+        return self._rng
 
     # ------------------------------------------------------------------ reset / step
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
-            self._rng = np.random.default_rng(seed)
+            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+                raise ValueError(f"seed must be None or an int >= 0, got {seed!r}")
+            self._rng = np.random.default_rng(int(seed))
+        self._has_reset = True
         self._reset_sim(self._rng)
         self.agents = list(self.possible_agents)
         phi = self._potential()
@@ -167,6 +181,8 @@ class HarcParallelEnv(ParallelEnv):
 
     def step(self, actions):
         if not self.agents:
+            if not self._has_reset:
+                raise ValueError("step() called before reset(): call reset() first")
             raise ValueError("step() called on a finished episode: call reset() first")
         arm_action, grip_action = self._validate(actions)
         cfg, robot = self.task.config, self.robot
@@ -363,6 +379,7 @@ class HarcParallelEnv(ParallelEnv):
         self.gripper_closed = bool(snap["gripper_closed"])
         self.num_cycles = int(snap["num_cycles"])
         self.agents = list(snap["agents"])
+        self._has_reset = True
         self._rng.bit_generator.state = snap["rng"]
         self._noise_rng.bit_generator.state = snap["noise_rng"]
 

@@ -45,9 +45,18 @@ def make_aec(env_id: str, **kwargs):
     return wrappers.OrderEnforcingWrapper(env)
 
 
+def make_gymnasium(env_id: str, backend: str = "sim", **kwargs):
+    """The env as one Gymnasium env (Dict observation of both agents, Dict action), for single-agent tools."""
+    from envs.gymnasium_env import JointGymnasiumEnv
+
+    return JointGymnasiumEnv(make(env_id, backend=backend, **kwargs))
+
+
 def make_expert(env):
     """The scripted expert of an env made by `make` (DESIGN §2.4); call `reset()` after each `env.reset`."""
     base = getattr(env, "unwrapped", env)
+    if not isinstance(base, HarcParallelEnv):  # the Gymnasium view wraps the parallel env
+        base = getattr(base, "env", base)
     if not isinstance(base, HarcParallelEnv):
         raise ValueError(f"make_expert needs an env made by envs.make, got {type(env).__name__}")
     return base.task.make_expert(base)
@@ -87,4 +96,15 @@ def _register_with_pettingzoo() -> None:
         register("aec", f"harc/{env_id}", entry_point=f"{module}:env")
 
 
+def _register_with_gymnasium() -> None:
+    """Make `gymnasium.make("harc/<id>", **kw)` build the joint Gymnasium view."""
+    import gymnasium
+
+    for env_id in ENV_IDS:
+        name = f"harc/{env_id}"
+        if name not in gymnasium.registry:
+            gymnasium.register(id=name, entry_point="envs.registry:make_gymnasium", kwargs={"env_id": env_id})
+
+
 _register_with_pettingzoo()
+_register_with_gymnasium()

@@ -116,3 +116,48 @@ def test_agents_removed_at_episode_end(env_id):
     with pytest.raises(ValueError, match="reset"):
         env.step({"arm": np.zeros(6, np.float32), "gripper": 1})
     env.close()
+
+
+def test_api_edges_are_clear_errors(env_id):
+    """Bad seeds, unknown agents and a step before any reset name the problem (issue #12)."""
+    env = envs.make(env_id, obs_mode="state")
+    with pytest.raises(ValueError, match="step\\(\\) called before reset\\(\\)"):
+        env.step({"arm": np.zeros(6, np.float32), "gripper": 1})
+    for seed in (-1, 1.5, "3", True):
+        with pytest.raises(ValueError, match="seed must be None or an int >= 0"):
+            env.reset(seed=seed)
+    for method in (env.observation_space, env.action_space):
+        with pytest.raises(ValueError, match="unknown agent 'leg'; the agents are \\['arm', 'gripper'\\]"):
+            method("leg")
+    env.reset(seed=np.int64(3))
+    first = env.np_random.integers(1 << 30)
+    env.reset(seed=3)
+    assert env.np_random.integers(1 << 30) == first  # the env's seeded stream, as Gymnasium / SuperSuit read it
+    env.close()
+
+
+def test_gymnasium_view_passes_the_env_checker_and_is_registered():
+    import warnings
+
+    import gymnasium
+    from gymnasium.utils.env_checker import check_env
+
+    env = envs.make_gymnasium("tennis_ball_pnp_v0", obs_mode="state")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # unbounded float boxes: a warning, not an error
+        check_env(env, skip_render_check=True)
+    assert set(env.observation_space.spaces) == {"arm", "gripper"}
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs) and "is_success" in info
+    expert = envs.make_expert(env)  # the expert drives the view too
+    expert.reset()
+    done = False
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(expert.act())
+        done = terminated or truncated
+    assert terminated and info["is_success"] == 1.0
+    env.close()
+    made = gymnasium.make("harc/block_relocation_v0", obs_mode="state")
+    obs, _ = made.reset(seed=1)
+    assert set(obs) == {"arm", "gripper"}
+    made.close()

@@ -32,6 +32,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 
+from harc_marl.cli import HelpFormatter
 from harc_marl.config import METHODS  # noqa: E402
 from harc_marl.report import plot_runs  # noqa: E402
 from trainers.common import build_parser, config_from_args, env_kwargs, record_demos, train_main  # noqa: E402
@@ -172,19 +173,19 @@ def plot_expert_data(task: str, per_method: dict, out: Path) -> Path:
 
 
 def main(argv=None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--tasks", default="tennis_ball_pnp_v0", help="comma-separated env ids")
     p.add_argument("--methods", default="harc,hilserl", help=f"comma-separated, from {', '.join(METHODS)}")
-    p.add_argument("--seeds", type=int, default=3)
-    p.add_argument("--steps", type=int, default=30000)
-    p.add_argument("--obs", default="state", choices=["state", "pixels"])
-    p.add_argument("--image-size", type=int, default=64)
-    p.add_argument("--eval-episodes", type=int, default=20)
-    p.add_argument("--eval-every", type=int, default=4000)
-    p.add_argument("--num-demos", type=int, default=20)
+    p.add_argument("--seeds", type=int, default=3, help="seeds per (task, method): 0..N-1")
+    p.add_argument("--steps", type=int, default=30000, help="env steps per run")
+    p.add_argument("--obs", default="state", choices=["state", "pixels"], help="observation mode")
+    p.add_argument("--image-size", type=int, default=64, help="camera size in pixels mode")
+    p.add_argument("--eval-episodes", type=int, default=20, help="episodes per evaluation")
+    p.add_argument("--eval-every", type=int, default=4000, help="env steps between evaluations")
+    p.add_argument("--num-demos", type=int, default=20, help="expert demonstrations per (task, seed)")
     p.add_argument("--threads", type=int, default=1, help="torch threads per run (0: torch's default)")
     p.add_argument("--jobs", type=int, default=1, help="runs at once, each in its own process (e.g. one per core)")
-    p.add_argument("--out", default="runs/compare")
+    p.add_argument("--out", default="runs/compare", help="folder of the runs, tables and plots")
     p.add_argument("--quick", action="store_true", help="tiny budget and networks, one seed (a smoke test)")
     argv = list(sys.argv[1:] if argv is None else argv)
     cut = argv.index("--") if "--" in argv else len(argv)

@@ -19,6 +19,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 import envs  # noqa: E402
+from harc_marl.cli import HelpFormatter
 
 MODES = (("state", None), ("pixels", 64), ("pixels", 128))
 
@@ -47,12 +48,12 @@ def floor_rate(env, steps: int, image_size: int | None) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--env", nargs="*", default=list(envs.ENV_IDS), help="env ids (default: all)")
     p.add_argument("--steps", type=int, default=300, help="control steps per measurement")
     p.add_argument("--repeats", type=int, default=3, help="alternating env/floor repeats (best of)")
-    args = p.parse_args()
+    args = p.parse_args(argv)
     rng = np.random.default_rng(0)
     print(f"{'env':24s} {'mode':>11s} {'env steps/s':>12s} {'floor steps/s':>14s} {'env/floor':>10s}")
     for env_id in args.env:

@@ -11,6 +11,7 @@ import time
 import numpy as np
 
 import envs
+from harc_marl.cli import HelpFormatter
 
 
 def expert_rate(env_id: str, episodes: int, obs_mode: str, image_size: int) -> dict:
@@ -40,13 +41,13 @@ def expert_rate(env_id: str, episodes: int, obs_mode: str, image_size: int) -> d
     }
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--env", nargs="*", default=list(envs.ENV_IDS), help="env ids (default: all)")
     p.add_argument("--episodes", type=int, default=100, help="seeded episodes per env (seeds 0..N-1)")
     p.add_argument("--obs", default="state", choices=["state", "pixels"], help="observation mode")
     p.add_argument("--image-size", type=int, default=64, help="camera size in pixels mode")
-    args = p.parse_args()
+    args = p.parse_args(argv)
     print(f"{'env':24s} {'success':>8s} {'mean steps':>10s} {'time (s)':>9s}  failed seeds")
     for env_id in args.env:
         r = expert_rate(env_id, args.episodes, args.obs, args.image_size)

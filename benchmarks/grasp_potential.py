@@ -23,6 +23,7 @@ import numpy as np
 
 import envs
 from envs.sim.geometry import euler_xyz_to_mat, rotation_error, yaw_mat
+from harc_marl.cli import HelpFormatter
 
 FAKE_TARGET, REAL_TARGET = 0.1, 0.9
 OPEN, STAY, CLOSE = 0, 1, 2
@@ -162,7 +163,7 @@ def measure(env_id: str, seeds: int) -> dict[str, np.ndarray]:
 
 
 def main(argv=None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--env", nargs="*", default=list(envs.ENV_IDS), help="env ids (default: all)")
     p.add_argument("--seeds", type=int, default=20, help="seeded episodes per case (seeds 0..N-1)")
     args = p.parse_args(argv)

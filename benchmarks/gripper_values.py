@@ -30,6 +30,7 @@ import torch.nn.functional as F  # noqa: N812
 import envs
 from harc_marl import checkpoint
 from harc_marl.agents import AgentCore, AgentSpec
+from harc_marl.cli import HelpFormatter
 from harc_marl.config import RunConfig
 from harc_marl.trainer import CKPT
 from trainers.common import make_env
@@ -124,10 +125,10 @@ def outcomes(run_dir: Path, cfg: RunConfig, episodes: int, seed: int) -> tuple[d
 
 
 def main(argv=None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--run", required=True, help="run directory holding checkpoint.pt")
-    p.add_argument("--episodes", type=int, default=10)
-    p.add_argument("--seed", type=int, default=30_000)
+    p.add_argument("--episodes", type=int, default=10, help="expert episodes whose grasp states are probed")
+    p.add_argument("--seed", type=int, default=30_000, help="first episode seed")
     p.add_argument("--outcomes", type=int, default=0, help="also classify this many policy episodes")
     args = p.parse_args(argv)
     core, cfg = load_core(Path(args.run))

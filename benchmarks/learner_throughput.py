@@ -23,6 +23,7 @@ from torch import nn
 
 from harc_marl.agents import AgentCore, AgentSpec
 from harc_marl.agents.core import resolve_device
+from harc_marl.cli import HelpFormatter
 from harc_marl.config import AgentConfig
 from harc_marl.nets import mlp
 
@@ -141,15 +142,15 @@ def measure(core: AgentCore, batches: list, n: int, device) -> tuple[float, floa
     return critic, full
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--modes", nargs="*", default=list(MODES), choices=list(MODES))
-    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    p.add_argument("--modes", nargs="*", default=list(MODES), choices=list(MODES), help="input kinds to measure")
+    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="torch device")
     p.add_argument("--compile", action="store_true", help="also torch.compile the optimized side's MLPs")
     p.add_argument("--steps", type=int, default=0, help="critic steps per measurement (0: by mode)")
     p.add_argument("--repeats", type=int, default=2, help="alternating reference/optimized rounds (best of)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (0: torch's default)")
-    args = p.parse_args()
+    args = p.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
     device = resolve_device(args.device)

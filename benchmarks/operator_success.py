@@ -21,6 +21,7 @@ import itertools
 import numpy as np
 
 import envs
+from harc_marl.cli import HelpFormatter
 from harc_marl.config import OperatorConfig
 from harc_marl.operator import ScriptedOperator, with_task_defaults
 
@@ -75,7 +76,7 @@ def assisted_episodes(env_id: str, policy: str, rule: OperatorConfig, episodes: 
 
 
 def main(argv=None) -> list[dict]:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--env", nargs="*", default=list(envs.ENV_IDS), help="env ids (default: all)")
     p.add_argument("--policy", nargs="*", default=list(POLICIES), choices=POLICIES, help="policies (default: all)")
     p.add_argument("--release", nargs="*", default=["stage"], choices=["stage", "steps"], help="hand-back rules")

@@ -184,6 +184,8 @@ def validate(cfg: RunConfig) -> None:
         section = next(x for x in (a, t, o) if hasattr(x, name))
         if getattr(section, name) < 0:
             raise ValueError(f"{name} must be >= 0, got {getattr(section, name)}")
+    if not 16 <= t.image_size <= 480:
+        raise ValueError(f"image_size must be in [16, 480], got {t.image_size}")
     if not 0.0 <= a.demo_fraction <= 1.0:
         raise ValueError(f"demo_fraction must be in [0, 1], got {a.demo_fraction}")
     if not 0.0 < a.gamma < 1.0:

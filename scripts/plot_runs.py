@@ -8,15 +8,16 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from harc_marl.cli import HelpFormatter
 from harc_marl.report import plot_runs
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("groups", nargs="+", help="label=DIR[,DIR...]")
-    p.add_argument("--out", required=True)
-    p.add_argument("--title", default="")
-    args = p.parse_args()
+    p.add_argument("--out", required=True, help="PNG file to write")
+    p.add_argument("--title", default="", help="figure title")
+    args = p.parse_args(argv)
     groups = {}
     for g in args.groups:
         label, dirs = g.split("=", 1)

@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 
 import envs
+from harc_marl.cli import HelpFormatter
 
 
 def picture(env_id: str, steps: int, size: int = 240) -> np.ndarray:
@@ -28,12 +29,12 @@ def picture(env_id: str, steps: int, size: int = 240) -> np.ndarray:
     return np.hstack(views)
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--env", nargs="*", default=list(envs.ENV_IDS))
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    p.add_argument("--env", nargs="*", default=list(envs.ENV_IDS), help="env ids")
     p.add_argument("--steps", type=int, default=14, help="expert steps before the frame is taken")
-    p.add_argument("--out", default="docs")
-    args = p.parse_args()
+    p.add_argument("--out", default="docs", help="folder for the PNGs")
+    args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for env_id in args.env:

@@ -3,6 +3,7 @@ what it cannot continue, a torn log line is tolerated (issue #12, DESIGN §3.5).
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -136,3 +137,78 @@ def test_resume_without_config_json_uses_the_checkpoints_copy(finished_run, tmp_
     (run / "config.json").unlink()
     result = _run(run, "--resume", "--steps", "130")
     assert result["env_steps"] == 130 and (run / "config.json").exists()
+
+
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--image-size", "5"], "image_size must be in \\[16, 480\\]"),
+        (["--buffer-capacity", "100"], "--buffer-capacity 100 cannot hold 1 demonstrations"),
+        (["--device", "cuda"], "cuda"),
+        (["--env", "nope_v0"], "invalid choice: 'nope_v0'"),
+    ],
+)
+def test_bad_config_stops_before_any_folder_or_demo(tmp_path, flags, message, capsys):
+    import torch
+
+    if flags[:2] == ["--device", "cuda"] and torch.cuda.is_available():
+        pytest.skip("a CUDA device is present")
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit) as stop:
+        _run(out, "--steps", "60", *flags)
+    assert re.search(message, str(stop.value) + capsys.readouterr().err)
+    assert not out.exists()
+
+
+def test_presets_refuse_an_explicit_flag_they_override(tmp_path):
+    with pytest.raises(SystemExit, match="--norm rms does not apply: method 'hilserl' is defined with LayerNorm"):
+        hilserl_cli.main(["--out", str(tmp_path / "h"), *QUICK, "--steps", "60", "--norm", "rms"])
+    assert not (tmp_path / "h").exists()
+
+
+def _parsers(module_main, argv=("--help",)):
+    """The ArgumentParser a CLI builds, captured at parse time."""
+    import argparse
+
+    seen = []
+    original = argparse.ArgumentParser.parse_args
+
+    def capture(self, args=None, namespace=None):
+        seen.append(self)
+        raise _CapturedError
+
+    argparse.ArgumentParser.parse_args = capture
+    try:
+        module_main(list(argv))
+    except _CapturedError:
+        pass
+    finally:
+        argparse.ArgumentParser.parse_args = original
+    return seen
+
+
+class _CapturedError(Exception):
+    pass
+
+
+def test_every_cli_shows_its_defaults_and_has_help_on_every_flag():
+    import argparse
+    import importlib.util
+
+    mains = {"trainers.harc": harc_cli.main, "trainers.hilserl": hilserl_cli.main}
+    from trainers import evaluate, record_demos
+
+    mains.update({"trainers.evaluate": evaluate.main, "trainers.record_demos": record_demos.main})
+    for path in [*Path("benchmarks").glob("*.py"), *Path("scripts").glob("*.py")]:
+        spec = importlib.util.spec_from_file_location(path.stem, path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        mains[str(path)] = module.main
+    for name, main in mains.items():
+        parsers = _parsers(main)
+        assert parsers, name
+        parser = parsers[0]
+        assert issubclass(parser.formatter_class, argparse.ArgumentDefaultsHelpFormatter), name
+        for action in parser._actions:
+            if action.dest != "help":
+                assert action.help, f"{name}: {action.option_strings or action.dest} has no help"

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import envs
 from harc_marl import checkpoint
+from harc_marl.agents.core import resolve_device
 from harc_marl.config import AgentConfig, OperatorConfig, RunConfig, TrainConfig, validate
 from harc_marl.demos import DemoWriter, read_header
 from harc_marl.loop import joint_obs, transition_fields
@@ -51,6 +52,8 @@ def build_parser(prog: str, description: str, method_choices: tuple[str, ...]) -
         if action.dest == "AgentConfig.method":
             action.choices = method_choices
             action.default = method_choices[0]
+        if action.dest == "TrainConfig.env":
+            action.choices = envs.ENV_IDS  # --help and a wrong id list them
     return p
 
 
@@ -65,9 +68,28 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         AgentConfig(**values["AgentConfig"]),
         OperatorConfig(**values["OperatorConfig"]),
     )
-    if cfg.agent.method in ("harc_layernorm", "hilserl"):
+    if cfg.agent.method in LAYER_NORM_METHODS:
         cfg.agent.norm = "layer"
     return cfg
+
+
+LAYER_NORM_METHODS = ("harc_layernorm", "hilserl")  # presets: these methods are defined with LayerNorm
+
+
+def check_demo_capacity(cfg: RunConfig) -> None:
+    """The demo buffer must hold every demonstration: the file's transitions, or num_demos x max_cycles."""
+    t = cfg.train
+    if t.demos:
+        try:
+            n = int(read_header(t.demos)["transitions"])
+        except (OSError, ValueError) as err:
+            raise ValueError(f"--demos {t.demos}: {err}") from err
+        what = f"the {n} transitions of --demos {t.demos}"
+    else:
+        n = t.num_demos * envs.registry.task_class(t.env).default_config().max_cycles
+        what = f"{t.num_demos} demonstrations of up to {n // max(t.num_demos, 1)} steps"
+    if t.buffer_capacity < n:
+        raise ValueError(f"--buffer-capacity {t.buffer_capacity} cannot hold {what}")
 
 
 def default_run_dir(cfg: RunConfig) -> Path:
@@ -189,9 +211,16 @@ def train_main(prog: str, description: str, method_choices: tuple[str, ...], arg
         action.default = argparse.SUPPRESS
     explicit = {k.split(".", 1)[-1] for k in vars(explicit_parser.parse_args(argv))}
     cfg = config_from_args(args)
-    try:
+    if "norm" in explicit and args.__dict__["AgentConfig.norm"] != cfg.agent.norm:
+        raise SystemExit(
+            f"{prog}: error: --norm {args.__dict__['AgentConfig.norm']} does not apply: "
+            f"method {cfg.agent.method!r} is defined with LayerNorm (DESIGN §4)"
+        )
+    try:  # every check before a folder is made or a demo recorded
         validate(cfg)
         envs.registry.task_class(cfg.train.env)
+        resolve_device(cfg.train.device)
+        check_demo_capacity(cfg)
     except ValueError as err:
         raise SystemExit(f"{prog}: error: {err}") from err
     run_dir = default_run_dir(cfg)

@@ -9,9 +9,12 @@ import argparse
 import json
 from pathlib import Path
 
+import torch
+
 from harc_marl import checkpoint
 from harc_marl.agents import AgentCore, AgentSpec, Policy
 from harc_marl.agents.core import resolve_device
+from harc_marl.cli import HelpFormatter
 from harc_marl.config import RunConfig
 from harc_marl.trainer import CKPT, evaluate
 from trainers.common import make_env
@@ -28,16 +31,17 @@ def load_policy(run_dir: Path, device: str = "cpu") -> tuple[Policy, RunConfig]:
 
 
 def main(argv=None) -> dict:
-    p = argparse.ArgumentParser(
-        prog="python -m trainers.evaluate", description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter
-    )
+    p = argparse.ArgumentParser(prog="python -m trainers.evaluate", description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--run", required=True, help="run directory holding checkpoint.pt")
-    p.add_argument("--episodes", type=int, default=20)
+    p.add_argument("--episodes", type=int, default=20, help="evaluation episodes")
     p.add_argument("--seed", type=int, default=20_000, help="first evaluation episode seed")
-    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
+    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="torch device")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (0: torch's default)")
     args = p.parse_args(argv)
     if not (Path(args.run) / CKPT).exists():
         p.error(f"no {CKPT} in {args.run}")
+    if args.threads:
+        torch.set_num_threads(args.threads)
     device = resolve_device(args.device)
     policy, cfg = load_policy(Path(args.run), device)
     env = make_env(cfg)

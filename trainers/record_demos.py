@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 
 import envs
+from harc_marl.cli import HelpFormatter
 from trainers.common import record_demos
 
 
@@ -15,7 +16,7 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(
         prog="python -m trainers.record_demos",
         description=__doc__,
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     p.add_argument("--env", required=True, help=f"env id: {', '.join(envs.ENV_IDS)}")
     p.add_argument("--episodes", type=int, default=20, help="successful episodes to record")

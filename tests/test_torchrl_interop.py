@@ -1,4 +1,4 @@
-"""TorchRL interop: `PettingZooWrapper` on every task passes `check_env_specs` and rolls out (DESIGN §7)."""
+"""Interop: TorchRL `PettingZooWrapper` on every task passes `check_env_specs` and rolls out (DESIGN §7); SuperSuit wraps it."""
 
 import warnings
 
@@ -28,4 +28,19 @@ def test_torchrl_wrapper(env_id, obs_mode):
     assert ("gripper", "observation", "wrist" if obs_mode == "pixels" else "wrist_state") in rollout.keys(
         include_nested=True
     )
+    env.close()
+
+
+def test_supersuit_wraps_the_parallel_env():
+    """SuperSuit (Farama's PettingZoo wrappers) on the parallel env: frame skipping reads `np_random`."""
+    import numpy as np
+    import supersuit
+
+    env = envs.make("tennis_ball_pnp_v0", obs_mode="state")
+    skipped = supersuit.frame_skip_v0(env, 2)
+    obs, _ = skipped.reset(seed=0)
+    assert set(obs) == {"arm", "gripper"}
+    for _ in range(5):
+        obs, rewards, _, _, _ = skipped.step({"arm": np.zeros(6, np.float32), "gripper": np.int64(1)})
+    assert env.num_cycles == 10 and set(rewards) == {"arm", "gripper"}
     env.close()

@@ -1,4 +1,4 @@
-"""Interop: TorchRL `PettingZooWrapper` on every task passes `check_env_specs` and rolls out (DESIGN §7); SuperSuit wraps it."""
+"""Interop: TorchRL `PettingZooWrapper` on every task (`check_env_specs`, rollouts; DESIGN §7) and SuperSuit."""
 
 import warnings
 

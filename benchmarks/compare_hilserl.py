@@ -33,7 +33,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 
 from harc_marl.cli import HelpFormatter
-from harc_marl.config import METHODS  # noqa: E402
+from harc_marl.config import METHOD_TABLE, METHODS  # noqa: E402
 from harc_marl.report import plot_runs  # noqa: E402
 from trainers.common import build_parser, config_from_args, env_kwargs, record_demos, train_main  # noqa: E402
 
@@ -44,13 +44,7 @@ QUICK = {
     "num_demos": 2,
     "extra": ["--training-starts", "30", "--hidden-dim", "32", "--batch-size", "32", "--vector-features", "16"],
 }
-LABELS = {
-    "harc": "HARC",
-    "hilserl": "HIL-SERL",
-    "harc_no_hra": "HARC w/o HRA",
-    "harc_independent": "HARC independent critics",
-    "harc_layernorm": "HARC LayerNorm",
-}
+LABELS = {name: info.label for name, info in METHOD_TABLE.items()}
 
 
 def run_argv(task: str, seed: int, run_dir: Path, demos: Path, args, extra: list[str]) -> list[str] | None:

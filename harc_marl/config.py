@@ -17,7 +17,31 @@ def _f(default: Any, help: str, choices: tuple | None = None):  # noqa: A002 - m
     return field(default=default, metadata=meta)
 
 
-METHODS = ("harc", "hilserl", "harc_no_hra", "harc_independent", "harc_layernorm")
+@dataclass(frozen=True)
+class MethodInfo:
+    """One row of the method table: the loss class, how it is labelled, which CLI trains it, presets."""
+
+    losses: str  # "module:Class" of the loss set
+    label: str  # name in tables and plots
+    cli: str  # the trainer module that trains it: "harc" or "hilserl"
+    kwargs: tuple[tuple[str, Any], ...] = ()  # constructor arguments of the loss class
+    norm: str | None = None  # a preset norm the method is defined with (DESIGN §4: HIL-SERL's LayerNorm)
+
+
+# The one method table (DESIGN §3, §4): config choices, the loss classes, CLIs, labels and presets.
+METHOD_TABLE: dict[str, MethodInfo] = {
+    "harc": MethodInfo("harc_marl.agents.harc:HARC", "HARC", "harc"),
+    "hilserl": MethodInfo("harc_marl.agents.hilserl:HILSERL", "HIL-SERL", "hilserl", norm="layer"),
+    "harc_no_hra": MethodInfo("harc_marl.agents.harc:HARC", "HARC w/o HRA", "harc", (("decomposed", False),)),
+    "harc_independent": MethodInfo("harc_marl.agents.independent:IndependentHARC", "HARC independent critics", "harc"),
+    "harc_layernorm": MethodInfo("harc_marl.agents.harc:HARC", "HARC LayerNorm", "harc", norm="layer"),
+}
+METHODS = tuple(METHOD_TABLE)
+
+
+def methods_of(cli: str) -> tuple[str, ...]:
+    """The methods a trainer CLI trains, its own method first."""
+    return tuple(m for m, info in METHOD_TABLE.items() if info.cli == cli)
 
 
 @dataclass

@@ -115,5 +115,18 @@ def test_hilserl_gripper_is_greedy_on_the_joint_observation():
 
 
 def test_hilserl_requires_layernorm():
-    with pytest.raises(ValueError, match="LayerNorm"):
+    with pytest.raises(ValueError, match="defined with norm=.layer."):
         tiny_core(method="hilserl")
+
+
+def test_one_method_table_names_every_method_its_losses_cli_and_label():
+    from harc_marl.agents.methods import make_method
+    from harc_marl.config import METHOD_TABLE, METHODS, AgentConfig, methods_of
+
+    assert METHODS == tuple(METHOD_TABLE) and set(methods_of("harc")) | set(methods_of("hilserl")) == set(METHODS)
+    assert methods_of("harc")[0] == "harc" and methods_of("hilserl") == ("hilserl",)
+    for name, info in METHOD_TABLE.items():
+        method = make_method(AgentConfig(method=name, norm=info.norm or "rms"))
+        assert type(method).__name__ == info.losses.split(":")[1] and info.label
+    with pytest.raises(ValueError, match="unknown method 'dqn'"):
+        make_method(AgentConfig(method="dqn"))

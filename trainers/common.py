@@ -12,7 +12,7 @@ from pathlib import Path
 import envs
 from harc_marl import checkpoint
 from harc_marl.agents.core import resolve_device
-from harc_marl.config import AgentConfig, OperatorConfig, RunConfig, TrainConfig, validate
+from harc_marl.config import METHOD_TABLE, AgentConfig, OperatorConfig, RunConfig, TrainConfig, validate
 from harc_marl.demos import DemoWriter, read_header
 from harc_marl.loop import joint_obs, transition_fields
 from harc_marl.trainer import RunInterrupted, Trainer, spec_from_env
@@ -68,12 +68,10 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         AgentConfig(**values["AgentConfig"]),
         OperatorConfig(**values["OperatorConfig"]),
     )
-    if cfg.agent.method in LAYER_NORM_METHODS:
-        cfg.agent.norm = "layer"
+    preset = METHOD_TABLE[cfg.agent.method].norm
+    if preset is not None:  # the method is defined with this norm (an explicit other --norm is refused)
+        cfg.agent.norm = preset
     return cfg
-
-
-LAYER_NORM_METHODS = ("harc_layernorm", "hilserl")  # presets: these methods are defined with LayerNorm
 
 
 def check_demo_capacity(cfg: RunConfig) -> None:

@@ -7,13 +7,12 @@ eval.json under runs/<env>-harc-<obs>-s<seed>/. Ablations run with --method.
 
 from __future__ import annotations
 
+from harc_marl.config import methods_of
 from trainers.common import train_main
 
 
 def main(argv=None) -> dict:
-    return train_main(
-        "python -m trainers.harc", __doc__, ("harc", "harc_no_hra", "harc_independent", "harc_layernorm"), argv
-    )
+    return train_main("python -m trainers.harc", __doc__, methods_of("harc"), argv)
 
 
 if __name__ == "__main__":

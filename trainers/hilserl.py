@@ -6,11 +6,12 @@ acting differ (one-head arm critic, double-DQN grasp critic on the joint observa
 
 from __future__ import annotations
 
+from harc_marl.config import methods_of
 from trainers.common import train_main
 
 
 def main(argv=None) -> dict:
-    return train_main("python -m trainers.hilserl", __doc__, ("hilserl",), argv)
+    return train_main("python -m trainers.hilserl", __doc__, methods_of("hilserl"), argv)
 
 
 if __name__ == "__main__":

@@ -9,98 +9,18 @@ from __future__ import annotations
 
 import copy
 import functools
-from contextlib import contextmanager
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 from torch import nn
 
+from harc_marl.agents.base import AgentSpec, NonFiniteLossError, frozen, resolve_device, to_torch
+from harc_marl.agents.methods import make_method
 from harc_marl.augment import random_shift
 from harc_marl.config import AgentConfig
 from harc_marl.nets import ArmActor, ObservationEncoder, Temperature
 
-
-@dataclass(frozen=True)
-class AgentSpec:
-    """What the agent knows of the env: observation keys and shapes of both agents, action sizes."""
-
-    obs_shapes: dict[str, tuple[int, ...]]  # union of the arm's and the gripper's keys
-    arm_keys: tuple[str, ...]
-    gripper_keys: tuple[str, ...]
-    action_dim: int = 6
-    num_gripper_actions: int = 3
-
-    def __post_init__(self):
-        for k in (*self.arm_keys, *self.gripper_keys):
-            if k not in self.obs_shapes:
-                raise ValueError(f"agent key {k!r} missing from obs_shapes")
-
-    @property
-    def all_keys(self) -> tuple[str, ...]:
-        return tuple(sorted(self.obs_shapes))
-
-    @property
-    def image_keys(self) -> tuple[str, ...]:
-        return tuple(k for k in self.all_keys if len(self.obs_shapes[k]) == 3)
-
-    def to_dict(self) -> dict:
-        return {
-            "obs_shapes": {k: list(v) for k, v in self.obs_shapes.items()},
-            "arm_keys": list(self.arm_keys),
-            "gripper_keys": list(self.gripper_keys),
-            "action_dim": self.action_dim,
-            "num_gripper_actions": self.num_gripper_actions,
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict) -> AgentSpec:
-        return cls(
-            {k: tuple(v) for k, v in d["obs_shapes"].items()},
-            tuple(d["arm_keys"]),
-            tuple(d["gripper_keys"]),
-            d["action_dim"],
-            d["num_gripper_actions"],
-        )
-
-
-class NonFiniteLossError(RuntimeError):
-    """A loss became NaN or inf; training stops with the critic step number."""
-
-
-@contextmanager
-def frozen(module: nn.Module):
-    """Parameters of `module` take no gradient inside the block (inputs still do)."""
-    params = [p for p in module.parameters() if p.requires_grad]
-    for p in params:
-        p.requires_grad_(False)
-    try:
-        yield
-    finally:
-        for p in params:
-            p.requires_grad_(True)
-
-
-def resolve_device(name: str) -> torch.device:
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if name == "cuda" and not torch.cuda.is_available():
-        raise ValueError("device 'cuda' requested but torch sees no CUDA device")
-    return torch.device(name)
-
-
-def to_torch(batch: dict, device: torch.device) -> dict:
-    """numpy batch -> tensors on `device` (uint8 images stay uint8 until the encoder)."""
-    out = {}
-    for k, v in batch.items():
-        if isinstance(v, dict):
-            out[k] = {
-                kk: torch.from_numpy(np.ascontiguousarray(vv)).to(device, non_blocking=True) for kk, vv in v.items()
-            }
-        else:
-            t = torch.from_numpy(np.ascontiguousarray(v)).to(device, non_blocking=True)
-            out[k] = t.float() if t.dtype == torch.bool else t
-    return out
+__all__ = ["AgentCore", "AgentSpec", "NonFiniteLossError", "Policy", "frozen", "resolve_device", "to_torch"]
 
 
 def build_actor_side(spec: AgentSpec, cfg: AgentConfig, method) -> nn.ModuleDict:
@@ -122,8 +42,6 @@ class AgentCore(nn.Module):
 
     def __init__(self, spec: AgentSpec, cfg: AgentConfig, device: torch.device | str = "cpu"):
         super().__init__()
-        from harc_marl.agents.methods import make_method
-
         self.spec, self.cfg = spec, cfg
         self.method = make_method(cfg)
         actor_side = build_actor_side(spec, cfg, self.method)
@@ -282,8 +200,6 @@ class Policy(nn.Module):
 
     def __init__(self, spec: AgentSpec, cfg: AgentConfig, device: torch.device | str = "cpu"):
         super().__init__()
-        from harc_marl.agents.methods import make_method
-
         self.spec, self.cfg = spec, cfg
         self.method = make_method(cfg)
         self.modules_ = build_actor_side(spec, cfg, self.method)

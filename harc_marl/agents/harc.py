@@ -15,7 +15,7 @@ import torch
 import torch.nn.functional as F  # noqa: N812
 from torch import nn
 
-from harc_marl.agents.core import AgentSpec, frozen
+from harc_marl.agents.base import AgentSpec, frozen
 from harc_marl.config import AgentConfig
 from harc_marl.nets import Critic, GripperActor, ObservationEncoder
 

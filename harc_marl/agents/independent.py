@@ -14,7 +14,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from harc_marl.agents.core import AgentSpec, frozen
+from harc_marl.agents.base import AgentSpec, frozen
 from harc_marl.agents.harc import HARC
 from harc_marl.config import AgentConfig
 from harc_marl.nets import Critic, ObservationEncoder

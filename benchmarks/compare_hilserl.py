@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
+import copy
 import json
 import multiprocessing
 import os
@@ -33,9 +34,13 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 
 from harc_marl.cli import HelpFormatter
-from harc_marl.config import METHOD_TABLE, METHODS  # noqa: E402
+from harc_marl.config import (  # noqa: E402
+    METHOD_TABLE,
+    METHODS,
+    RunConfig,  # noqa: E402
+)
 from harc_marl.report import plot_runs  # noqa: E402
-from trainers.common import build_parser, config_from_args, env_kwargs, record_demos, train_main  # noqa: E402
+from trainers.common import build_parser, config_from_args, env_kwargs, record_demos, train_or_resume  # noqa: E402
 
 QUICK = {
     "steps": 60,
@@ -47,56 +52,36 @@ QUICK = {
 LABELS = {name: info.label for name, info in METHOD_TABLE.items()}
 
 
-def run_argv(task: str, seed: int, run_dir: Path, demos: Path, args, extra: list[str]) -> list[str] | None:
-    """The trainer arguments of one (task, method, seed) run; None once it has finished (eval.json)."""
-    if (run_dir / "eval.json").exists():
-        return None
-    argv = ["--out", str(run_dir), "--no-progress", "--steps", str(args.steps)]
-    if (run_dir / "checkpoint.pt").exists():
-        argv.append("--resume")
-    else:
-        if run_dir.exists():
-            argv.append("--overwrite")  # logs of a run killed before its first checkpoint
-        argv += [
-            "--env",
-            task,
-            "--obs",
-            args.obs,
-            "--image-size",
-            str(args.image_size),
-            "--seed",
-            str(seed),
-            "--demos",
-            str(demos),
-            "--eval-episodes",
-            str(args.eval_episodes),
-            "--eval-every",
-            str(args.eval_every),
-            "--threads",
-            str(args.threads),
-            *extra,
-        ]
-    return argv
+def run_config(base: RunConfig, task: str, method: str, seed: int, run_dir: Path, demos: Path, args) -> RunConfig:
+    """One (task, method, seed) run: the trainer arguments' config with this run's fields set."""
+    cfg = copy.deepcopy(base)
+    cfg.agent.method = method
+    preset = METHOD_TABLE[method].norm
+    if preset is not None:
+        cfg.agent.norm = preset
+    t = cfg.train
+    t.env, t.obs, t.image_size, t.seed, t.demos = task, args.obs, args.image_size, seed, str(demos)
+    t.eval_episodes, t.eval_every, t.threads, t.steps = args.eval_episodes, args.eval_every, args.threads, args.steps
+    t.out, t.progress = str(run_dir), False
+    return cfg
 
 
-def run_all(jobs: list[tuple[str, list[str]]], workers: int) -> None:
-    """Run (method, trainer argv) jobs: in this process one after another, or `workers` at once in
-    separate processes (each run is seeded and single-threaded, so the results are the same)."""
+def run_all(jobs: list[RunConfig], workers: int) -> None:
+    """Run the jobs: in this process one after another, or `workers` at once in separate processes (each
+    run is seeded and single-threaded, so the results are the same)."""
     if workers <= 1:
-        for method, argv in jobs:
-            train_main(f"compare_hilserl[{method}]", "", (method,), argv)
+        for cfg in jobs:
+            train_or_resume(cfg)
         return
     context = multiprocessing.get_context("spawn")  # no forked torch / GL state
     with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        futures = {
-            pool.submit(train_main, f"compare_hilserl[{method}]", "", (method,), argv): argv for method, argv in jobs
-        }
+        futures = {pool.submit(train_or_resume, cfg): cfg.train.out for cfg in jobs}
         failed = []
         for future in concurrent.futures.as_completed(futures):
             try:
                 future.result()
             except (Exception, SystemExit) as err:  # finish the other runs, then report
-                failed.append(f"{futures[future][1]}: {err!r}")
+                failed.append(f"{futures[future]}: {err!r}")
     if failed:
         raise RuntimeError("runs failed (rerun to resume the others):\n" + "\n".join(failed))
 
@@ -201,9 +186,11 @@ def main(argv=None) -> dict:
     ignored = ("tasks", "methods", "seeds", "out", "threads", "jobs")
     same_for_all = {k: v for k, v in vars(args).items() if k not in ignored}
     check_settings(p, out, {**same_for_all, "trainer_args": trainer_args})
-    # the env options the trainer arguments set, read as the trainer reads them (the demos must match)
-    trainer_cfg = config_from_args(build_parser(p.prog, "", METHODS).parse_args(trainer_args))
-    env_options = env_kwargs(trainer_cfg)
+    # the trainer arguments, read once as the trainer reads them: every run's config, and the demos' env options
+    base = config_from_args(build_parser(p.prog, "", METHODS).parse_args(extra))
+    if "--norm" in trainer_args and any(METHOD_TABLE[m].norm not in (None, base.agent.norm) for m in methods):
+        p.error(f"--norm {base.agent.norm} does not apply to methods defined with another norm")
+    env_options = env_kwargs(base)
     jobs = []
     for task in tasks:
         for seed in range(args.seeds):
@@ -212,9 +199,9 @@ def main(argv=None) -> dict:
                 record_demos(task, args.num_demos, demos, args.obs, args.image_size, seed=seed, env_options=env_options)
         for method in methods:
             for s in range(args.seeds):
-                argv = run_argv(task, s, out / task / method / f"s{s}", out / task / f"demos_s{s}.npz", args, extra)
-                if argv is not None:
-                    jobs.append((method, argv))
+                run_dir = out / task / method / f"s{s}"
+                if not (run_dir / "eval.json").exists():  # finished runs are skipped
+                    jobs.append(run_config(base, task, method, s, run_dir, out / task / f"demos_s{s}.npz", args))
     run_all(jobs, args.jobs)
     results: dict = {}
     for task in tasks:

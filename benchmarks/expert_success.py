@@ -12,6 +12,7 @@ import numpy as np
 
 import envs
 from harc_marl.cli import HelpFormatter
+from harc_marl.rollout import run_episode
 
 
 def expert_rate(env_id: str, episodes: int, obs_mode: str, image_size: int) -> dict:
@@ -20,14 +21,10 @@ def expert_rate(env_id: str, episodes: int, obs_mode: str, image_size: int) -> d
     successes, lengths, failed = 0, [], []
     start = time.perf_counter()
     for seed in range(episodes):
-        env.reset(seed=seed)
-        expert.reset()
-        info = {}
-        while env.agents:
-            _, _, _, _, info = env.step(expert.act())
-        ok = bool(info["arm"]["is_success"])
+        info, steps = run_episode(env, lambda obs, info: expert.act(), seed, on_reset=lambda obs, info: expert.reset())
+        ok = bool(info["is_success"])
         successes += ok
-        lengths.append(env.num_cycles)
+        lengths.append(steps)
         if not ok:
             failed.append(seed)
     env.close()

@@ -24,6 +24,7 @@ import numpy as np
 import envs
 from envs.sim.geometry import euler_xyz_to_mat, rotation_error, yaw_mat
 from harc_marl.cli import HelpFormatter
+from harc_marl.rollout import run_episode
 
 FAKE_TARGET, REAL_TARGET = 0.1, 0.9
 OPEN, STAY, CLOSE = 0, 1, 2
@@ -137,16 +138,19 @@ def _object_label(env, i: int) -> str:
 def expert_grasps(env, seed: int) -> dict[str, float]:
     """Mean Phi over the steps the scripted expert holds each object (>= 3 steps after it closed)."""
     expert = envs.make_expert(env)
-    env.reset(seed=seed)
-    expert.reset()
-    held: dict[int, list[float]] = {}
-    streak = 0
-    while env.agents:
-        i = env.task.active_object()
-        _, _, _, _, infos = env.step(expert.act())
-        streak = streak + 1 if env.agents and env.task.is_grasped() else 0
-        if streak > 3:
-            held.setdefault(i, []).append((infos["arm"]["next_potential"], env.task.grasp_potential(False)))
+    held: dict[int, list[tuple[float, float]]] = {}
+    streak, active = [0], [0]
+
+    def act(obs, info):
+        active[0] = env.task.active_object()
+        return expert.act()
+
+    def record(obs, action, rewards, terminated, truncated, info):
+        streak[0] = streak[0] + 1 if env.agents and env.task.is_grasped() else 0
+        if streak[0] > 3:
+            held.setdefault(active[0], []).append((info["next_potential"], env.task.grasp_potential(False)))
+
+    run_episode(env, act, seed, on_reset=lambda obs, info: expert.reset(), on_step=record)
     return {f"expert grasp of {_object_label(env, i)}": tuple(np.mean(v, axis=0)) for i, v in sorted(held.items())}
 
 

@@ -28,23 +28,19 @@ import torch
 import torch.nn.functional as F  # noqa: N812
 
 import envs
-from harc_marl import checkpoint
-from harc_marl.agents import AgentCore, AgentSpec
+from harc_marl.agents import AgentCore
 from harc_marl.cli import HelpFormatter
 from harc_marl.config import RunConfig
-from harc_marl.trainer import CKPT
+from harc_marl.trainer import load_run
 from trainers.common import make_env
 
 OPEN, STAY, CLOSE = 0, 1, 2
 
 
 def load_core(run_dir: Path) -> tuple[AgentCore, RunConfig]:
-    ck = checkpoint.load(Path(run_dir) / CKPT, map_location="cpu")
-    cfg, spec = RunConfig.from_dict(ck["config"]), AgentSpec.from_dict(ck["spec"])
-    core = AgentCore(spec, cfg.agent, "cpu")
-    core.load_training_state(ck["core"])
-    core.eval()
-    return core, cfg
+    run = load_run(run_dir)
+    run.core.eval()
+    return run.core, run.cfg
 
 
 @torch.no_grad()
@@ -63,7 +59,7 @@ def query(core: AgentCore, obs: dict, a_c: np.ndarray) -> dict:
     if "critic" in critics:  # HARC, harc_no_hra, harc_layernorm: one critic on (s, a_c), 3 outputs
         own, _ = core.arm_actor.sample(core.cat(feats, spec.arm_keys), deterministic=True)
         for suffix, arm in (("", own), ("_expert_arm", torch.as_tensor(a_c[None]))):
-            q = critics["critic"](z, arm).mean(dim=1)[:, 0]  # (H, 3)
+            q = method.q_values(core, critics["critic"], z, arm, torch.zeros(1)).mean(dim=1)[:, 0]  # (H, 3)
             for i, head in enumerate(method.heads):
                 out[f"Q_{head}{suffix}"] = q[i].numpy()
     logits = core.gripper(core.cat(feats, method.gripper_input_keys(spec)))

@@ -24,6 +24,7 @@ import envs
 from harc_marl.cli import HelpFormatter
 from harc_marl.config import OperatorConfig
 from harc_marl.operator import ScriptedOperator, with_task_defaults
+from harc_marl.rollout import run_episode
 
 POLICIES = ("passive", "random", "drift", "expert50", "expert")
 
@@ -49,22 +50,22 @@ def assisted_episodes(env_id: str, policy: str, rule: OperatorConfig, episodes: 
     rng = np.random.default_rng(seed)
     successes, shares, steps = [], [], []
     for ep in range(episodes):
-        _, infos = env.reset(seed=seed + ep)
         operator.reset()
         own_expert.reset()
-        info, intervened = infos["arm"], 0
+        intervened = [0]
         drift = rng.uniform(-1, 1, 6).astype(np.float32)
-        while env.agents:
+
+        def act(obs, info, drift=drift, intervened=intervened):
             action = operator.act(info)
             if action is None:
-                action = _policy_action(policy, own_expert, rng, drift)
-            else:
-                intervened += 1
-            _, _, _, _, infos = env.step(action)
-            info = infos["arm"]
+                return _policy_action(policy, own_expert, rng, drift)
+            intervened[0] += 1
+            return action
+
+        info, n = run_episode(env, act, seed=seed + ep)
         successes.append(float(info["is_success"]))
-        shares.append(intervened / env.num_cycles)
-        steps.append(env.num_cycles)
+        shares.append(intervened[0] / n)
+        steps.append(n)
     env.close()
     return {
         "success_rate": float(np.mean(successes)),

@@ -14,6 +14,7 @@ import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -26,6 +27,7 @@ from harc_marl.loop import ActorWorker, InProcessTransport, Learner
 from harc_marl.metrics import MetricsLogger, RunningAverage, expert_episodes, truncate_jsonl
 from harc_marl.operator import NoOperator, ScriptedOperator, with_task_defaults
 from harc_marl.replay import MixedSampler, ReplayBuffer
+from harc_marl.rollout import run_episode
 from harc_marl.safe_io import open_npz
 
 CKPT = "checkpoint.pt"
@@ -60,18 +62,25 @@ def evaluate(policy: Policy, env, episodes: int, seed: int, deterministic_arm: b
     outcomes = dict.fromkeys(OUTCOMES, 0)
     saved = policy.generator.get_state()
     policy.seed(seed)
+
+    def act(obs: dict, info: dict) -> dict:
+        a_c, a_d = policy.act(obs["arm"], obs["gripper"], deterministic_arm=deterministic_arm, greedy_gripper=True)
+        return {"arm": a_c, "gripper": a_d}
+
+    stages: list[float] = []
+
+    def reached(obs: dict, info: dict, *_) -> None:  # on reset and after each step: the stage reached
+        stages.append(float(info.get("stage", 0.0)))
+
     for i in range(episodes):
-        obs, infos = env.reset(seed=seed + i)
-        info, max_stage = infos["arm"], float(infos["arm"].get("stage", 0.0))
-        while env.agents:
-            a_c, a_d = policy.act(obs["arm"], obs["gripper"], deterministic_arm=deterministic_arm, greedy_gripper=True)
-            obs, _, _, _, infos = env.step({"arm": a_c, "gripper": a_d})
-            info = infos["arm"]
-            max_stage = max(max_stage, float(info.get("stage", 0.0)))
+        stages.clear()
+        info, n = run_episode(
+            env, act, seed=seed + i, on_reset=reached, on_step=lambda obs, _a, _r, _te, _tr, info: reached(obs, info)
+        )
         success = info.get("is_success", 0.0) > 0.5
         successes += int(success)
-        outcomes[episode_outcome(max_stage, success)] += 1
-        steps.append(env.num_cycles if hasattr(env, "num_cycles") else 0)
+        outcomes[episode_outcome(max(stages), success)] += 1
+        steps.append(n)
     policy.generator.set_state(saved)
     return {
         "success_rate": successes / episodes,
@@ -91,6 +100,26 @@ def episode_outcome(max_stage: float, success: bool) -> str:
     if max_stage < 1:
         return "never_grasped"
     return "grasped_not_placed" if int(max_stage) % 2 == 1 else "placed_not_finished"
+
+
+class LoadedRun(NamedTuple):
+    cfg: RunConfig
+    spec: AgentSpec
+    core: AgentCore
+    policy: Policy
+
+
+def load_run(run_dir: str | Path, device: str | torch.device = "cpu") -> LoadedRun:
+    """A run's config, its learner core as checkpointed, and a policy with the core's weights."""
+    ck = checkpoint.load(Path(run_dir) / CKPT, map_location=device)
+    if ck.get("format") != "harc-checkpoint":
+        raise ValueError(f"{Path(run_dir) / CKPT} is not a harc checkpoint")
+    cfg, spec = RunConfig.from_dict(ck["config"]), AgentSpec.from_dict(ck["spec"])
+    core = AgentCore(spec, cfg.agent, device)
+    core.load_training_state(ck["core"])
+    policy = Policy(spec, cfg.agent, device)
+    policy.load_weights(core.actor_weights(), core.iterations)
+    return LoadedRun(cfg, spec, core, policy)
 
 
 class RunInterrupted(SystemExit):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
 import json
 import shutil
@@ -12,9 +13,10 @@ from pathlib import Path
 import envs
 from harc_marl import checkpoint
 from harc_marl.agents.core import resolve_device
-from harc_marl.config import METHOD_TABLE, AgentConfig, OperatorConfig, RunConfig, TrainConfig, validate
+from harc_marl.config import METHOD_TABLE, AgentConfig, OperatorConfig, RunConfig, TrainConfig, methods_of, validate
 from harc_marl.demos import DemoWriter, read_header
 from harc_marl.loop import joint_obs, transition_fields
+from harc_marl.rollout import run_episode
 from harc_marl.trainer import RunInterrupted, Trainer, spec_from_env
 
 RUN_LOGS = ("metrics.jsonl", "tb", "eval.json")  # what a run writes besides its checkpoint
@@ -127,23 +129,29 @@ def record_demos(
     writer = DemoWriter(env_id, obs_mode, image_size, obs_spec, spec.arm_keys, spec.gripper_keys)
     max_attempts = max_attempts or 3 * episodes
     attempts = 0
+    observations: list[dict] = []
+    transitions: list[dict] = []
+
+    def start(obs: dict, info: dict) -> None:
+        expert.reset()
+        observations.append(joint_obs(obs))
+
+    def record(obs, action, rewards, terminated, truncated, info) -> None:
+        observations.append(joint_obs(obs))
+        transitions.append(transition_fields(action, info, terminated, truncated, intervened=False))
+
     while len(writer.lengths) < episodes:
         if attempts >= max_attempts:
             raise RuntimeError(
                 f"only {len(writer.lengths)} of {episodes} expert episodes succeeded in {attempts} tries"
             )
-        obs, infos = env.reset(seed=1_000_000 + seed * 10_000 + attempts)
+        observations.clear()
+        transitions.clear()
+        episode_seed = 1_000_000 + seed * 10_000 + attempts
         attempts += 1
-        expert.reset()
-        observations, transitions, info = [joint_obs(obs)], [], infos["arm"]
-        while env.agents:
-            action = expert.act()
-            obs, _, terms, truncs, infos = env.step(action)
-            info = infos["arm"]
-            observations.append(joint_obs(obs))
-            transitions.append(transition_fields(action, info, terms["arm"], truncs["arm"], intervened=False))
+        info, _ = run_episode(env, lambda obs, info: expert.act(), episode_seed, on_reset=start, on_step=record)
         if info["is_success"]:
-            writer.add_episode(observations, transitions)
+            writer.add_episode(list(observations), list(transitions))
     env.close()
     writer.save(out)
     if verbose:
@@ -214,6 +222,21 @@ def train_main(prog: str, description: str, method_choices: tuple[str, ...], arg
             f"{prog}: error: --norm {args.__dict__['AgentConfig.norm']} does not apply: "
             f"method {cfg.agent.method!r} is defined with LayerNorm (DESIGN §4)"
         )
+    return train(cfg, resume=args.resume, overwrite=args.overwrite, explicit=explicit, prog=prog)
+
+
+def train(
+    cfg: RunConfig,
+    resume: bool = False,
+    overwrite: bool = False,
+    explicit: set[str] | frozenset[str] = frozenset(),
+    prog: str = "harc-marl",
+) -> dict:
+    """Train (or, with `resume`, continue) the run `cfg` describes and return its evaluation: the library
+    entry point behind `python -m trainers.harc|hilserl`. With `resume`, the run's saved config is used and
+    only the bookkeeping fields named in `explicit` (steps, logging, device) may differ."""
+    cfg = copy.deepcopy(cfg)
+    method_choices = methods_of(METHOD_TABLE[cfg.agent.method].cli) if cfg.agent.method in METHOD_TABLE else ()
     try:  # every check before a folder is made or a demo recorded
         validate(cfg)
         envs.registry.task_class(cfg.train.env)
@@ -223,25 +246,25 @@ def train_main(prog: str, description: str, method_choices: tuple[str, ...], arg
         raise SystemExit(f"{prog}: error: {err}") from err
     run_dir = default_run_dir(cfg)
     cfg.train.out = str(run_dir)
-    if args.resume and not (run_dir / "checkpoint.pt").exists():
+    if resume and not (run_dir / "checkpoint.pt").exists():
         raise SystemExit(f"{prog}: error: --resume needs a checkpoint in {run_dir}")
-    if not args.resume and (run_dir / "checkpoint.pt").exists():
+    if not resume and (run_dir / "checkpoint.pt").exists():
         raise SystemExit(f"{prog}: error: {run_dir} already holds a run; pass --resume or another --out")
     earlier = [n for n in RUN_LOGS if (run_dir / n).exists()]
-    if not args.resume and earlier:
-        if not args.overwrite:
+    if not resume and earlier:
+        if not overwrite:
             raise SystemExit(
                 f"{prog}: error: {run_dir} holds logs of an earlier run without a checkpoint ({', '.join(earlier)}); "
                 "pass --overwrite to start over, or another --out"
             )
         for name in earlier:
             shutil.rmtree(run_dir / name) if (run_dir / name).is_dir() else (run_dir / name).unlink()
-    if args.resume:
-        cfg = resume_config(run_dir, cfg, explicit, prog, method_choices)
+    if resume:
+        cfg = resume_config(run_dir, cfg, set(explicit), prog, method_choices)
         cfg.train.out = str(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     demo_path = Path(cfg.train.demos) if cfg.train.demos else run_dir / "demos.npz"
-    if not args.resume:
+    if not resume:
         if cfg.train.demos:
             try:
                 read_header(demo_path)
@@ -257,7 +280,7 @@ def train_main(prog: str, description: str, method_choices: tuple[str, ...], arg
                 seed=cfg.train.seed,
                 env_options=env_kwargs(cfg),
             )
-    use_demos = None if args.resume or (not cfg.train.demos and cfg.train.num_demos == 0) else demo_path
+    use_demos = None if resume or (not cfg.train.demos and cfg.train.num_demos == 0) else demo_path
     try:
         trainer = Trainer(
             cfg,
@@ -266,7 +289,7 @@ def train_main(prog: str, description: str, method_choices: tuple[str, ...], arg
             make_eval_env=lambda: make_env(cfg),
             make_expert=envs.make_expert,
             demo_path=use_demos,
-            resume=args.resume,
+            resume=resume,
         )
         result = trainer.run()
     except RunInterrupted as stop:
@@ -285,3 +308,12 @@ def train_main(prog: str, description: str, method_choices: tuple[str, ...], arg
         file=sys.stderr,
     )
     return result
+
+
+def train_or_resume(cfg: RunConfig) -> dict:
+    """Train the run `cfg` names, or continue it from its checkpoint; a run killed before its first
+    checkpoint starts over (the comparison's unit of work, importable by its worker processes)."""
+    run_dir = Path(cfg.train.out)
+    resume = (run_dir / "checkpoint.pt").exists()
+    overwrite = run_dir.exists() and not resume
+    return train(cfg, resume, overwrite, explicit={"steps", "out", "progress"}, prog=f"train[{cfg.agent.method}]")

@@ -11,23 +11,17 @@ from pathlib import Path
 
 import torch
 
-from harc_marl import checkpoint
-from harc_marl.agents import AgentCore, AgentSpec, Policy
+from harc_marl.agents import Policy
 from harc_marl.agents.core import resolve_device
 from harc_marl.cli import HelpFormatter
 from harc_marl.config import RunConfig
-from harc_marl.trainer import CKPT, evaluate
+from harc_marl.trainer import CKPT, evaluate, load_run
 from trainers.common import make_env
 
 
 def load_policy(run_dir: Path, device: str = "cpu") -> tuple[Policy, RunConfig]:
-    ck = checkpoint.load(Path(run_dir) / CKPT, map_location=device)
-    cfg, spec = RunConfig.from_dict(ck["config"]), AgentSpec.from_dict(ck["spec"])
-    core = AgentCore(spec, cfg.agent, device)
-    core.load_training_state(ck["core"])
-    policy = Policy(spec, cfg.agent, device)
-    policy.load_weights(core.actor_weights(), core.iterations)
-    return policy, cfg
+    run = load_run(run_dir, device)
+    return run.policy, run.cfg
 
 
 def main(argv=None) -> dict:

@@ -6,7 +6,7 @@
     python benchmarks/compare_hilserl.py --tasks block_relocation_v0 --out runs/cmp_t40 -- --takeover 40
 
 Arguments after `--` go to every run's trainer (`python -m trainers.harc --help`), e.g. the operator's
-rule (`--takeover`, `--patience`) or `--no-gripper-command-obs`; the demos follow the env options they set.
+rule (`--takeover`, `--patience`) or `--no-gripper-command-in-proprio`; the demos follow the env options they set.
 `--jobs N` runs N (task, method, seed) runs at once, each in its own process with one torch thread
 (results identical to `--jobs 1`). Resumable: finished runs (eval.json present) are skipped,
 interrupted ones continue from their checkpoint; <out>/settings.json records the budget and the trainer
@@ -60,7 +60,8 @@ def run_config(base: RunConfig, task: str, method: str, seed: int, run_dir: Path
     if preset is not None:
         cfg.agent.norm = preset
     t = cfg.train
-    t.env, t.obs, t.image_size, t.seed, t.demos = task, args.obs, args.image_size, seed, str(demos)
+    t.env, t.seed, t.demos = task, seed, str(demos)
+    cfg.env.obs_mode, cfg.env.image_size = args.obs, args.image_size
     t.eval_episodes, t.eval_every, t.threads, t.steps = args.eval_episodes, args.eval_every, args.threads, args.steps
     t.out, t.progress = str(run_dir), False
     return cfg
@@ -190,13 +191,14 @@ def main(argv=None) -> dict:
     base = config_from_args(build_parser(p.prog, "", METHODS).parse_args(extra))
     if "--norm" in trainer_args and any(METHOD_TABLE[m].norm not in (None, base.agent.norm) for m in methods):
         p.error(f"--norm {base.agent.norm} does not apply to methods defined with another norm")
+    base.env.obs_mode, base.env.image_size = args.obs, args.image_size
     env_options = env_kwargs(base)
     jobs = []
     for task in tasks:
         for seed in range(args.seeds):
             demos = out / task / f"demos_s{seed}.npz"
             if not demos.exists():  # one demo set per (task, seed), shared by every method
-                record_demos(task, args.num_demos, demos, args.obs, args.image_size, seed=seed, env_options=env_options)
+                record_demos(task, args.num_demos, demos, env_options, seed=seed)
         for method in methods:
             for s in range(args.seeds):
                 run_dir = out / task / method / f"s{s}"

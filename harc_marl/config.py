@@ -120,13 +120,11 @@ class TrainConfig:
     """A training run: env, budget, data, logging (DESIGN §3.5, §5)."""
 
     env: str = _f("tennis_ball_pnp_v0", "env id")
-    obs: str = _f("state", "observation mode", ("state", "pixels"))
-    image_size: int = _f(64, "camera size in pixels mode")
     steps: int = _f(30000, "env steps of training")
     seed: int = _f(0, "seed of env, networks, sampling")
     device: str = _f("auto", "torch device", ("auto", "cpu", "cuda"))
     operator: str = _f("scripted", "intervention source", ("scripted", "none"))
-    out: str = _f("", "run directory (default runs/<env>-<method>-<obs>-s<seed>)")
+    out: str = _f("", "run directory (default runs/<env>-<method>-<obs_mode>-s<seed>)")
     demos: str = _f("", "demo file; empty: record num_demos expert episodes into the run directory")
     num_demos: int = _f(20, "expert demonstrations to record when no demo file is given")
     buffer_capacity: int = _f(100_000, "transitions per buffer (demo and policy)")
@@ -140,9 +138,25 @@ class TrainConfig:
         1, "torch CPU threads (0: torch's default, which slows down sharply when other processes are busy)"
     )
     progress: bool = _f(True, "show a progress bar")
-    gripper_command_obs: bool = _f(True, "env option: the commanded gripper state in proprio (DESIGN §2.2)")
-    proprio_noise_std: float = _f(0.0, "env option: Gaussian noise (std) on the measured proprio entries")
-    state_noise_std: float = _f(0.0, "env option: Gaussian noise (std) on the privileged state features")
+
+
+@dataclass
+class EnvConfig:
+    """The env's own constructor arguments (DESIGN §2.2), by their names: `envs.make(id, **asdict(env))`.
+    Stored whole in run configs and demo headers."""
+
+    obs_mode: str = _f("state", "observation mode", ("state", "pixels"))
+    image_size: int = _f(64, "camera size in pixels mode")
+    gripper_command_in_proprio: bool = _f(True, "the commanded gripper state in proprio (DESIGN §2.2)")
+    proprio_noise_std: float = _f(0.0, "Gaussian noise (std) on the measured proprio entries")
+    state_noise_std: float = _f(0.0, "Gaussian noise (std) on the privileged state features")
+    image_noise_std: float = _f(0.0, "Gaussian pixel noise (std, in 0-255 units)")
+    visual_randomization: bool = _f(False, "randomize lighting, colours and camera poses per episode")
+
+
+# the first version's run configs kept env options in `train` under other names
+_OLD_ENV_FIELDS = {"obs": "obs_mode", "image_size": "image_size", "gripper_command_obs": "gripper_command_in_proprio"}
+_OLD_ENV_FIELDS.update({k: k for k in ("proprio_noise_std", "state_noise_std")})
 
 
 @dataclass
@@ -150,20 +164,29 @@ class RunConfig:
     train: TrainConfig = field(default_factory=TrainConfig)
     agent: AgentConfig = field(default_factory=AgentConfig)
     operator: OperatorConfig = field(default_factory=OperatorConfig)
+    env: EnvConfig = field(default_factory=EnvConfig)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> RunConfig:
+        train = dict(d["train"])
+        env = dict(d.get("env", {}))
+        if "env" not in d:  # a config written before EnvConfig existed
+            env = {new: train.pop(old) for old, new in _OLD_ENV_FIELDS.items() if old in train}
+            env.setdefault("gripper_command_in_proprio", False)  # the first version's default
         return cls(
-            train=TrainConfig(**d["train"]), agent=AgentConfig(**d["agent"]), operator=OperatorConfig(**d["operator"])
+            train=TrainConfig(**train),
+            agent=AgentConfig(**d["agent"]),
+            operator=OperatorConfig(**d["operator"]),
+            env=EnvConfig(**env),
         )
 
 
 def validate(cfg: RunConfig) -> None:
     """Raise ValueError naming the first bad field."""
-    for section in (cfg.train, cfg.agent, cfg.operator):
+    for section in (cfg.train, cfg.agent, cfg.operator, cfg.env):
         for f in dataclasses.fields(section):
             value = getattr(section, f.name)
             choices = f.metadata.get("choices")
@@ -174,7 +197,7 @@ def validate(cfg: RunConfig) -> None:
             if isinstance(f.default, (int, float)) and not isinstance(f.default, bool):
                 if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value:
                     raise ValueError(f"{f.name} must be a number, got {value!r}")
-    a, t, o = cfg.agent, cfg.train, cfg.operator
+    a, t, o, e = cfg.agent, cfg.train, cfg.operator, cfg.env
     positive = {
         "ensemble_size": a.ensemble_size,
         "hidden_dim": a.hidden_dim,
@@ -186,7 +209,6 @@ def validate(cfg: RunConfig) -> None:
         "buffer_capacity": t.buffer_capacity,
         "sync_every": t.sync_every,
         "loss_patience": o.loss_patience,
-        "image_size": t.image_size,
         "eval_episodes": t.eval_episodes,
     }
     for name, value in positive.items():
@@ -208,17 +230,17 @@ def validate(cfg: RunConfig) -> None:
         section = next(x for x in (a, t, o) if hasattr(x, name))
         if getattr(section, name) < 0:
             raise ValueError(f"{name} must be >= 0, got {getattr(section, name)}")
-    if not 16 <= t.image_size <= 480:
-        raise ValueError(f"image_size must be in [16, 480], got {t.image_size}")
+    if not 16 <= e.image_size <= 480:
+        raise ValueError(f"image_size must be in [16, 480], got {e.image_size}")
     if not 0.0 <= a.demo_fraction <= 1.0:
         raise ValueError(f"demo_fraction must be in [0, 1], got {a.demo_fraction}")
     if not 0.0 < a.gamma < 1.0:
         raise ValueError(f"gamma must be in (0, 1), got {a.gamma}")
     if not 0.0 < a.tau <= 1.0:
         raise ValueError(f"tau must be in (0, 1], got {a.tau}")
-    for name in ("proprio_noise_std", "state_noise_std"):
-        if getattr(t, name) < 0:
-            raise ValueError(f"{name} must be >= 0, got {getattr(t, name)}")
+    for name in ("proprio_noise_std", "state_noise_std", "image_noise_std"):
+        if getattr(e, name) < 0:
+            raise ValueError(f"{name} must be >= 0, got {getattr(e, name)}")
     for name in ("critic_lr", "actor_lr", "gripper_lr", "temperature_lr", "init_alpha_c", "init_alpha_d"):
         if getattr(a, name) <= 0:
             raise ValueError(f"{name} must be > 0, got {getattr(a, name)}")

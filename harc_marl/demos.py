@@ -1,7 +1,7 @@
 """The demonstration file format, `harc-demos` v1 (DESIGN §3.5).
 
 One `.npz` (loaded with `allow_pickle=False`) holding:
-- `header`: UTF-8 JSON as uint8 — format, version, env_id, obs_mode, image_size, obs_spec
+- `header`: UTF-8 JSON as uint8 — format, version, env_id, env_options (the env's constructor arguments), obs_spec
   {key: [shape, dtype]}, arm_keys, gripper_keys, episodes, transitions;
 - `frame/<key>`: every observation of every episode, episode after episode (T + 1 frames each);
 - `field/<name>`: per-transition arrays of `harc_marl.replay.FIELDS`, episodes concatenated;
@@ -25,11 +25,12 @@ FORMAT, VERSION = "harc-demos", 1
 class DemoWriter:
     """Collects episodes (observation dicts + transition fields) and writes one demo file."""
 
-    def __init__(self, env_id: str, obs_mode: str, image_size: int, obs_spec: dict, arm_keys, gripper_keys):
+    def __init__(self, env_id: str, env_options: dict, obs_spec: dict, arm_keys, gripper_keys):
         self.meta = {
             "env_id": env_id,
-            "obs_mode": obs_mode,
-            "image_size": int(image_size),
+            "env_options": dict(env_options),  # the env's constructor arguments, whole
+            "obs_mode": env_options.get("obs_mode", "pixels"),
+            "image_size": int(env_options.get("image_size", 128)),
             "obs_spec": {k: [list(s), np.dtype(d).str] for k, (s, d) in sorted(obs_spec.items())},
             "arm_keys": list(arm_keys),
             "gripper_keys": list(gripper_keys),
@@ -79,13 +80,17 @@ def read_header(path: str | os.PathLike) -> dict:
     return header
 
 
-def load_demos(path: str | os.PathLike, buffer: ReplayBuffer, env_id: str, obs_mode: str) -> dict:
-    """Fill `buffer` with the file's episodes after checking it belongs to this env and these shapes."""
+def load_demos(path: str | os.PathLike, buffer: ReplayBuffer, env_id: str, env_options: dict) -> dict:
+    """Fill `buffer` with the file's episodes after checking they were recorded on this env, with these
+    env options (`env_options`: the run's env constructor arguments) and these shapes."""
     header = read_header(path)
     if header["env_id"] != env_id:
         raise ValueError(f"{path}: demos were recorded on {header['env_id']!r}, not {env_id!r}")
-    if header["obs_mode"] != obs_mode:
-        raise ValueError(f"{path}: demos have obs_mode {header['obs_mode']!r}, the run uses {obs_mode!r}")
+    recorded = header.get("env_options", {"obs_mode": header["obs_mode"]})
+    differ = sorted(k for k in recorded if k in env_options and recorded[k] != env_options[k])
+    if differ:
+        what = ", ".join(f"{k} {recorded[k]!r} (the run: {env_options[k]!r})" for k in differ)
+        raise ValueError(f"{path}: demos were recorded with other env options: {what}")
     spec = {k: (tuple(s), np.dtype(d)) for k, (s, d) in header["obs_spec"].items()}
     if spec != buffer.obs_spec:
         theirs = {k: v[0] for k, v in spec.items()}

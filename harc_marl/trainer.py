@@ -7,6 +7,7 @@ learner iteration once `training_starts` steps are collected, deterministically 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import signal
@@ -177,7 +178,7 @@ class Trainer:
         self.policy_buf = ReplayBuffer(t.buffer_capacity, obs_spec)
         self.demo_header = None
         if demo_path is not None and not resume:
-            self.demo_header = load_demos(demo_path, self.demo_buf, t.env, t.obs)
+            self.demo_header = load_demos(demo_path, self.demo_buf, t.env, dataclasses.asdict(cfg.env))
         self.demo_transitions = len(self.demo_buf)
         self.demo_episodes = int(self.demo_header["episodes"]) if self.demo_header else 0
         self.demo_starts: list[int] = []  # buffer indices of the demos' first transitions (value probe, §5)

@@ -212,3 +212,29 @@ def test_every_cli_shows_its_defaults_and_has_help_on_every_flag():
         for action in parser._actions:
             if action.dest != "help":
                 assert action.help, f"{name}: {action.option_strings or action.dest} has no help"
+
+
+def test_library_api_train_then_load_run(tmp_path):
+    """`train(cfg)` from a RunConfig (no CLI) and `load_run(dir)`, as the README's library example."""
+    import numpy as np
+
+    from harc_marl.config import RunConfig
+    from harc_marl.trainer import load_run
+    from trainers.common import train
+
+    cfg = RunConfig()
+    cfg.train.env, cfg.train.steps, cfg.train.out, cfg.train.progress = (
+        "tennis_ball_pnp_v0",
+        60,
+        str(tmp_path / "r"),
+        False,
+    )
+    cfg.train.num_demos, cfg.train.training_starts, cfg.train.eval_episodes = 1, 50, 1
+    cfg.agent.hidden_dim, cfg.agent.batch_size, cfg.agent.vector_features = 32, 32, 16
+    result = train(cfg)
+    assert result["env_steps"] == 60 and cfg.train.steps == 60  # the caller's config is not modified
+    run = load_run(tmp_path / "r")
+    assert run.cfg.env.obs_mode == "state" and run.cfg.train.steps == 60
+    obs = {k: np.zeros(s, np.float32) for k, s in run.spec.obs_shapes.items()}
+    a_c, a_d = run.policy.act(obs, obs)
+    assert a_c.shape == (6,) and a_d in (0, 1, 2)

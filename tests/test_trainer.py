@@ -39,7 +39,7 @@ def _run(tmp: Path, *extra: str) -> dict:
 @pytest.fixture(scope="module")
 def demo_file(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("demos") / "demos.npz"
-    record_demos("tennis_ball_pnp_v0", 2, path, "state", verbose=False)
+    record_demos("tennis_ball_pnp_v0", 2, path, {"obs_mode": "state"}, verbose=False)
     return path
 
 
@@ -150,21 +150,21 @@ def test_resume_is_exact(tmp_path, demo_file):
 def test_demo_file_checks(tmp_path, demo_file):
     spec = {"proprio": ((18,), np.float32), "scene_state": ((6,), np.float32), "wrist_state": ((6,), np.float32)}
     buf = ReplayBuffer(1000, spec)
-    header = load_demos(demo_file, buf, "tennis_ball_pnp_v0", "state")
+    header = load_demos(demo_file, buf, "tennis_ball_pnp_v0", {"obs_mode": "state"})
     assert header["episodes"] == 2 and len(buf) == header["transitions"]
     with pytest.raises(ValueError, match="recorded on 'tennis_ball_pnp_v0'"):
-        load_demos(demo_file, ReplayBuffer(1000, spec), "banana_pnp_v0", "state")
-    with pytest.raises(ValueError, match="obs_mode"):
-        load_demos(demo_file, ReplayBuffer(1000, spec), "tennis_ball_pnp_v0", "pixels")
+        load_demos(demo_file, ReplayBuffer(1000, spec), "banana_pnp_v0", {"obs_mode": "state"})
+    with pytest.raises(ValueError, match="other env options: obs_mode 'state' \\(the run: 'pixels'\\)"):
+        load_demos(demo_file, ReplayBuffer(1000, spec), "tennis_ball_pnp_v0", {"obs_mode": "pixels"})
     wrong = dict(spec, proprio=((17,), np.float32))
     with pytest.raises(ValueError, match="do not match"):
-        load_demos(demo_file, ReplayBuffer(1000, wrong), "tennis_ball_pnp_v0", "state")
+        load_demos(demo_file, ReplayBuffer(1000, wrong), "tennis_ball_pnp_v0", {"obs_mode": "state"})
     bogus = tmp_path / "bogus.npz"
     np.savez(bogus, x=np.zeros(3))
     with pytest.raises(SystemExit, match="not a harc-demos file"):
         _run(tmp_path / "r", "--steps", "5", "--demos", str(bogus))
     other = tmp_path / "other.npz"
-    w = DemoWriter("banana_pnp_v0", "state", 64, spec, ["proprio"], ["proprio"])
+    w = DemoWriter("banana_pnp_v0", {"obs_mode": "state", "image_size": 64}, spec, ["proprio"], ["proprio"])
     obs = {k: np.zeros(s, d) for k, (s, d) in spec.items()}
     w.add_episode(
         [obs, obs],
@@ -451,7 +451,7 @@ def test_compare_hilserl_forwards_trainer_args_to_every_run(tmp_path, capsys):
         assert (cfg["operator"]["takeover"], cfg["operator"]["patience"]) == (7, 3)
     assert json.loads((out / "settings.json").read_text())["trainer_args"] == argv[-4:]
     cmd = tmp_path / "cmd"  # an env option in the trainer arguments reaches the shared demos too
-    compare.main(["--quick", "--out", str(cmd), "--methods", "harc", "--", "--no-gripper-command-obs"])
+    compare.main(["--quick", "--out", str(cmd), "--methods", "harc", "--", "--no-gripper-command-in-proprio"])
     assert read_header(cmd / "tennis_ball_pnp_v0" / "demos_s0.npz")["obs_spec"]["proprio"][0] == [17]
     assert read_header(out / "tennis_ball_pnp_v0" / "demos_s0.npz")["obs_spec"]["proprio"][0] == [18]
     capsys.readouterr()
@@ -460,9 +460,9 @@ def test_compare_hilserl_forwards_trainer_args_to_every_run(tmp_path, capsys):
     assert "other settings (" in capsys.readouterr().err
 
 
-def test_gripper_command_obs_reaches_the_env_and_the_demos(tmp_path, demo_file):
-    with pytest.raises(SystemExit, match="do not match"):  # demos recorded with the commanded gripper state
-        _run(tmp_path / "a", "--steps", "5", "--demos", str(demo_file), "--no-gripper-command-obs")
+def test_env_options_reach_the_env_and_the_demos(tmp_path, demo_file):
+    with pytest.raises(SystemExit, match="other env options: gripper_command_in_proprio True \\(the run: False\\)"):
+        _run(tmp_path / "a", "--steps", "5", "--demos", str(demo_file), "--no-gripper-command-in-proprio")
     _run(
         tmp_path / "b",
         "--steps",
@@ -473,13 +473,14 @@ def test_gripper_command_obs_reaches_the_env_and_the_demos(tmp_path, demo_file):
         "1",
         "--eval-episodes",
         "1",
-        "--no-gripper-command-obs",
+        "--no-gripper-command-in-proprio",
         "--proprio-noise-std",
         "0.01",
     )
     assert read_header(tmp_path / "b" / "demos.npz")["obs_spec"]["proprio"][0] == [17]
-    train = json.loads((tmp_path / "b" / "config.json").read_text())["train"]
-    assert train["gripper_command_obs"] is False and train["proprio_noise_std"] == 0.01
+    env = json.loads((tmp_path / "b" / "config.json").read_text())["env"]
+    assert env["gripper_command_in_proprio"] is False and env["proprio_noise_std"] == 0.01
+    assert read_header(tmp_path / "b" / "demos.npz")["env_options"] == env  # stored whole in the demos
 
 
 def test_operator_success_measures_what_the_rule_alone_achieves(capsys):
@@ -575,3 +576,17 @@ class _NoOp:
 
     def state_dict(self):
         return {}
+
+
+def test_run_configs_of_the_first_version_load_with_their_env_options():
+    """A config.json written before EnvConfig (env options in `train`, other names) still loads."""
+    from harc_marl.config import RunConfig
+
+    old = RunConfig().to_dict()
+    env = old.pop("env")
+    old["train"].update(obs="pixels", image_size=96, gripper_command_obs=False)
+    cfg = RunConfig.from_dict(old)
+    assert (cfg.env.obs_mode, cfg.env.image_size, cfg.env.gripper_command_in_proprio) == ("pixels", 96, False)
+    assert (
+        RunConfig.from_dict(RunConfig().to_dict()).env.gripper_command_in_proprio is env["gripper_command_in_proprio"]
+    )

@@ -13,7 +13,16 @@ from pathlib import Path
 import envs
 from harc_marl import checkpoint
 from harc_marl.agents.core import resolve_device
-from harc_marl.config import METHOD_TABLE, AgentConfig, OperatorConfig, RunConfig, TrainConfig, methods_of, validate
+from harc_marl.config import (
+    METHOD_TABLE,
+    AgentConfig,
+    EnvConfig,
+    OperatorConfig,
+    RunConfig,
+    TrainConfig,
+    methods_of,
+    validate,
+)
 from harc_marl.demos import DemoWriter, read_header
 from harc_marl.loop import joint_obs, transition_fields
 from harc_marl.rollout import run_episode
@@ -48,6 +57,7 @@ def build_parser(prog: str, description: str, method_choices: tuple[str, ...]) -
         "--overwrite", action="store_true", help="start over in an --out that holds logs of a run without a checkpoint"
     )
     add_dataclass_flags(p, TrainConfig, "run")
+    add_dataclass_flags(p, EnvConfig, "env (its constructor arguments, DESIGN §2.2)")
     add_dataclass_flags(p, AgentConfig, "agent (Table I)")
     add_dataclass_flags(p, OperatorConfig, "operator (DESIGN §2.4)")
     for action in p._actions:
@@ -56,11 +66,14 @@ def build_parser(prog: str, description: str, method_choices: tuple[str, ...]) -
             action.default = method_choices[0]
         if action.dest == "TrainConfig.env":
             action.choices = envs.ENV_IDS  # --help and a wrong id list them
+        if action.dest == "EnvConfig.obs_mode":  # `--obs` is short for `--obs-mode`
+            action.option_strings.append("--obs")
+            p._option_string_actions["--obs"] = action
     return p
 
 
 def config_from_args(args: argparse.Namespace) -> RunConfig:
-    values: dict[str, dict] = {"TrainConfig": {}, "AgentConfig": {}, "OperatorConfig": {}}
+    values: dict[str, dict] = {"TrainConfig": {}, "AgentConfig": {}, "OperatorConfig": {}, "EnvConfig": {}}
     for key, v in vars(args).items():
         if "." in key:
             cls, name = key.split(".", 1)
@@ -69,6 +82,7 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         TrainConfig(**values["TrainConfig"]),
         AgentConfig(**values["AgentConfig"]),
         OperatorConfig(**values["OperatorConfig"]),
+        EnvConfig(**values["EnvConfig"]),
     )
     preset = METHOD_TABLE[cfg.agent.method].norm
     if preset is not None:  # the method is defined with this norm (an explicit other --norm is refused)
@@ -94,39 +108,34 @@ def check_demo_capacity(cfg: RunConfig) -> None:
 
 def default_run_dir(cfg: RunConfig) -> Path:
     t = cfg.train
-    return Path(t.out) if t.out else Path("runs") / f"{t.env}-{cfg.agent.method}-{t.obs}-s{t.seed}"
+    return Path(t.out) if t.out else Path("runs") / f"{t.env}-{cfg.agent.method}-{cfg.env.obs_mode}-s{t.seed}"
 
 
 def env_kwargs(cfg: RunConfig) -> dict:
-    """The env options a run config sets beyond the env id and observation mode."""
-    t = cfg.train
-    return {
-        "gripper_command_in_proprio": t.gripper_command_obs,
-        "proprio_noise_std": t.proprio_noise_std,
-        "state_noise_std": t.state_noise_std,
-    }
+    """The env's constructor arguments of a run: its `EnvConfig`, field by field."""
+    return dataclasses.asdict(cfg.env)
 
 
 def make_env(cfg: RunConfig):
-    return envs.make(cfg.train.env, obs_mode=cfg.train.obs, image_size=cfg.train.image_size, **env_kwargs(cfg))
+    return envs.make(cfg.train.env, **env_kwargs(cfg))
 
 
 def record_demos(
     env_id: str,
     episodes: int,
     out: Path,
-    obs_mode: str = "state",
-    image_size: int = 64,
+    env_options: dict | None = None,
     seed: int = 0,
     max_attempts: int | None = None,
     verbose: bool = True,
-    env_options: dict | None = None,
 ) -> Path:
-    """Record `episodes` successful scripted-expert episodes into a `harc-demos` file."""
-    env = envs.make(env_id, obs_mode=obs_mode, image_size=image_size, **(env_options or {}))
+    """Record `episodes` successful scripted-expert episodes into a `harc-demos` file; `env_options` are
+    the env's constructor arguments (an `EnvConfig` as a dict; default: EnvConfig's defaults)."""
+    options = {**dataclasses.asdict(EnvConfig()), **(env_options or {})}
+    env = envs.make(env_id, **options)
     expert = envs.make_expert(env)
     spec, obs_spec = spec_from_env(env)
-    writer = DemoWriter(env_id, obs_mode, image_size, obs_spec, spec.arm_keys, spec.gripper_keys)
+    writer = DemoWriter(env_id, options, obs_spec, spec.arm_keys, spec.gripper_keys)
     max_attempts = max_attempts or 3 * episodes
     attempts = 0
     observations: list[dict] = []
@@ -196,7 +205,7 @@ def resume_config(
         raise SystemExit(
             f"{prog}: error: {run_dir} is a {saved.agent.method!r} run; resume it with python -m {module} --resume"
         )
-    for section in ("train", "agent", "operator"):
+    for section in ("train", "agent", "operator", "env"):
         mine, theirs = getattr(cfg, section), getattr(saved, section)
         for f in dataclasses.fields(mine):
             if f.name in explicit and getattr(mine, f.name) != getattr(theirs, f.name):
@@ -271,15 +280,7 @@ def train(
             except (OSError, ValueError) as err:
                 raise SystemExit(f"{prog}: error: --demos {demo_path}: {err}") from err
         elif not demo_path.exists() and cfg.train.num_demos > 0:
-            record_demos(
-                cfg.train.env,
-                cfg.train.num_demos,
-                demo_path,
-                cfg.train.obs,
-                cfg.train.image_size,
-                seed=cfg.train.seed,
-                env_options=env_kwargs(cfg),
-            )
+            record_demos(cfg.train.env, cfg.train.num_demos, demo_path, env_kwargs(cfg), seed=cfg.train.seed)
     use_demos = None if resume or (not cfg.train.demos and cfg.train.num_demos == 0) else demo_path
     try:
         trainer = Trainer(

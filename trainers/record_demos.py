@@ -24,6 +24,12 @@ def main(argv=None) -> None:
     p.add_argument("--obs", default="state", choices=["state", "pixels"], help="observation mode")
     p.add_argument("--image-size", type=int, default=64, help="camera size in pixels mode")
     p.add_argument("--seed", type=int, default=0, help="seed of the episode stream")
+    p.add_argument(
+        "--gripper-command",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="the commanded gripper state in proprio (env option gripper_command_in_proprio)",
+    )
     args = p.parse_args(argv)
     try:
         envs.registry.task_class(args.env)
@@ -31,7 +37,8 @@ def main(argv=None) -> None:
             raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
     except ValueError as err:
         p.error(str(err))
-    record_demos(args.env, args.episodes, args.out, args.obs, args.image_size, seed=args.seed)
+    options = {"obs_mode": args.obs, "image_size": args.image_size, "gripper_command_in_proprio": args.gripper_command}
+    record_demos(args.env, args.episodes, args.out, options, seed=args.seed)
 
 
 if __name__ == "__main__":

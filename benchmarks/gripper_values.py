@@ -31,6 +31,7 @@ import envs
 from harc_marl.agents import AgentCore
 from harc_marl.cli import HelpFormatter
 from harc_marl.config import RunConfig
+from harc_marl.rollout import run_episode
 from harc_marl.trainer import load_run
 from trainers.common import make_env
 
@@ -94,19 +95,25 @@ def outcomes(run_dir: Path, cfg: RunConfig, episodes: int, seed: int) -> tuple[d
     env = make_env(cfg)
     counts = {"success": 0, "held_over_target_not_released": 0, "grasped_not_at_target": 0, "never_grasped": 0}
     final, best = [], []
+    seen = {"grasped": False, "over_target": False, "top": -np.inf}
+
+    def act(obs, info):
+        a_c, a_d = policy.act(obs["arm"], obs["gripper"], greedy_gripper=True)
+        return {"arm": a_c, "gripper": np.int64(a_d)}
+
+    def watch(obs, action, rewards, terminated, truncated, info):
+        task = env.task
+        seen["top"] = max(seen["top"], float(info["progress"]))
+        if task.is_grasped():
+            seen["grasped"] = True
+            xy = task.object_pos(task.active_object())[:2] - task.place_object_pos()[:2]
+            seen["over_target"] |= bool(np.linalg.norm(xy) < 0.04)
+
     for ep in range(episodes):
-        obs, _ = env.reset(seed=seed + ep)
-        grasped = over_target = False
-        info, top = {}, -np.inf
-        while env.agents:
-            a_c, a_d = policy.act(obs["arm"], obs["gripper"], greedy_gripper=True)
-            obs, _, _, _, info = env.step({"arm": a_c, "gripper": np.int64(a_d)})
-            task, top = env.task, max(top, float(info["arm"]["progress"]))
-            if task.is_grasped():
-                grasped = True
-                xy = task.object_pos(task.active_object())[:2] - task.place_object_pos()[:2]
-                over_target |= bool(np.linalg.norm(xy) < 0.04)
-        if info["arm"]["is_success"]:
+        seen.update(grasped=False, over_target=False, top=-np.inf)
+        info, _ = run_episode(env, act, seed + ep, on_step=watch)
+        grasped, over_target, top = seen["grasped"], seen["over_target"], seen["top"]
+        if info["is_success"]:
             counts["success"] += 1
         elif over_target:
             counts["held_over_target_not_released"] += 1
@@ -114,7 +121,7 @@ def outcomes(run_dir: Path, cfg: RunConfig, episodes: int, seed: int) -> tuple[d
             counts["grasped_not_at_target"] += 1
         else:
             counts["never_grasped"] += 1
-        final.append(float(info["arm"]["progress"]))
+        final.append(float(info["progress"]))
         best.append(top)
     env.close()
     return counts, {"final_mean": round(float(np.mean(final)), 4), "best_mean": round(float(np.mean(best)), 4)}

@@ -97,7 +97,7 @@ def check_demo_capacity(cfg: RunConfig) -> None:
         try:
             n = int(read_header(t.demos)["transitions"])
         except (OSError, ValueError) as err:
-            raise ValueError(f"--demos {t.demos}: {err}") from err
+            raise ValueError(f"--demos: {err}") from err
         what = f"the {n} transitions of --demos {t.demos}"
     else:
         n = t.num_demos * envs.registry.task_class(t.env).default_config().max_cycles
@@ -278,7 +278,7 @@ def train(
             try:
                 read_header(demo_path)
             except (OSError, ValueError) as err:
-                raise SystemExit(f"{prog}: error: --demos {demo_path}: {err}") from err
+                raise SystemExit(f"{prog}: error: --demos: {err}") from err
         elif not demo_path.exists() and cfg.train.num_demos > 0:
             record_demos(cfg.train.env, cfg.train.num_demos, demo_path, env_kwargs(cfg), seed=cfg.train.seed)
     use_demos = None if resume or (not cfg.train.demos and cfg.train.num_demos == 0) else demo_path

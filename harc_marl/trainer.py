@@ -271,6 +271,8 @@ class Trainer:
                 raise ValueError(
                     f"--steps {t.steps} is below the checkpoint's step {self.env_step}: pass --steps >= {self.env_step}"
                 )
+            if t.steps == self.env_step and (self.run_dir / "eval.json").exists():
+                raise ValueError(f"the run has finished its {t.steps} steps: pass a larger --steps to continue it")
             kept = truncate_jsonl(self.run_dir / "metrics.jsonl", self.env_step)
             shutil.rmtree(self.run_dir / "tb", ignore_errors=True)  # rebuilt below from the kept records
         (self.run_dir / "config.json").write_text(json.dumps(self.cfg.to_dict(), indent=2))

@@ -81,6 +81,8 @@ def test_resume_refuses_fewer_steps_and_another_method(finished_run, tmp_path):
     with pytest.raises(SystemExit, match="--steps 60 is below the checkpoint's step 120"):
         _run(run, "--resume", "--steps", "60")
     assert (run / "config.json").read_text() == config  # nothing rewritten
+    with pytest.raises(SystemExit, match="has finished its 120 steps"):
+        _run(run, "--resume", "--steps", "120")
     with pytest.raises(SystemExit, match="is a 'harc' run; resume it with python -m trainers.harc"):
         hilserl_cli.main(["--out", str(run), "--resume", *SMALL, "--steps", "200"])
 
@@ -160,7 +162,10 @@ def test_bad_config_stops_before_any_folder_or_demo(tmp_path, flags, message, ca
     assert not out.exists()
 
 
-def test_presets_refuse_an_explicit_flag_they_override(tmp_path):
+def test_presets_refuse_an_explicit_flag_they_override(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        hilserl_cli.main(["--help"])
+    assert re.search(r"--norm \{rms,layer\}\s+[^\n]*\(default: layer\)", capsys.readouterr().out)  # --help: layer
     with pytest.raises(SystemExit, match="--norm rms does not apply: method 'hilserl' is defined with LayerNorm"):
         hilserl_cli.main(["--out", str(tmp_path / "h"), *QUICK, "--steps", "60", "--norm", "rms"])
     assert not (tmp_path / "h").exists()

@@ -64,6 +64,8 @@ def build_parser(prog: str, description: str, method_choices: tuple[str, ...]) -
         if action.dest == "AgentConfig.method":
             action.choices = method_choices
             action.default = method_choices[0]
+        if action.dest == "AgentConfig.norm" and METHOD_TABLE[method_choices[0]].norm:
+            action.default = METHOD_TABLE[method_choices[0]].norm  # --help shows the norm the method is defined with
         if action.dest == "TrainConfig.env":
             action.choices = envs.ENV_IDS  # --help and a wrong id list them
         if action.dest == "EnvConfig.obs_mode":  # `--obs` is short for `--obs-mode`

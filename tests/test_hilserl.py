@@ -130,3 +130,21 @@ def test_one_method_table_names_every_method_its_losses_cli_and_label():
         assert type(method).__name__ == info.losses.split(":")[1] and info.label
     with pytest.raises(ValueError, match="unknown method 'dqn'"):
         make_method(AgentConfig(method="dqn"))
+
+
+@pytest.mark.parametrize(
+    "method, flag, value",
+    [
+        ("hilserl", "arm_grasp_value_coef", 0.0),
+        ("hilserl", "gripper_collect", "greedy"),
+        ("harc_independent", "critic_gripper_input", "input"),
+        ("harc_no_hra", "grasp_head", "residual"),
+    ],
+)
+def test_a_choice_a_method_has_no_place_for_is_refused(method, flag, value):
+    from harc_marl.agents.methods import make_method
+    from harc_marl.config import METHOD_TABLE, AgentConfig
+
+    norm = METHOD_TABLE[method].norm or "rms"
+    with pytest.raises(ValueError, match=f"{flag}=.* does not apply to method '{method}'"):
+        make_method(AgentConfig(method=method, norm=norm, **{flag: value}))

@@ -26,6 +26,8 @@ class HARC:
     def __init__(self, decomposed: bool = True):
         self.decomposed = decomposed
         self.heads = ("task", "grasp") if decomposed else ("total",)
+        # one head (harc_no_hra): no grasp head to weigh or to write as a residual
+        self.unsupported_flags = () if decomposed else ("grasp_head", "grasp_value_coef", "arm_grasp_value_coef")
 
     # ------------------------------------------------------------------ modules (DESIGN §3.1)
     def gripper_input_keys(self, spec: AgentSpec) -> tuple[str, ...]:

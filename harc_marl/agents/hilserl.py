@@ -21,6 +21,17 @@ class GraspCritic(GripperActor):
 
 
 class HILSERL:
+    # a DQN gripper that acts greedily on its own critic: none of HARC's actor or critic choices apply
+    unsupported_flags = (
+        "grasp_head",
+        "critic_gripper_input",
+        "next_gripper_value",
+        "arm_objective",
+        "arm_grasp_value_coef",
+        "grasp_value_coef",
+        "gripper_update_every",
+        "gripper_collect",
+    )
     gripper_is_critic = True  # trained by the critic optimizer, Polyak target, acts greedily
 
     def gripper_input_keys(self, spec: AgentSpec) -> tuple[str, ...]:

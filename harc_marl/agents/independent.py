@@ -25,6 +25,8 @@ HEADS = ("task", "grasp")
 class IndependentHARC(HARC):
     def __init__(self):
         super().__init__(decomposed=True)
+        # its critics are split by agent: none of the joint critic's choices apply
+        self.unsupported_flags = ("grasp_head", "critic_gripper_input", "next_gripper_value", "arm_objective")
 
     def build_critics(self, spec: AgentSpec, cfg: AgentConfig, enc: ObservationEncoder) -> nn.ModuleDict:
         z = enc.dim(spec.all_keys)

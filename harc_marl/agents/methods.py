@@ -15,4 +15,9 @@ def make_method(cfg: AgentConfig):
     if info.norm is not None and cfg.norm != info.norm:
         raise ValueError(f"method {cfg.method!r} is defined with norm={info.norm!r} (the trainers set it)")
     module, name = info.losses.split(":")
-    return getattr(importlib.import_module(module), name)(**dict(info.kwargs))
+    method = getattr(importlib.import_module(module), name)(**dict(info.kwargs))
+    defaults = AgentConfig()
+    for flag in getattr(method, "unsupported_flags", ()):  # a choice the method has no place for is an error
+        if getattr(cfg, flag) != getattr(defaults, flag):
+            raise ValueError(f"{flag}={getattr(cfg, flag)!r} does not apply to method {cfg.method!r}")
+    return method

@@ -79,9 +79,8 @@ def main(root: Path) -> None:
     print("training success and operator share over each run's last 20 training episodes; `Q_grasp+Phi` and")
     print("`V_task(demo s0)` from the last learner record (the probes of issue #11; runs started before they")
     print("existed have none).\n")
-    print(
-        "| variant | flags | eval per seed | eval mean +- std | train success (last 20) | operator share | Q_grasp+Phi | V_task(demo s0) |"
-    )
+    head = ["variant", "flags", "eval per seed", "eval mean +- std", "train success (last 20)", "operator share"]
+    print("| " + " | ".join([*head, "Q_grasp+Phi", "V_task(demo s0)"]) + " |")
     print("|---|---|---|---|---|---|---|---|")
     for folder, method, label, flags in VARIANTS:
         rows = [run_row(root / folder / "tennis_ball_pnp_v0" / method / f"s{s}") for s in range(3)]

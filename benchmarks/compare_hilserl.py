@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import concurrent.futures
 import copy
+import dataclasses
 import json
 import multiprocessing
 import os
@@ -34,11 +35,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 
 from harc_marl.cli import HelpFormatter
-from harc_marl.config import (  # noqa: E402
-    METHOD_TABLE,
-    METHODS,
-    RunConfig,  # noqa: E402
-)
+from harc_marl.config import METHOD_TABLE, METHODS, RunConfig, apply_presets, preset_conflicts  # noqa: E402
 from harc_marl.report import plot_runs  # noqa: E402
 from trainers.common import build_parser, config_from_args, env_kwargs, record_demos, train_or_resume  # noqa: E402
 
@@ -55,10 +52,7 @@ LABELS = {name: info.label for name, info in METHOD_TABLE.items()}
 def run_config(base: RunConfig, task: str, method: str, seed: int, run_dir: Path, demos: Path, args) -> RunConfig:
     """One (task, method, seed) run: the trainer arguments' config with this run's fields set."""
     cfg = copy.deepcopy(base)
-    cfg.agent.method = method
-    preset = METHOD_TABLE[method].norm
-    if preset is not None:
-        cfg.agent.norm = preset
+    cfg.agent = apply_presets(dataclasses.replace(cfg.agent, method=method))
     t = cfg.train
     t.env, t.seed, t.demos = task, seed, str(demos)
     cfg.env.obs_mode, cfg.env.image_size = args.obs, args.image_size
@@ -189,8 +183,10 @@ def main(argv=None) -> dict:
     check_settings(p, out, {**same_for_all, "trainer_args": trainer_args})
     # the trainer arguments, read once as the trainer reads them: every run's config, and the demos' env options
     base = config_from_args(build_parser(p.prog, "", METHODS).parse_args(extra))
-    if "--norm" in trainer_args and any(METHOD_TABLE[m].norm not in (None, base.agent.norm) for m in methods):
-        p.error(f"--norm {base.agent.norm} does not apply to methods defined with another norm")
+    given = {a.lstrip("-").split("=")[0].replace("-", "_") for a in trainer_args if a.startswith("--")}
+    conflicts = [c for m in methods for c in preset_conflicts(dataclasses.replace(base.agent, method=m), given)]
+    if conflicts:
+        p.error(f"{'; '.join(conflicts)}: leave these trainer arguments out")
     base.env.obs_mode, base.env.image_size = args.obs, args.image_size
     env_options = env_kwargs(base)
     jobs = []

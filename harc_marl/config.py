@@ -25,18 +25,53 @@ class MethodInfo:
     label: str  # name in tables and plots
     cli: str  # the trainer module that trains it: "harc" or "hilserl"
     kwargs: tuple[tuple[str, Any], ...] = ()  # constructor arguments of the loss class
-    norm: str | None = None  # a preset norm the method is defined with (DESIGN §4: HIL-SERL's LayerNorm)
+    presets: tuple[tuple[str, Any], ...] = ()  # AgentConfig fields the method is defined with
 
+    @property
+    def norm(self) -> str | None:
+        """The norm the method is defined with, if it presets one (DESIGN §4: HIL-SERL's LayerNorm)."""
+        return dict(self.presets).get("norm")
+
+
+PAPER_CHOICES: tuple[tuple[str, Any], ...] = (
+    ("grasp_value_coef", 1.0),
+    ("arm_grasp_value_coef", 1.0),
+    ("grasp_head", "direct"),
+    ("arm_objective", "expected"),
+    ("critic_gripper_input", "outputs"),
+    ("next_gripper_value", "expected"),
+    ("gripper_update_every", 0),
+    ("gripper_collect", "sample"),
+    ("target_entropy_d", 0.1),
+    ("norm", "rms"),
+)
 
 # The one method table (DESIGN §3, §4): config choices, the loss classes, CLIs, labels and presets.
 METHOD_TABLE: dict[str, MethodInfo] = {
     "harc": MethodInfo("harc_marl.agents.harc:HARC", "HARC", "harc"),
-    "hilserl": MethodInfo("harc_marl.agents.hilserl:HILSERL", "HIL-SERL", "hilserl", norm="layer"),
+    "hilserl": MethodInfo("harc_marl.agents.hilserl:HILSERL", "HIL-SERL", "hilserl", presets=(("norm", "layer"),)),
     "harc_no_hra": MethodInfo("harc_marl.agents.harc:HARC", "HARC w/o HRA", "harc", (("decomposed", False),)),
     "harc_independent": MethodInfo("harc_marl.agents.independent:IndependentHARC", "HARC independent critics", "harc"),
-    "harc_layernorm": MethodInfo("harc_marl.agents.harc:HARC", "HARC LayerNorm", "harc", norm="layer"),
+    "harc_layernorm": MethodInfo("harc_marl.agents.harc:HARC", "HARC LayerNorm", "harc", presets=(("norm", "layer"),)),
+    # the paper's form, whatever HARC's defaults become (DESIGN §3.3): every open choice pinned
+    "harc_paper": MethodInfo("harc_marl.agents.harc:HARC", "HARC (paper)", "harc", presets=PAPER_CHOICES),
 }
 METHODS = tuple(METHOD_TABLE)
+
+
+def apply_presets(agent: AgentConfig) -> AgentConfig:
+    """`agent` with the fields its method is defined with set to their presets."""
+    return dataclasses.replace(agent, **dict(METHOD_TABLE[agent.method].presets))
+
+
+def preset_conflicts(agent: AgentConfig, explicit: set[str] | frozenset[str]) -> list[str]:
+    """The explicitly set fields that contradict the method's presets, as 'name=value (method: preset)'."""
+    presets = dict(METHOD_TABLE[agent.method].presets)
+    return [
+        f"{k}={getattr(agent, k)!r} (method {agent.method!r} is defined with {v!r})"
+        for k, v in presets.items()
+        if k in explicit and getattr(agent, k) != v
+    ]
 
 
 def methods_of(cli: str) -> tuple[str, ...]:

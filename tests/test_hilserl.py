@@ -115,7 +115,7 @@ def test_hilserl_gripper_is_greedy_on_the_joint_observation():
 
 
 def test_hilserl_requires_layernorm():
-    with pytest.raises(ValueError, match="defined with norm=.layer."):
+    with pytest.raises(ValueError, match="defined with norm='layer'"):
         tiny_core(method="hilserl")
 
 
@@ -126,7 +126,7 @@ def test_one_method_table_names_every_method_its_losses_cli_and_label():
     assert METHODS == tuple(METHOD_TABLE) and set(methods_of("harc")) | set(methods_of("hilserl")) == set(METHODS)
     assert methods_of("harc")[0] == "harc" and methods_of("hilserl") == ("hilserl",)
     for name, info in METHOD_TABLE.items():
-        method = make_method(AgentConfig(method=name, norm=info.norm or "rms"))
+        method = make_method(AgentConfig(**{"method": name, **dict(info.presets)}))
         assert type(method).__name__ == info.losses.split(":")[1] and info.label
     with pytest.raises(ValueError, match="unknown method 'dqn'"):
         make_method(AgentConfig(method="dqn"))
@@ -148,3 +148,19 @@ def test_a_choice_a_method_has_no_place_for_is_refused(method, flag, value):
     norm = METHOD_TABLE[method].norm or "rms"
     with pytest.raises(ValueError, match=f"{flag}=.* does not apply to method '{method}'"):
         make_method(AgentConfig(method=method, norm=norm, **{flag: value}))
+
+
+def test_harc_paper_pins_the_papers_choices_whatever_the_defaults():
+    from harc_marl.agents.methods import make_method
+    from harc_marl.config import PAPER_CHOICES, AgentConfig, apply_presets, preset_conflicts
+
+    cfg = apply_presets(AgentConfig(method="harc_paper", arm_grasp_value_coef=0.0, grasp_head="residual"))
+    assert all(getattr(cfg, k) == v for k, v in PAPER_CHOICES)
+    make_method(cfg)
+    with pytest.raises(ValueError, match="defined with arm_grasp_value_coef=1.0"):
+        make_method(AgentConfig(method="harc_paper", arm_grasp_value_coef=0.0))
+    explicit = AgentConfig(method="harc_paper", arm_grasp_value_coef=0.0)
+    assert preset_conflicts(explicit, {"arm_grasp_value_coef"}) == [
+        "arm_grasp_value_coef=0.0 (method 'harc_paper' is defined with 1.0)"
+    ]
+    assert preset_conflicts(explicit, set()) == []  # only explicit flags conflict

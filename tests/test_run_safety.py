@@ -166,7 +166,9 @@ def test_presets_refuse_an_explicit_flag_they_override(tmp_path, capsys):
     with pytest.raises(SystemExit):
         hilserl_cli.main(["--help"])
     assert re.search(r"--norm \{rms,layer\}\s+[^\n]*\(default: layer\)", capsys.readouterr().out)  # --help: layer
-    with pytest.raises(SystemExit, match="--norm rms does not apply: method 'hilserl' is defined with LayerNorm"):
+    with pytest.raises(
+        SystemExit, match="norm=.rms. \\(method .hilserl. is defined with .layer.\\): leave these flags out"
+    ):
         hilserl_cli.main(["--out", str(tmp_path / "h"), *QUICK, "--steps", "60", "--norm", "rms"])
     assert not (tmp_path / "h").exists()
 

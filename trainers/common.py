@@ -20,7 +20,9 @@ from harc_marl.config import (
     OperatorConfig,
     RunConfig,
     TrainConfig,
+    apply_presets,
     methods_of,
+    preset_conflicts,
     validate,
 )
 from harc_marl.demos import DemoWriter, read_header
@@ -64,8 +66,10 @@ def build_parser(prog: str, description: str, method_choices: tuple[str, ...]) -
         if action.dest == "AgentConfig.method":
             action.choices = method_choices
             action.default = method_choices[0]
-        if action.dest == "AgentConfig.norm" and METHOD_TABLE[method_choices[0]].norm:
-            action.default = METHOD_TABLE[method_choices[0]].norm  # --help shows the norm the method is defined with
+        field = action.dest.split(".", 1)[-1]
+        presets = dict(METHOD_TABLE[method_choices[0]].presets)
+        if action.dest.startswith("AgentConfig.") and field in presets:
+            action.default = presets[field]  # --help shows what the CLI's own method is defined with
         if action.dest == "TrainConfig.env":
             action.choices = envs.ENV_IDS  # --help and a wrong id list them
         if action.dest == "EnvConfig.obs_mode":  # `--obs` is short for `--obs-mode`
@@ -86,9 +90,7 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         OperatorConfig(**values["OperatorConfig"]),
         EnvConfig(**values["EnvConfig"]),
     )
-    preset = METHOD_TABLE[cfg.agent.method].norm
-    if preset is not None:  # the method is defined with this norm (an explicit other --norm is refused)
-        cfg.agent.norm = preset
+    cfg.agent = apply_presets(cfg.agent)  # the fields the method is defined with (an explicit other value is refused)
     return cfg
 
 
@@ -227,12 +229,11 @@ def train_main(prog: str, description: str, method_choices: tuple[str, ...], arg
     for action in explicit_parser._actions:
         action.default = argparse.SUPPRESS
     explicit = {k.split(".", 1)[-1] for k in vars(explicit_parser.parse_args(argv))}
+    given = {k.split(".", 1)[1]: v for k, v in vars(args).items() if k.startswith("AgentConfig.")}
     cfg = config_from_args(args)
-    if "norm" in explicit and args.__dict__["AgentConfig.norm"] != cfg.agent.norm:
-        raise SystemExit(
-            f"{prog}: error: --norm {args.__dict__['AgentConfig.norm']} does not apply: "
-            f"method {cfg.agent.method!r} is defined with LayerNorm (DESIGN §4)"
-        )
+    conflicts = preset_conflicts(AgentConfig(**given), explicit)
+    if conflicts:
+        raise SystemExit(f"{prog}: error: {'; '.join(conflicts)}: leave these flags out")
     return train(cfg, resume=args.resume, overwrite=args.overwrite, explicit=explicit, prog=prog)
 
 

@@ -12,8 +12,9 @@ def make_method(cfg: AgentConfig):
     info = METHOD_TABLE.get(cfg.method)
     if info is None:
         raise ValueError(f"unknown method {cfg.method!r}; known: {', '.join(METHOD_TABLE)}")
-    if info.norm is not None and cfg.norm != info.norm:
-        raise ValueError(f"method {cfg.method!r} is defined with norm={info.norm!r} (the trainers set it)")
+    for field, value in info.presets:
+        if getattr(cfg, field) != value:
+            raise ValueError(f"method {cfg.method!r} is defined with {field}={value!r} (the trainers set it)")
     module, name = info.losses.split(":")
     method = getattr(importlib.import_module(module), name)(**dict(info.kwargs))
     defaults = AgentConfig()

@@ -100,7 +100,22 @@ def main(argv=None) -> list[dict]:
             f"{r['intervention_rate']:.2f} | {r['episode_steps']:.0f} |",
             flush=True,
         )
+    print(targets_line(rows))
     return rows
+
+
+TARGETS = {"random": 0.8, "passive": 0.9}  # success the default rule must reach against these policies
+
+
+def targets_line(rows: list[dict]) -> str:
+    """Whether each measured (task, policy) with a target reaches it: random >= 0.80, passive >= 0.90."""
+    checked = [r for r in rows if r["policy"] in TARGETS and r["release"] == "stage"]
+    if not checked:
+        return "targets: none measured (they apply to the passive and random policies with --release stage)"
+    misses = [
+        f"{r['env']} {r['policy']} {r['success_rate']:.2f}" for r in checked if r["success_rate"] < TARGETS[r["policy"]]
+    ]
+    return f"targets (random >= 0.80, passive >= 0.90): {'all met' if not misses else 'missed: ' + ', '.join(misses)}"
 
 
 if __name__ == "__main__":

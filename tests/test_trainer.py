@@ -514,6 +514,10 @@ def test_operator_success_measures_what_the_rule_alone_achieves(capsys):
     )
     assert [(r["policy"], r["takeover"], r["patience"]) for r in rows] == [("random", 5, 20)]
     assert "| `tennis_ball_pnp_v0` | random | steps | 5 | 20 |" in capsys.readouterr().out
+    rows = [{"env": "t", "policy": "random", "release": "stage", "success_rate": 0.75}]
+    assert bench.targets_line(rows) == "targets (random >= 0.80, passive >= 0.90): missed: t random 0.75"
+    rows[0]["success_rate"] = 0.8
+    assert bench.targets_line(rows).endswith("all met")
 
 
 def test_compare_summary_gives_the_change_relative_to_hilserl():

@@ -42,6 +42,7 @@ PAPER_CHOICES: tuple[tuple[str, Any], ...] = (
     ("next_gripper_value", "expected"),
     ("gripper_update_every", 0),
     ("gripper_collect", "sample"),
+    ("gripper_joint_obs", False),
     ("target_entropy_d", 0.1),
     ("norm", "rms"),
 )
@@ -122,6 +123,7 @@ class AgentConfig:
     gripper_collect: str = _f(
         "sample", "the gripper samples or acts greedily while collecting data", ("sample", "greedy")
     )
+    gripper_joint_obs: bool = _f(False, "the gripper actor reads both agents' observations (HIL-SERL's always does)")
     grasp_reward_coef: float = _f(1.0, "c_g: r_grasp = c_g (gamma Phi' - Phi) + P")
     entropy_backup: bool = _f(False, "add the arm's entropy to the critic target (Table I: False)")
     actor_ensemble_agg: str = _f("mean", "how actors aggregate the ensemble", ("mean", "min"))

@@ -231,3 +231,29 @@ def test_gripper_update_every_schedules_the_gripper_apart_from_the_arm():
     b = to_torch(batch, only_gripper.device)
     only_gripper.actor_step(b, arm=False, gripper=True)
     assert all(torch.equal(a, p) for a, p in zip(before, only_gripper.arm_actor.parameters(), strict=True))
+
+
+def test_gripper_joint_obs_feeds_the_gripper_both_agents_features():
+    """`gripper_joint_obs`: the gripper actor reads every key (as HIL-SERL's does); its losses use them."""
+    own, joint = tiny_core(), tiny_core(gripper_joint_obs=True)
+    spec = own.spec
+    assert own.method.gripper_input_keys(spec) == tuple(sorted(spec.gripper_keys))
+    assert joint.method.gripper_input_keys(spec) == spec.all_keys
+    assert joint.gripper.net[0].in_features == joint.encoder.dim(spec.all_keys)
+    b = to_torch(hand_batch(), joint.device)
+    torch.manual_seed(4)
+    losses, _ = joint.method.actor_losses(joint, b)
+    with torch.no_grad():
+        f = joint.encode(b["obs"])
+    torch.manual_seed(4)
+    joint.arm_actor.sample(joint.cat(f, spec.arm_keys))
+    p = torch.softmax(joint.gripper(joint.cat(f, spec.all_keys)), -1)
+    assert torch.isfinite(losses["gripper"]) and p.shape == (6, 3)
+    from harc_marl.agents.core import Policy
+    from harc_marl.config import AgentConfig
+
+    policy = Policy(spec, AgentConfig(**{**joint.cfg.__dict__}))
+    policy.load_weights(joint.actor_weights(), 0)
+    obs = {k: np.zeros(s, np.float32) for k, s in spec.obs_shapes.items()}
+    a_c, a_d = policy.act({k: obs[k] for k in spec.arm_keys}, {k: obs[k] for k in spec.gripper_keys})
+    assert a_d in (0, 1, 2)  # the policy joins both agents' observations for the gripper

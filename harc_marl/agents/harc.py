@@ -28,13 +28,19 @@ class HARC:
         self.heads = ("task", "grasp") if decomposed else ("total",)
         # one head (harc_no_hra): no grasp head to weigh or to write as a residual
         self.unsupported_flags = () if decomposed else ("grasp_head", "grasp_value_coef", "arm_grasp_value_coef")
+        self.gripper_joint_obs = False
+
+    def configure(self, cfg: AgentConfig) -> None:
+        """Settings of the config the modules are built with (called by `make_method`)."""
+        self.gripper_joint_obs = cfg.gripper_joint_obs
 
     # ------------------------------------------------------------------ modules (DESIGN §3.1)
     def gripper_input_keys(self, spec: AgentSpec) -> tuple[str, ...]:
-        return tuple(sorted(spec.gripper_keys))
+        return spec.all_keys if self.gripper_joint_obs else tuple(sorted(spec.gripper_keys))
 
     def build_gripper(self, spec: AgentSpec, cfg: AgentConfig, enc: ObservationEncoder) -> nn.Module:
-        return GripperActor(enc.dim(spec.gripper_keys), cfg.hidden_dim, cfg.norm, spec.num_gripper_actions)
+        keys = self.gripper_input_keys(spec)
+        return GripperActor(enc.dim(keys), cfg.hidden_dim, cfg.norm, spec.num_gripper_actions)
 
     def build_critics(self, spec: AgentSpec, cfg: AgentConfig, enc: ObservationEncoder) -> nn.ModuleDict:
         masks = None
@@ -92,7 +98,7 @@ class HARC:
     def _policies(self, core, feats: dict):
         spec = core.spec
         a_c, logp_c = core.arm_actor.sample(core.cat(feats, spec.arm_keys))
-        logits = core.gripper(core.cat(feats, spec.gripper_keys))
+        logits = core.gripper(core.cat(feats, self.gripper_input_keys(spec)))
         logp_d = F.log_softmax(logits, dim=-1)
         return a_c, logp_c, logp_d.exp(), logp_d
 
@@ -155,7 +161,7 @@ class HARC:
         """V_task(s) = sum_d p(d) mean_i Q^task_i(s, mu_c(s), d) at the arm's mean action (B,): a probe (§5)."""
         feats = core.encode(obs)
         a_c, _ = core.arm_actor.sample(core.cat(feats, core.spec.arm_keys), deterministic=True)
-        p = F.softmax(core.gripper(core.cat(feats, core.spec.gripper_keys)), dim=-1)
+        p = F.softmax(core.gripper(core.cat(feats, self.gripper_input_keys(core.spec))), dim=-1)
         z = core.cat(feats, core.spec.all_keys)
         q = self.q_values(core, core.critics["critic"], z, a_c, torch.zeros_like(z[:, 0]))
         return (p * q[0].mean(dim=0)).sum(-1)

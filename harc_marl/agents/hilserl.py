@@ -31,6 +31,7 @@ class HILSERL:
         "grasp_value_coef",
         "gripper_update_every",
         "gripper_collect",
+        "gripper_joint_obs",
     )
     gripper_is_critic = True  # trained by the critic optimizer, Polyak target, acts greedily
 

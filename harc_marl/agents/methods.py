@@ -17,6 +17,8 @@ def make_method(cfg: AgentConfig):
             raise ValueError(f"method {cfg.method!r} is defined with {field}={value!r} (the trainers set it)")
     module, name = info.losses.split(":")
     method = getattr(importlib.import_module(module), name)(**dict(info.kwargs))
+    if hasattr(method, "configure"):
+        method.configure(cfg)
     defaults = AgentConfig()
     for flag in getattr(method, "unsupported_flags", ()):  # a choice the method has no place for is an error
         if getattr(cfg, flag) != getattr(defaults, flag):

@@ -27,6 +27,18 @@ VARIANTS = [  # (folder, method, label, trainer flags)
         "--arm-grasp-value-coef 0 --grasp-head residual",
     ),
     (
+        "tennis_indep_g0_joint",
+        "harc_independent",
+        "path: independent critics, no grasp value, gripper on the joint observation",
+        "--grasp-value-coef 0 --arm-grasp-value-coef 0 --gripper-joint-obs",
+    ),
+    (
+        "tennis_harc_g0",
+        "harc",
+        "path: HARC's joint critic, no grasp value",
+        "--grasp-value-coef 0 --arm-grasp-value-coef 0",
+    ),
+    (
         "tennis_arm0_input",
         "harc",
         "HARC, arm lambda_g 0, a_d as critic input",

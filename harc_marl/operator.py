@@ -96,7 +96,7 @@ class ScriptedOperator:
     def _take_over(self, info: dict) -> bool:
         stuck = self.rule.stuck(info)
         if self.cfg.release == "stage":
-            stage = int(info["stage"])
+            stage = int(info.get("stage", 0))
             self.below = self.below + 1 if stage < self.held else 0
             self.held = max(self.held, stage)
             lost = self.below >= self.cfg.loss_patience  # not a contact flicker or a bounce

@@ -234,7 +234,11 @@ def train_main(prog: str, description: str, method_choices: tuple[str, ...], arg
     conflicts = preset_conflicts(AgentConfig(**given), explicit)
     if conflicts:
         raise SystemExit(f"{prog}: error: {'; '.join(conflicts)}: leave these flags out")
-    return train(cfg, resume=args.resume, overwrite=args.overwrite, explicit=explicit, prog=prog)
+    try:
+        return train(cfg, resume=args.resume, overwrite=args.overwrite, explicit=explicit, prog=prog)
+    except KeyboardInterrupt:  # before training started (demo recording, setup): nothing to checkpoint yet
+        print(f"{prog}: interrupted before training started; nothing was written to resume", file=sys.stderr)
+        raise SystemExit(130) from None
 
 
 def train(

@@ -21,11 +21,8 @@ success, intervention rate and episode steps, mean and spread over seeds, agains
 from __future__ import annotations
 
 import argparse
-import concurrent.futures
-import copy
 import dataclasses
 import json
-import multiprocessing
 import os
 import sys
 from pathlib import Path
@@ -35,9 +32,16 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 
 from harc_marl.cli import HelpFormatter
-from harc_marl.config import METHOD_TABLE, METHODS, RunConfig, apply_presets, preset_conflicts  # noqa: E402
+from harc_marl.config import METHOD_TABLE, METHODS, preset_conflicts  # noqa: E402
 from harc_marl.report import plot_runs  # noqa: E402
-from trainers.common import build_parser, config_from_args, env_kwargs, record_demos, train_or_resume  # noqa: E402
+from trainers.common import (  # noqa: E402
+    build_parser,
+    config_from_args,
+    env_kwargs,
+    record_demos,
+    run_config,
+    train_all,
+)
 
 QUICK = {
     "steps": 60,
@@ -47,38 +51,6 @@ QUICK = {
     "extra": ["--training-starts", "30", "--hidden-dim", "32", "--batch-size", "32", "--vector-features", "16"],
 }
 LABELS = {name: info.label for name, info in METHOD_TABLE.items()}
-
-
-def run_config(base: RunConfig, task: str, method: str, seed: int, run_dir: Path, demos: Path, args) -> RunConfig:
-    """One (task, method, seed) run: the trainer arguments' config with this run's fields set."""
-    cfg = copy.deepcopy(base)
-    cfg.agent = apply_presets(dataclasses.replace(cfg.agent, method=method))
-    t = cfg.train
-    t.env, t.seed, t.demos = task, seed, str(demos)
-    cfg.env.obs_mode, cfg.env.image_size = args.obs, args.image_size
-    t.eval_episodes, t.eval_every, t.threads, t.steps = args.eval_episodes, args.eval_every, args.threads, args.steps
-    t.out, t.progress = str(run_dir), False
-    return cfg
-
-
-def run_all(jobs: list[RunConfig], workers: int) -> None:
-    """Run the jobs: in this process one after another, or `workers` at once in separate processes (each
-    run is seeded and single-threaded, so the results are the same)."""
-    if workers <= 1:
-        for cfg in jobs:
-            train_or_resume(cfg)
-        return
-    context = multiprocessing.get_context("spawn")  # no forked torch / GL state
-    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        futures = {pool.submit(train_or_resume, cfg): cfg.train.out for cfg in jobs}
-        failed = []
-        for future in concurrent.futures.as_completed(futures):
-            try:
-                future.result()
-            except (Exception, SystemExit) as err:  # finish the other runs, then report
-                failed.append(f"{futures[future]}: {err!r}")
-    if failed:
-        raise RuntimeError("runs failed (rerun to resume the others):\n" + "\n".join(failed))
 
 
 def check_settings(p: argparse.ArgumentParser, out: Path, settings: dict) -> None:
@@ -199,8 +171,8 @@ def main(argv=None) -> dict:
             for s in range(args.seeds):
                 run_dir = out / task / method / f"s{s}"
                 if not (run_dir / "eval.json").exists():  # finished runs are skipped
-                    jobs.append(run_config(base, task, method, s, run_dir, out / task / f"demos_s{s}.npz", args))
-    run_all(jobs, args.jobs)
+                    jobs.append(run_config(base, task, method, s, run_dir, out / task / f"demos_s{s}.npz", vars(args)))
+    train_all(jobs, args.jobs)
     results: dict = {}
     for task in tasks:
         results[task] = {}

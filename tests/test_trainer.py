@@ -594,3 +594,25 @@ def test_run_configs_of_the_first_version_load_with_their_env_options():
     assert (
         RunConfig.from_dict(RunConfig().to_dict()).env.gripper_command_in_proprio is env["gripper_command_in_proprio"]
     )
+
+
+def test_screen_harc_runs_variants_in_one_pool_and_writes_one_table(tmp_path, capsys):
+    screen = _benchmark("screen_harc")
+    out = tmp_path / "screen"
+    tiny = ["--", "--hidden-dim", "32", "--batch-size", "32", "--vector-features", "16", "--training-starts", "30"]
+    tiny += ["--log-every", "20"]
+    argv = ["--variants", "base,arm0_resid", "--seeds", "0", "--steps", "60", "--eval-every", "0"]
+    argv += ["--eval-episodes", "1", "--num-demos", "1", "--jobs", "1", "--out", str(out), *tiny]
+    results = screen.main(argv)
+    assert set(results) == {"base", "arm0_resid"} and set(results["base"]) == {"hilserl", "harc"}
+    row = results["arm0_resid"]["harc"]["tennis_ball_pnp_v0"][0]
+    assert row["finished"] and row["q_grasp_plus_phi"] is not None and sum(row["outcomes"].values()) == 1
+    cfg = json.loads((out / "arm0_resid" / "tennis_ball_pnp_v0" / "harc" / "s0" / "config.json").read_text())
+    assert cfg["agent"]["grasp_head"] == "residual" and cfg["agent"]["arm_grasp_value_coef"] == 0.0
+    assert len(list((out / "demos" / "tennis_ball_pnp_v0").glob("s0-*.npz"))) == 1  # one demo set for all
+    table = (out / "README.md").read_text()
+    assert "| base: HIL-SERL; HARC paper-literal | hilserl |" in table and "arm0_resid" in table
+    capsys.readouterr()
+    assert (
+        screen.main(["--summary-only", "--variants", "base,arm0_resid", "--seeds", "0", "--out", str(out)]) == results
+    )

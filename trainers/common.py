@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import copy
 import dataclasses
 import json
+import multiprocessing
 import shutil
 import sys
 from pathlib import Path
@@ -325,3 +327,43 @@ def train_or_resume(cfg: RunConfig) -> dict:
     resume = (run_dir / "checkpoint.pt").exists()
     overwrite = run_dir.exists() and not resume
     return train(cfg, resume, overwrite, explicit={"steps", "out", "progress"}, prog=f"train[{cfg.agent.method}]")
+
+
+def run_config(
+    base: RunConfig, task: str, method: str, seed: int, run_dir: Path, demos: Path, budget: dict
+) -> RunConfig:
+    """One (task, method, seed) run of a comparison: `base` (the trainer arguments' config) with this run's
+    fields and the comparison's budget (`obs`, `image_size`, `eval_episodes`, `eval_every`, `threads`,
+    `steps`) set, and the method's presets applied."""
+    cfg = copy.deepcopy(base)
+    cfg.agent = apply_presets(dataclasses.replace(cfg.agent, method=method))
+    t = cfg.train
+    t.env, t.seed, t.demos, t.out, t.progress = task, seed, str(demos), str(run_dir), False
+    cfg.env.obs_mode, cfg.env.image_size = budget["obs"], budget["image_size"]
+    t.eval_episodes, t.eval_every, t.threads, t.steps = (
+        budget["eval_episodes"],
+        budget["eval_every"],
+        budget["threads"],
+        budget["steps"],
+    )
+    return cfg
+
+
+def train_all(jobs: list[RunConfig], workers: int) -> None:
+    """Train or resume every run: in this process one after another, or `workers` at once in separate
+    processes (each run is seeded and single-threaded, so the results are the same)."""
+    if workers <= 1:
+        for cfg in jobs:
+            train_or_resume(cfg)
+        return
+    context = multiprocessing.get_context("spawn")  # no forked torch / GL state
+    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        futures = {pool.submit(train_or_resume, cfg): cfg.train.out for cfg in jobs}
+        failed = []
+        for future in concurrent.futures.as_completed(futures):
+            try:
+                future.result()
+            except (Exception, SystemExit) as err:  # finish the other runs, then report
+                failed.append(f"{futures[future]}: {err!r}")
+    if failed:
+        raise RuntimeError("runs failed (rerun to resume the others):\n" + "\n".join(failed))

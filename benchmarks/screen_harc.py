@@ -1,0 +1,193 @@
+"""Screen HARC's open choices (DESIGN §3.3) beside HIL-SERL: named variants x tasks x seeds, one table.
+
+    python benchmarks/screen_harc.py --variants all --seeds 3 --steps 12000 --jobs 2 --out runs/screen
+    python benchmarks/screen_harc.py --summary-only --out runs/screen      # the table of what has run
+
+A variant is one or more methods with trainer flags (the table VARIANTS below); `base` is HIL-SERL and
+paper-literal HARC, the `path_*` variants walk from HIL-SERL to HARC one piece at a time. All runs of
+all variants share one pool of `--jobs` processes (one torch thread each), the same env, operator and
+demonstrations per (task, seed), and resume: finished runs are skipped, interrupted ones continue.
+Layout: <out>/<variant>/<task>/<method>/s<seed>; the table goes to <out>/README.md and results.json:
+eval success at the last evaluation per seed (mean +- std over finished seeds), training success and
+operator share over the last 20 training episodes, the probes `bound/q_grasp_plus_phi` and
+`value/demo_start_task` of the last learner record, and the outcome counts of the last evaluation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import sys
+from pathlib import Path
+from typing import NamedTuple
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+
+from harc_marl.cli import HelpFormatter  # noqa: E402
+from harc_marl.metrics import read_jsonl  # noqa: E402
+from trainers.common import (  # noqa: E402
+    build_parser,
+    config_from_args,
+    env_kwargs,
+    record_demos,
+    run_config,
+    train_all,
+)
+
+
+class Variant(NamedTuple):
+    methods: tuple[str, ...]
+    flags: tuple[str, ...]
+    label: str
+
+
+NO_GRASP_VALUE = ("--grasp-value-coef", "0", "--arm-grasp-value-coef", "0")
+VARIANTS: dict[str, Variant] = {
+    "base": Variant(("hilserl", "harc"), (), "HIL-SERL; HARC paper-literal"),
+    # the path from HIL-SERL to HARC, one piece at a time (issue #11)
+    "path_joint_obs": Variant(
+        ("harc_independent",), (*NO_GRASP_VALUE, "--gripper-joint-obs"), "SAC gripper on the joint obs, own critics"
+    ),
+    "indep_g0": Variant(("harc_independent",), NO_GRASP_VALUE, "SAC gripper on its own obs, own critics"),
+    "harc_g0": Variant(("harc",), NO_GRASP_VALUE, "HARC's joint critic, no grasp value in either actor"),
+    # single changes to HARC
+    "arm0_resid": Variant(
+        ("harc",), ("--arm-grasp-value-coef", "0", "--grasp-head", "residual"), "arm lambda_g 0, residual grasp head"
+    ),
+    "arm0_input": Variant(
+        ("harc",), ("--arm-grasp-value-coef", "0", "--critic-gripper-input", "input"), "arm lambda_g 0, a_d as input"
+    ),
+    "arm0_exec_dq": Variant(
+        ("harc",),
+        (
+            *("--arm-grasp-value-coef", "0", "--arm-objective", "executed"),
+            *("--gripper-update-every", "1", "--gripper-collect", "greedy"),
+        ),
+        "arm lambda_g 0, arm at the executed a_d, gripper every critic step and greedy",
+    ),
+    "critic_greedy": Variant(("harc",), ("--next-gripper-value", "critic_greedy"), "V(s') at the greedy a_d"),
+}
+
+
+def run_summary(run: Path) -> dict | None:
+    """What one run directory says so far (None before it has logged anything)."""
+    if not (run / "metrics.jsonl").exists():
+        return None
+    recs = read_jsonl(run / "metrics.jsonl")
+    evals = [r for r in recs if r["kind"] == "eval"]
+    last = [r for r in recs if r["kind"] == "episode"][-20:]
+    learner = ([r for r in recs if r["kind"] == "learner"] or [{}])[-1]
+    final = evals[-1] if evals else {}
+    return {
+        "step": final.get("step", 0),
+        "eval": final.get("success_rate"),
+        "finished": (run / "eval.json").exists(),
+        "train_success": float(np.mean([e["success"] for e in last])) if last else None,
+        "operator_share": float(np.mean([e["intervention_rate"] for e in last])) if last else None,
+        "q_grasp_plus_phi": learner.get("bound/q_grasp_plus_phi"),
+        "demo_start_value": learner.get("value/demo_start_task"),
+        "outcomes": {k.split("/", 1)[1]: v for k, v in final.items() if k.startswith("outcome/")},
+    }
+
+
+def _fmt(values: list, spec: str = ".2f") -> str:
+    return ", ".join("-" if v is None else format(v, spec) for v in values)
+
+
+def table(out: Path, variants: list[str], tasks: list[str], seeds: list[int]) -> tuple[str, dict]:
+    """The markdown table of every (variant, method, task) and the numbers behind it."""
+    head = ["variant", "method", "task", "eval per seed", "eval mean +- std", "train success (last 20)"]
+    head += ["operator share", "Q_grasp+Phi", "V_task(demo s0)", "outcomes (last eval, summed)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    results: dict = {}
+    for name in variants:
+        v = VARIANTS[name]
+        for method in v.methods:
+            for task in tasks:
+                rows = [run_summary(out / name / task / method / f"s{s}") for s in seeds]
+                rows = [r for r in rows if r is not None]
+                results.setdefault(name, {}).setdefault(method, {})[task] = rows
+                if not rows:
+                    continue
+                evals = [
+                    "-" if r["eval"] is None else f"{r['eval']:.2f}" + ("" if r["finished"] else f" [{r['step']}]")
+                    for r in rows
+                ]
+                done = [r["eval"] for r in rows if r["finished"]]
+                mean = f"{100 * np.mean(done):.0f} +- {100 * np.std(done):.0f} ({len(done)} seeds)" if done else "-"
+                outcomes: dict = {}
+                for r in rows:
+                    for k, n in r["outcomes"].items():
+                        outcomes[k] = outcomes.get(k, 0) + n
+                cells = [
+                    f"{name}: {v.label}" + (f" (`{' '.join(v.flags)}`)" if v.flags else ""),
+                    method,
+                    f"`{task}`",
+                    ", ".join(evals),
+                    mean,
+                    _fmt([r["train_success"] for r in rows]),
+                    _fmt([r["operator_share"] for r in rows]),
+                    _fmt([r["q_grasp_plus_phi"] for r in rows], "+.2f"),
+                    _fmt([r["demo_start_value"] for r in rows]),
+                    ", ".join(f"{k} {n}" for k, n in outcomes.items()) or "-",
+                ]
+                lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n", results
+
+
+def main(argv=None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    p.add_argument("--variants", default="all", help=f"comma-separated, from {', '.join(VARIANTS)}, or all")
+    p.add_argument("--tasks", default="tennis_ball_pnp_v0", help="comma-separated env ids")
+    p.add_argument("--seeds", default="0,1,2", help="comma-separated seeds (screening: 0-2; final: 100-102)")
+    p.add_argument("--steps", type=int, default=12000, help="env steps per run")
+    p.add_argument("--eval-every", type=int, default=4000, help="env steps between evaluations")
+    p.add_argument("--eval-episodes", type=int, default=20, help="episodes per evaluation")
+    p.add_argument("--num-demos", type=int, default=20, help="expert demonstrations per (task, seed)")
+    p.add_argument("--obs", default="state", choices=["state", "pixels"], help="observation mode")
+    p.add_argument("--image-size", type=int, default=64, help="camera size in pixels mode")
+    p.add_argument("--jobs", type=int, default=2, help="runs at once, one process and one torch thread each")
+    p.add_argument("--out", default="runs/screen", help="folder of the runs and the table")
+    p.add_argument("--summary-only", action="store_true", help="only print and write the table")
+    argv = list(sys.argv[1:] if argv is None else argv)
+    cut = argv.index("--") if "--" in argv else len(argv)
+    args, common_flags = p.parse_args(argv[:cut]), argv[cut + 1 :]
+    variants = list(VARIANTS) if args.variants == "all" else args.variants.split(",")
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown:
+        p.error(f"unknown variants {unknown}; known: {', '.join(VARIANTS)}")
+    tasks, seeds, out = args.tasks.split(","), [int(s) for s in args.seeds.split(",")], Path(args.out)
+    budget = {**vars(args), "threads": 1}
+    if not args.summary_only:
+        jobs = []
+        for name in variants:
+            v = VARIANTS[name]
+            base = config_from_args(build_parser(p.prog, "", v.methods).parse_args([*v.flags, *common_flags]))
+            base.env.obs_mode, base.env.image_size = args.obs, args.image_size
+            for task in tasks:
+                for s in seeds:  # one demo set per (task, seed, env options), shared by every variant
+                    options = env_kwargs(base)
+                    key = "-".join(f"{k}={options[k]}" for k in sorted(options))
+                    demos = out / "demos" / task / f"s{s}-{hashlib.sha1(key.encode()).hexdigest()[:8]}.npz"
+                    if not demos.exists():
+                        demos.parent.mkdir(parents=True, exist_ok=True)
+                        record_demos(task, args.num_demos, demos, options, seed=s)
+                    for method in v.methods:
+                        run_dir = out / name / task / method / f"s{s}"
+                        if not (run_dir / "eval.json").exists():
+                            jobs.append(run_config(base, task, method, s, run_dir, demos, budget))
+        train_all(jobs, args.jobs)
+    text, results = table(out, variants, tasks, seeds)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "README.md").write_text(f"# Screening ({', '.join(tasks)}, seeds {args.seeds})\n\n{text}")
+    (out / "results.json").write_text(json.dumps(results, indent=2))
+    print(text)
+    return results
+
+
+if __name__ == "__main__":
+    main()

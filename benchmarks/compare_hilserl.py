@@ -36,6 +36,7 @@ from harc_marl.config import METHOD_TABLE, METHODS, preset_conflicts  # noqa: E4
 from harc_marl.report import plot_runs  # noqa: E402
 from trainers.common import (  # noqa: E402
     build_parser,
+    check_settings,
     config_from_args,
     env_kwargs,
     record_demos,
@@ -51,19 +52,6 @@ QUICK = {
     "extra": ["--training-starts", "30", "--hidden-dim", "32", "--batch-size", "32", "--vector-features", "16"],
 }
 LABELS = {name: info.label for name, info in METHOD_TABLE.items()}
-
-
-def check_settings(p: argparse.ArgumentParser, out: Path, settings: dict) -> None:
-    """Record the settings of the runs under `out`; refuse to add runs made with other settings."""
-    path = out / "settings.json"
-    if path.exists():
-        old = json.loads(path.read_text())
-        changed = sorted(k for k in set(old) | set(settings) if old.get(k) != settings.get(k))
-        if changed:
-            p.error(f"{out} holds runs made with other settings ({', '.join(changed)}); use another --out")
-    else:
-        out.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(settings, indent=2))
 
 
 def summarize(results: dict, methods: list[str]) -> str:
@@ -152,7 +140,10 @@ def main(argv=None) -> dict:
         p.error("--jobs > 1 runs one torch thread per run: leave --threads at 1")
     ignored = ("tasks", "methods", "seeds", "out", "threads", "jobs")
     same_for_all = {k: v for k, v in vars(args).items() if k not in ignored}
-    check_settings(p, out, {**same_for_all, "trainer_args": trainer_args})
+    try:
+        check_settings(out, {**same_for_all, "trainer_args": trainer_args})
+    except ValueError as err:
+        p.error(str(err))
     # the trainer arguments, read once as the trainer reads them: every run's config, and the demos' env options
     base = config_from_args(build_parser(p.prog, "", METHODS).parse_args(extra))
     given = {a.lstrip("-").split("=")[0].replace("-", "_") for a in trainer_args if a.startswith("--")}

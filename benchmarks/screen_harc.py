@@ -31,6 +31,7 @@ from harc_marl.cli import HelpFormatter  # noqa: E402
 from harc_marl.metrics import read_jsonl  # noqa: E402
 from trainers.common import (  # noqa: E402
     build_parser,
+    check_settings,
     config_from_args,
     env_kwargs,
     record_demos,
@@ -163,6 +164,11 @@ def main(argv=None) -> dict:
     tasks, seeds, out = args.tasks.split(","), [int(s) for s in args.seeds.split(",")], Path(args.out)
     budget = {**vars(args), "threads": 1}
     if not args.summary_only:
+        same = ("steps", "eval_every", "eval_episodes", "num_demos", "obs", "image_size")
+        try:  # one table never mixes runs made with other budgets or trainer flags
+            check_settings(out, {**{k: budget[k] for k in same}, "common_flags": common_flags})
+        except ValueError as err:
+            p.error(str(err))
         jobs = []
         for name in variants:
             v = VARIANTS[name]

@@ -61,3 +61,14 @@ def load(path: str | os.PathLike, map_location="cpu") -> dict:
     if not isinstance(payload, dict):
         raise ValueError(f"{path}: not a harc checkpoint (holds a {type(payload).__name__})")
     return payload
+
+
+FORMAT = "harc-checkpoint"
+
+
+def load_run_checkpoint(path: str | os.PathLike, map_location="cpu") -> dict:
+    """`load` of a training run's checkpoint: also refuses a readable file of another kind."""
+    payload = load(path, map_location)
+    if payload.get("format") != FORMAT:
+        raise ValueError(f"{path} is not a harc checkpoint (format {payload.get('format')!r})")
+    return payload

@@ -112,9 +112,7 @@ class LoadedRun(NamedTuple):
 
 def load_run(run_dir: str | Path, device: str | torch.device = "cpu") -> LoadedRun:
     """A run's config, its learner core as checkpointed, and a policy with the core's weights."""
-    ck = checkpoint.load(Path(run_dir) / CKPT, map_location=device)
-    if ck.get("format") != "harc-checkpoint":
-        raise ValueError(f"{Path(run_dir) / CKPT} is not a harc checkpoint")
+    ck = checkpoint.load_run_checkpoint(Path(run_dir) / CKPT, map_location=device)
     cfg, spec = RunConfig.from_dict(ck["config"]), AgentSpec.from_dict(ck["spec"])
     core = AgentCore(spec, cfg.agent, device)
     core.load_training_state(ck["core"])
@@ -210,7 +208,7 @@ class Trainer:
         self.policy_buf.save(self.run_dir / files["policy"])
         payload = {
             "buffers": files,
-            "format": "harc-checkpoint",
+            "format": checkpoint.FORMAT,
             "version": 1,
             "env_step": self.env_step,
             "config": self.cfg.to_dict(),
@@ -232,9 +230,7 @@ class Trainer:
                 old.unlink()
 
     def load_checkpoint(self) -> None:
-        ck = checkpoint.load(self.run_dir / CKPT, map_location=self.device)
-        if ck.get("format") != "harc-checkpoint":
-            raise ValueError(f"{self.run_dir / CKPT} is not a harc checkpoint")
+        ck = checkpoint.load_run_checkpoint(self.run_dir / CKPT, map_location=self.device)
         if AgentSpec.from_dict(ck["spec"]) != self.spec:
             raise ValueError("checkpoint was made for different observation shapes than this env's")
         self.demo_buf = ReplayBuffer.load(self.run_dir / ck["buffers"]["demo"])

@@ -616,3 +616,7 @@ def test_screen_harc_runs_variants_in_one_pool_and_writes_one_table(tmp_path, ca
     assert (
         screen.main(["--summary-only", "--variants", "base,arm0_resid", "--seeds", "0", "--out", str(out)]) == results
     )
+    with pytest.raises(SystemExit):  # runs made with another budget are not added to the same table
+        cut = argv.index("--")
+        screen.main([*argv[:cut], "--steps", "80", *argv[cut:]])
+    assert "other settings (steps)" in capsys.readouterr().err

@@ -196,7 +196,7 @@ def saved_config(run_dir: Path, prog: str) -> dict:
     try:
         if path.exists():
             return json.loads(path.read_text())
-        return checkpoint.load(run_dir / "checkpoint.pt")["config"]
+        return checkpoint.load_run_checkpoint(run_dir / "checkpoint.pt")["config"]
     except (ValueError, KeyError) as err:
         raise SystemExit(f"{prog}: error: {path}: cannot read the run's config ({err})") from err
 
@@ -367,3 +367,17 @@ def train_all(jobs: list[RunConfig], workers: int) -> None:
                 failed.append(f"{futures[future]}: {err!r}")
     if failed:
         raise RuntimeError("runs failed (rerun to resume the others):\n" + "\n".join(failed))
+
+
+def check_settings(out: Path, settings: dict) -> None:
+    """Record the settings of the runs under `out`; a folder holding runs made with other settings is
+    refused (ValueError naming them), so one table never mixes runs made differently."""
+    path = out / "settings.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        changed = sorted(k for k in set(old) | set(settings) if old.get(k) != settings.get(k))
+        if changed:
+            raise ValueError(f"{out} holds runs made with other settings ({', '.join(changed)}); use another --out")
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(settings, indent=2))

@@ -95,6 +95,12 @@ class AgentCore(nn.Module):
     def cat(self, feats: dict, keys) -> torch.Tensor:
         return ObservationEncoder.concat(feats, keys)
 
+    def mean_arm_action(self, obs: dict) -> tuple[dict, torch.Tensor, torch.Tensor]:
+        """Features of `obs`, the joint features z and the arm actor's mean action (the value probes, §5)."""
+        feats = self.encode(obs)
+        a_c, _ = self.arm_actor.sample(self.cat(feats, self.spec.arm_keys), deterministic=True)
+        return feats, self.cat(feats, self.spec.all_keys), a_c
+
     def augment(self, batch: dict) -> dict:
         if self.cfg.drq_pad <= 0 or not self.spec.image_keys:
             return batch

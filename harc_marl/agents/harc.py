@@ -159,10 +159,8 @@ class HARC:
 
     def task_value(self, core, obs: dict) -> torch.Tensor:
         """V_task(s) = sum_d p(d) mean_i Q^task_i(s, mu_c(s), d) at the arm's mean action (B,): a probe (§5)."""
-        feats = core.encode(obs)
-        a_c, _ = core.arm_actor.sample(core.cat(feats, core.spec.arm_keys), deterministic=True)
+        feats, z, a_c = core.mean_arm_action(obs)
         p = F.softmax(core.gripper(core.cat(feats, self.gripper_input_keys(core.spec))), dim=-1)
-        z = core.cat(feats, core.spec.all_keys)
         q = self.q_values(core, core.critics["critic"], z, a_c, torch.zeros_like(z[:, 0]))
         return (p * q[0].mean(dim=0)).sum(-1)
 

@@ -85,9 +85,8 @@ class HILSERL:
 
     def task_value(self, core, obs: dict) -> torch.Tensor:
         """The arm critic's value at the arm's mean action (B,)."""
-        feats = core.encode(obs)
-        a_c, _ = core.arm_actor.sample(core.cat(feats, core.spec.arm_keys), deterministic=True)
-        return core.critics["critic"](core.cat(feats, core.spec.all_keys), a_c)[0, :, :, 0].mean(dim=0)
+        _, z, a_c = core.mean_arm_action(obs)
+        return core.critics["critic"](z, a_c)[0, :, :, 0].mean(dim=0)
 
     def actor_losses(self, core, b: dict):
         cfg, spec = core.cfg, core.spec

@@ -133,7 +133,7 @@ class AgentConfig:
     log_std_min: float = _f(-11.5129, "arm actor log-std lower clip (std 1e-5)")
     log_std_max: float = _f(1.6094, "arm actor log-std upper clip (std 5)")
     drq_pad: int = _f(4, "DrQ random-shift padding in pixels (0 disables)")
-    fused_adam: bool = _f(True, "fused Adam kernels (the same update rule in one kernel per step; ~1.1x on CPU)")
+    fused_adam: bool = _f(True, "fused Adam kernels (the same update rule in one kernel per step)")
     compile: bool = _f(False, "torch.compile the critic and actor MLPs (about 1.1x on 2 CPU cores after ~20 s)")
     bf16_autocast: bool = _f(False, "bfloat16 autocast + channels-last for the conv encoders (fast on AMX CPUs, GPUs)")
 

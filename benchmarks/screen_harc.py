@@ -71,6 +71,16 @@ VARIANTS: dict[str, Variant] = {
         "arm lambda_g 0, arm at the executed a_d, gripper every critic step and greedy",
     ),
     "critic_greedy": Variant(("harc",), ("--next-gripper-value", "critic_greedy"), "V(s') at the greedy a_d"),
+    # fixes for the joint critic, from harc_g0 (the step of the path where success drops)
+    "g0_exec": Variant(
+        ("harc",), (*NO_GRASP_VALUE, "--arm-objective", "executed"), "harc_g0 with the arm at the executed a_d"
+    ),
+    "g0_input": Variant(
+        ("harc",), (*NO_GRASP_VALUE, "--critic-gripper-input", "input"), "harc_g0 with a_d as a critic input"
+    ),
+    "g0_cgreedy": Variant(
+        ("harc",), (*NO_GRASP_VALUE, "--next-gripper-value", "critic_greedy"), "harc_g0 with V(s') at the greedy a_d"
+    ),
 }
 
 

@@ -175,6 +175,13 @@ class TrainConfig:
         1, "torch CPU threads (0: torch's default, which slows down sharply when other processes are busy)"
     )
     progress: bool = _f(True, "show a progress bar")
+    # DESIGN §9: several actors on Ray (0: one actor in this process, the deterministic default)
+    actors: int = _f(0, "actor processes on Ray (0: the in-process actor); needs harc-marl[ray]")
+    ray_address: str = _f("", "Ray cluster to join (auto, HOST:PORT); empty: start Ray in this process")
+    actor_resources: str = _f("", "Ray resources per actor as JSON, e.g. '{\"sim\": 1}'")
+    actor_chunk: int = _f(20, "env steps per message from an actor to the learner (fewer at episode ends)")
+    actor_deadline: float = _f(30.0, "seconds without a poll answer or an env step before an actor is replaced")
+    actor_rate: float = _f(0.0, "env steps per second per actor (0: as fast as it can; 10: a 10 Hz robot)")
 
 
 @dataclass
@@ -245,6 +252,7 @@ def validate(cfg: RunConfig) -> None:
         "vector_features": a.vector_features,
         "buffer_capacity": t.buffer_capacity,
         "sync_every": t.sync_every,
+        "actor_chunk": t.actor_chunk,
         "loss_patience": o.loss_patience,
         "eval_episodes": t.eval_episodes,
     }
@@ -259,6 +267,8 @@ def validate(cfg: RunConfig) -> None:
         "eval_every",
         "checkpoint_every",
         "threads",
+        "actors",
+        "actor_rate",
         "drq_pad",
         "gripper_update_every",
         "patience",
@@ -267,6 +277,14 @@ def validate(cfg: RunConfig) -> None:
         section = next(x for x in (a, t, o) if hasattr(x, name))
         if getattr(section, name) < 0:
             raise ValueError(f"{name} must be >= 0, got {getattr(section, name)}")
+    if t.actor_deadline <= 0:
+        raise ValueError(f"actor_deadline must be > 0 seconds, got {t.actor_deadline}")
+    if t.actor_resources:
+        from harc_marl.distributed import parse_resources
+
+        parse_resources(t.actor_resources)
+    if (t.ray_address or t.actor_resources) and not t.actors:
+        raise ValueError("ray_address and actor_resources need actors >= 1 (--actors N)")
     if not 16 <= e.image_size <= 480:
         raise ValueError(f"image_size must be in [16, 480], got {e.image_size}")
     if not 0.0 <= a.demo_fraction <= 1.0:

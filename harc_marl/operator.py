@@ -157,3 +157,8 @@ def with_task_defaults(cfg: OperatorConfig, defaults: dict) -> OperatorConfig:
                 raise ValueError(f"operator {name} is 0 (the task's default) but the env names no default")
             values[name] = int(defaults[name])
     return OperatorConfig(**values)
+
+
+def make_operator(kind: str, cfg: OperatorConfig, make_expert, env):
+    """The run's operator for `env`: `scripted` (the task's expert behind `ScriptedOperator`) or `none`."""
+    return ScriptedOperator(make_expert(env), cfg) if kind == "scripted" else NoOperator()

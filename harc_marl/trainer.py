@@ -26,12 +26,18 @@ from harc_marl.config import RunConfig, validate
 from harc_marl.demos import load_demos
 from harc_marl.loop import ActorWorker, InProcessTransport, Learner
 from harc_marl.metrics import MetricsLogger, RunningAverage, expert_episodes, truncate_jsonl
-from harc_marl.operator import NoOperator, ScriptedOperator, with_task_defaults
+from harc_marl.operator import make_operator, with_task_defaults
 from harc_marl.replay import MixedSampler, ReplayBuffer
 from harc_marl.rollout import run_episode
 from harc_marl.safe_io import open_npz
 
 CKPT = "checkpoint.pt"
+
+
+def write_json_atomic(path: Path, value: dict) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(value, indent=2))
+    tmp.replace(path)
 
 
 def buffer_files(env_step: int) -> dict[str, str]:
@@ -190,7 +196,7 @@ class Trainer:
         self.transport = InProcessTransport()
         # the operator's 0 fields take the task's defaults; config.json records the numbers used
         cfg.operator = with_task_defaults(cfg.operator, getattr(self.env, "operator_defaults", {}))
-        operator = ScriptedOperator(make_expert(self.env), cfg.operator) if t.operator == "scripted" else NoOperator()
+        operator = make_operator(t.operator, cfg.operator, make_expert, self.env)
         self.actor = ActorWorker(self.env, self.policy, operator, self.transport, seed=t.seed)
         sampler = MixedSampler(
             self.demo_buf, self.policy_buf, a.batch_size, a.demo_fraction, np.random.default_rng(t.seed + 2)
@@ -200,6 +206,12 @@ class Trainer:
         self.averages = {k: RunningAverage(20) for k in ("success", "intervention_rate", "episode_steps")}
         self.env_step = 0
         self.episodes_done = 0
+        self.pool, self._pool_state = None, None
+        self._elapsed_base, self._t0 = 0.0, time.perf_counter()  # wall seconds of training, across resumes
+        if t.actors:  # DESIGN §9: Ray actor processes collect, this process learns
+            from harc_marl.distributed import make_pool
+
+            self.pool = make_pool(cfg, self.run_dir, self.spec, make_env, make_expert)
 
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self) -> None:
@@ -214,7 +226,9 @@ class Trainer:
             "config": self.cfg.to_dict(),
             "spec": self.spec.to_dict(),
             "core": self.core.training_state(),
-            "actor": checkpoint.to_saveable(self.actor.state_dict()),
+            # with --actors the actors' episodes restart on resume; the pool records what they may resend
+            "actor": None if self.pool else checkpoint.to_saveable(self.actor.state_dict()),
+            "actors": self.pool.state_dict() if self.pool else None,
             "learner": checkpoint.to_saveable(self.learner.state_dict()),
             "averages": {k: v.state_dict() for k, v in self.averages.items()},
             "torch_rng": torch.get_rng_state(),
@@ -223,8 +237,11 @@ class Trainer:
             "demo_episodes": self.demo_episodes,
             "demo_starts": self.demo_starts,
             "episodes_done": self.episodes_done,
+            "elapsed_s": self.elapsed(),
         }
         checkpoint.save(self.run_dir / CKPT, payload)
+        if self.pool is not None:
+            self.pool.mark_durable()
         for old in [*self.run_dir.glob("demo_buffer_*.npz"), *self.run_dir.glob("policy_buffer_*.npz")]:
             if old.name not in files.values():
                 old.unlink()
@@ -238,7 +255,11 @@ class Trainer:
         self.learner.demo, self.learner.policy = self.demo_buf, self.policy_buf
         self.learner.sampler.demo, self.learner.sampler.policy = self.demo_buf, self.policy_buf
         self.core.load_training_state(ck["core"])
-        self.actor.load_state_dict(checkpoint.from_saveable(ck["actor"]))
+        if ck["actor"] is not None:  # None: written with --actors; the in-process actor starts an episode
+            self.actor.load_state_dict(checkpoint.from_saveable(ck["actor"]))
+        self._pool_state = ck.get("actors")
+        if self.pool is not None and self._pool_state:
+            self.pool.load_counts(self._pool_state)
         self.learner.load_state_dict(checkpoint.from_saveable(ck["learner"]))
         for k, v in ck["averages"].items():
             self.averages[k].load_state_dict(v)
@@ -250,6 +271,7 @@ class Trainer:
         self.demo_episodes = int(ck.get("demo_episodes", 20))
         self.demo_starts = [int(i) for i in ck.get("demo_starts", [])]
         self.episodes_done = int(ck["episodes_done"])
+        self._elapsed_base = float(ck.get("elapsed_s", 0.0))
         # the weight slot as it was: published this step (newer than the actor's copy) or the actor's copy
         if self.core.iterations % self.cfg.train.sync_every == 0 and self.core.iterations > self.policy.version:
             self.learner.publish()
@@ -276,8 +298,9 @@ class Trainer:
         for r in kept:
             logger.log_tensorboard(r["kind"], r["step"], {k: v for k, v in r.items() if k not in ("kind", "step")})
         evaluated = {r["step"] for r in kept if r["kind"] == "eval"}
-        if self.resume and t.eval_every and self.env_step % t.eval_every == 0 and 0 < self.env_step < t.steps:
-            if self.env_step not in evaluated:  # the run was stopped during this evaluation: redo it
+        if self.resume and t.eval_every and 0 < self.env_step < t.steps:
+            last = max(evaluated, default=0)  # the run was stopped during an evaluation that was due: redo it
+            if self.env_step // t.eval_every > last // t.eval_every:
                 logger.log("eval", self.env_step, self._evaluate())
         with StopSignals() as stop:
             return self._train(logger, stop)
@@ -295,56 +318,14 @@ class Trainer:
                 unit="step",
                 dynamic_ncols=True,
             )
-        sums: dict = {}
-        n_metrics, t_log, it_log = 0, time.perf_counter(), self.core.iterations
+        self._sums, self._n_metrics = {}, 0
+        self._t0 = time.perf_counter()
+        self._t_log, self._it_log = time.perf_counter(), self.core.iterations
         try:
-            while self.env_step < t.steps:
-                summary = self.actor.step()
-                self.learner.ingest()
-                self.env_step += 1
-                if self.env_step > t.training_starts:
-                    m = self.learner.iterate()
-                    for k, v in m.items():
-                        sums[k] = sums.get(k, 0.0) + v
-                    n_metrics += 1
-                if summary is not None:
-                    self.episodes_done += 1
-                    for k in self.averages:
-                        self.averages[k].add(summary[k])
-                    record = {
-                        **summary,
-                        **{f"avg20/{k}": v.mean for k, v in self.averages.items()},
-                        "expert_episodes": expert_episodes(
-                            self.demo_transitions, self.learner.intervened_transitions, self.demo_episodes
-                        ),
-                    }
-                    logger.log("episode", self.env_step, record)
-                    if bar is not None:
-                        bar.set_postfix(
-                            success=f"{self.averages['success'].mean:.2f}",
-                            intervention=f"{self.averages['intervention_rate'].mean:.2f}",
-                        )
-                if t.log_every and self.env_step % t.log_every == 0 and n_metrics:
-                    now = time.perf_counter()
-                    values = {k: float(v / n_metrics) for k, v in sums.items()}
-                    values["updates_per_s"] = (self.core.iterations - it_log) / max(now - t_log, 1e-9)
-                    values["critic_steps"] = self.core.critic_steps
-                    values["demo_buffer"], values["policy_buffer"] = len(self.demo_buf), len(self.policy_buf)
-                    if self.demo_starts:
-                        values["value/demo_start_task"] = self.demo_start_value()
-                    logger.log("learner", self.env_step, values)
-                    sums, n_metrics, t_log, it_log = {}, 0, now, self.core.iterations
-                if t.checkpoint_every and self.env_step % t.checkpoint_every == 0:
-                    self.save_checkpoint()
-                if t.eval_every and self.env_step % t.eval_every == 0 and self.env_step < t.steps:
-                    logger.log("eval", self.env_step, self._evaluate())
-                if bar is not None:
-                    bar.update(1)
-                if stop.signal is not None:
-                    self.save_checkpoint()
-                    logger.log("interrupted", self.env_step, {"signal": stop.signal})
-                    logger.close()
-                    raise RunInterrupted(self.env_step, stop.signal, self.run_dir)
+            if t.actors:
+                self._loop_actors(logger, stop, bar)
+            else:
+                self._loop_in_process(logger, stop, bar)
         except NonFiniteLossError as err:
             logger.log("error", self.env_step, {"message": str(err)})
             logger.close()
@@ -355,6 +336,8 @@ class Trainer:
         finally:
             if bar is not None:
                 bar.close()
+            if self.pool is not None:
+                self.pool.shutdown()
         self.save_checkpoint()
         result = self._evaluate()
         logger.log("eval", self.env_step, result)
@@ -370,9 +353,134 @@ class Trainer:
                 self.demo_transitions, self.learner.intervened_transitions, self.demo_episodes
             ),
         )
+        if self.pool is not None:
+            result["actors"] = self.pool.report()
+            write_json_atomic(self.run_dir / "actors.json", {"env_step": self.env_step, **result["actors"]})
         (self.run_dir / "eval.json").write_text(json.dumps(result, indent=2))
         logger.close()
         return result
+
+    def _loop_in_process(self, logger: MetricsLogger, stop: StopSignals, bar) -> None:
+        """The default schedule: one actor step, then one learner iteration (deterministic, DESIGN §3.5)."""
+        t = self.cfg.train
+        while self.env_step < t.steps:
+            summary = self.actor.step()
+            self.learner.ingest()
+            self.env_step += 1
+            if self.env_step > t.training_starts:
+                self._add_learner_metrics(self.learner.iterate())
+            if summary is not None:
+                self._log_episode(logger, summary, bar)
+            self._after_steps(logger, self.env_step - 1, stop)
+            if bar is not None:
+                bar.update(1)
+
+    def _loop_actors(self, logger: MetricsLogger, stop: StopSignals, bar) -> None:
+        """`--actors N` (DESIGN §9): Ray actors collect; this process files whole episodes and updates,
+        at most one learner iteration per stored env step (as in-process), never waiting on an actor."""
+        from harc_marl.distributed import ActorFailedError
+
+        t, pool = self.cfg.train, self.pool
+        pool.start(self.core.actor_weights(), self.core.iterations, self._pool_state)
+        status_at = 0.0
+        while self.env_step < t.steps:
+            if time.monotonic() - status_at > 1.0:  # actors.json: which process is which actor, for people and tests
+                write_json_atomic(self.run_dir / "actors.json", {"env_step": self.env_step, **pool.report()})
+                status_at = time.monotonic()
+            try:
+                episodes = pool.collect(wait=0.0)
+            except ActorFailedError as err:
+                logger.log("error", self.env_step, {"message": str(err)})
+                raise SystemExit(f"training stopped at env step {self.env_step}: {err}") from err
+            for event in pool.events:
+                logger.log("actor_restart", self.env_step, event)
+            pool.events.clear()
+            for ep in episodes:
+                if self.env_step >= t.steps:  # the budget is spent: later episodes are not stored
+                    pool.counts["beyond_budget_episodes"] = pool.counts.get("beyond_budget_episodes", 0) + 1
+                    continue
+                before = self.env_step
+                for m in ep.messages:
+                    self.learner.transport.send(m)
+                self.env_step += self.learner.ingest()
+                lag = [self.core.iterations - v for v in ep.versions]
+                summary = {**ep.summary, "actor": ep.actor, "policy_lag_mean": sum(lag) / len(lag)}
+                self._log_episode(logger, summary, bar)
+                self._after_steps(logger, before, stop)
+                if bar is not None:
+                    bar.update(self.env_step - before)
+            due = self.env_step - t.training_starts - self.core.iterations
+            if due > 0:  # one iteration between polls: a poll costs ~1 ms, an iteration 10-100x that
+                self._add_learner_metrics(self.learner.iterate())
+            latest = self.learner.transport.latest(pool.version)
+            if latest is not None:
+                pool.publish(*latest)
+            if due <= 0 and not episodes:
+                time.sleep(0.002)  # waiting for data
+            if stop.signal is not None:
+                self._interrupt(logger, stop)
+
+    def _add_learner_metrics(self, m: dict) -> None:
+        for k, v in m.items():
+            self._sums[k] = self._sums.get(k, 0.0) + v
+        self._n_metrics += 1
+
+    def _log_episode(self, logger: MetricsLogger, summary: dict, bar) -> None:
+        self.episodes_done += 1
+        for k in self.averages:
+            self.averages[k].add(summary[k])
+        record = {
+            **summary,
+            "elapsed_s": self.elapsed(),
+            **{f"avg20/{k}": v.mean for k, v in self.averages.items()},
+            "expert_episodes": expert_episodes(
+                self.demo_transitions, self.learner.intervened_transitions, self.demo_episodes
+            ),
+        }
+        logger.log("episode", self.env_step, record)
+        if bar is not None:
+            bar.set_postfix(
+                success=f"{self.averages['success'].mean:.2f}",
+                intervention=f"{self.averages['intervention_rate'].mean:.2f}",
+            )
+
+    def _after_steps(self, logger: MetricsLogger, before: int, stop: StopSignals) -> None:
+        """Learner log, checkpoint and evaluation when env_step crossed a multiple of their periods."""
+        t, step = self.cfg.train, self.env_step
+
+        def crossed(every: int) -> bool:
+            return bool(every) and step // every > before // every
+
+        if crossed(t.log_every) and self._n_metrics:
+            now = time.perf_counter()
+            values = {k: float(v / self._n_metrics) for k, v in self._sums.items()}
+            values["updates_per_s"] = (self.core.iterations - self._it_log) / max(now - self._t_log, 1e-9)
+            values["critic_steps"] = self.core.critic_steps
+            values["elapsed_s"], values["iterations"] = self.elapsed(), self.core.iterations
+            values["demo_buffer"], values["policy_buffer"] = len(self.demo_buf), len(self.policy_buf)
+            if self.demo_starts:
+                values["value/demo_start_task"] = self.demo_start_value()
+            if self.pool is not None:
+                values.update({f"actors/{k}": v for k, v in self.pool.counts.items()})
+                values["actors/updates_per_env_step"] = self.core.iterations / max(step - t.training_starts, 1)
+            logger.log("learner", step, values)
+            self._sums, self._n_metrics, self._t_log, self._it_log = {}, 0, now, self.core.iterations
+        if crossed(t.checkpoint_every):
+            self.save_checkpoint()
+        if crossed(t.eval_every) and step < t.steps:
+            logger.log("eval", step, self._evaluate())
+        if stop.signal is not None and self.pool is None:
+            self._interrupt(logger, stop)
+
+    def _interrupt(self, logger: MetricsLogger, stop: StopSignals) -> None:
+        self.save_checkpoint()
+        logger.log("interrupted", self.env_step, {"signal": stop.signal})
+        logger.close()
+        raise RunInterrupted(self.env_step, stop.signal, self.run_dir)
+
+    def elapsed(self) -> float:
+        """Wall-clock seconds this run has trained, summed over resumes (evaluations included)."""
+        return self._elapsed_base + time.perf_counter() - self._t0
 
     def demo_start_value(self) -> float:
         """The critic's task value at the demos' first states under the current actors (arm mean)."""
@@ -397,6 +505,7 @@ class Trainer:
         finally:
             env.close()
         return {
+            "elapsed_s": self.elapsed(),
             "success_rate": sampled["success_rate"],
             "success_rate_deterministic_arm": det["success_rate"],
             "mean_steps": sampled["mean_steps"],

@@ -71,6 +71,12 @@ VARIANTS: dict[str, Variant] = {
         "arm lambda_g 0, arm at the executed a_d, gripper every critic step and greedy",
     ),
     "critic_greedy": Variant(("harc",), ("--next-gripper-value", "critic_greedy"), "V(s') at the greedy a_d"),
+    "indep_arm0": Variant(
+        ("harc_independent",),
+        ("--arm-grasp-value-coef", "0"),
+        "own critics, grasp value in the gripper's objective only",
+    ),
+    "hilserl": Variant(("hilserl",), (), "the baseline alone (other tasks)"),
     # fixes for the joint critic, from harc_g0 (the step of the path where success drops)
     "g0_exec": Variant(
         ("harc",), (*NO_GRASP_VALUE, "--arm-objective", "executed"), "harc_g0 with the arm at the executed a_d"

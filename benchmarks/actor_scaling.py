@@ -34,21 +34,46 @@ SMALL = ["--no-progress", "--threads", "1", "--num-demos", "2", "--eval-episodes
 
 
 def run(out: Path, flags: list[str], timeout: float) -> dict:
-    """One trainer run: its eval.json and wall seconds."""
+    """One trainer run: its eval.json, wall seconds, and samples (t, env steps the actors made) of the
+    `actors.json` it rewrites every second (actors file episodes in bursts; their own counters do not)."""
     cmd = [sys.executable, "-m", "trainers.harc", "--out", str(out), "--overwrite", *flags]
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    samples = []
+    with subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) as proc:
+        while proc.poll() is None and time.perf_counter() - t0 < timeout:
+            try:
+                status = json.loads((out / "actors.json").read_text())
+                if all(a["pid"] for a in status["per_actor"]):
+                    samples.append((time.perf_counter(), sum(a["steps"] for a in status["per_actor"])))
+            except (FileNotFoundError, json.JSONDecodeError, KeyError):
+                pass
+            time.sleep(0.5)
+        err = proc.stderr.read()
     if proc.returncode != 0:
-        raise SystemExit(f"{' '.join(cmd)} failed:\n{proc.stderr[-3000:]}")
-    return {"eval": json.loads((out / "eval.json").read_text()), "wall_s": time.perf_counter() - t0}
+        raise SystemExit(f"{' '.join(cmd)} failed:\n{err[-3000:]}")
+    return {"eval": json.loads((out / "eval.json").read_text()), "wall_s": time.perf_counter() - t0, "samples": samples}
+
+
+def rate(samples: list) -> float | None:
+    """Steps per second between the first sample with steps and the last one."""
+    samples = [s for s in samples if s[1] > 0]
+    while len(samples) > 1 and samples[-2][1] == samples[-1][1]:  # the learner's final evaluation and exit
+        samples.pop()
+    if len(samples) < 2 or samples[-1][0] - samples[0][0] < 1.0:
+        return None
+    return (samples[-1][1] - samples[0][1]) / (samples[-1][0] - samples[0][0])
 
 
 def throughput(args) -> list[dict]:
     rows = []
     for obs in args.obs:
-        steps = args.steps if obs == "state" else max(args.steps // 3, 300)
         for actors in args.actors:
             for collect_only in (True, False):
+                # long enough for a steady rate; a learner in this process makes one iteration per step
+                # (a pixel iteration is ~1.4 s on one CPU thread), actors never wait for it
+                steps = args.steps * (4 if collect_only or actors else 1)
+                if obs == "pixels":
+                    steps = steps // 3 if collect_only else (steps // 6 if actors else max(args.steps // 6, 250))
                 starts = steps if collect_only else 100
                 flags = [*SMALL, "--env", args.env, "--obs", obs, "--steps", str(steps)]
                 flags += ["--training-starts", str(starts), "--log-every", str(steps // 10)]
@@ -65,7 +90,9 @@ def throughput(args) -> list[dict]:
                     "obs": obs,
                     "actors": actors or "in-process",
                     "mode": "collect only" if collect_only else "collect + learn",
-                    "env_steps_per_s": (e1["step"] - e0["step"]) / max(e1["elapsed_s"] - e0["elapsed_s"], 1e-9),
+                    "env_steps_per_s": (e1["step"] - e0["step"]) / max(e1["elapsed_s"] - e0["elapsed_s"], 1e-9)
+                    if not actors
+                    else rate(r["samples"]),
                     "learner_it_per_s": None,
                     "updates_per_env_step": None,
                     "restarts": r["eval"].get("actors", {}).get("restarts", 0),
@@ -83,10 +110,9 @@ def throughput(args) -> list[dict]:
 
 def _fmt_row(r: dict) -> str:
     it = "-" if r["learner_it_per_s"] is None else f"{r['learner_it_per_s']:.1f}"
+    steps = "-" if r["env_steps_per_s"] is None else f"{r['env_steps_per_s']:.1f}"
     ratio = "-" if r["updates_per_env_step"] is None else f"{r['updates_per_env_step']:.2f}"
-    return (
-        f"| {r['obs']} | {r['actors']} | {r['mode']} | {r['env_steps_per_s']:.1f} | {it} | {ratio} | {r['restarts']} |"
-    )
+    return f"| {r['obs']} | {r['actors']} | {r['mode']} | {steps} | {it} | {ratio} | {r['restarts']} |"
 
 
 def learning(args) -> list[dict]:
@@ -137,7 +163,7 @@ def main(argv=None) -> None:
     p.add_argument("--env", default="tennis_ball_pnp_v0", help="env id")
     p.add_argument("--obs", nargs="+", default=["state", "pixels"], help="observation modes (throughput)")
     p.add_argument("--actors", nargs="+", type=int, default=[0, 1, 2, 4], help="actor counts (0: in-process)")
-    p.add_argument("--steps", type=int, default=1500, help="env steps per run (pixels: a third)")
+    p.add_argument("--steps", type=int, default=1500, help="env steps per run (pixels with a learner: a sixth, >= 250)")
     p.add_argument("--method", default="harc", help="method of the learning runs")
     p.add_argument("--seed", type=int, default=0, help="seed of the learning runs")
     p.add_argument("--eval-every", type=int, default=2000, help="learning runs: env steps between evaluations")

@@ -111,12 +111,9 @@ class ActorProcess:
         torch.set_num_threads(1)
         self.index, self.incarnation, self.chunk_steps = index, incarnation, int(chunk_steps)
         self.rate, self.max_backlog = float(rate), int(max_backlog)
-        self.env = make_env()
-        policy = Policy(AgentSpec.from_dict(spec), AgentConfig(**agent_cfg), "cpu")
-        policy.seed(seed + 1)
-        policy.load_weights(weights, version)
         self.outbox = _Outbox()
-        self.worker = ActorWorker(self.env, policy, make_operator(self.env), self.outbox, seed=seed)
+        self.worker: ActorWorker | None = None
+        self._build = (make_env, make_operator, spec, agent_cfg, weights, version, seed)
         self.chunks: list[dict] = []
         self.versions: list[int] = []  # policy version of each step of the current chunk
         self.seq, self.steps, self.backlog = -1, 0, 0
@@ -137,8 +134,22 @@ class ActorProcess:
         self.backlog += steps
         self.outbox.messages, self.versions = [], []
 
+    def _make_worker(self) -> ActorWorker:
+        """Env, operator and policy, built in the stepping thread: a GL context (pixels) is bound to the
+        thread that made it."""
+        make_env, make_operator, spec, agent_cfg, weights, version, seed = self._build
+        self.env = make_env()
+        policy = Policy(AgentSpec.from_dict(spec), AgentConfig(**agent_cfg), "cpu")
+        policy.seed(seed + 1)
+        policy.load_weights(weights, version)
+        self._build = None
+        return ActorWorker(self.env, policy, make_operator(self.env), self.outbox, seed=seed)
+
     def _run(self) -> None:
         try:
+            worker = self._make_worker()
+            with self.lock:
+                self.worker, self.last_step = worker, time.monotonic()
             while not self.stop.is_set():
                 if self.backlog >= self.max_backlog:  # no learner has polled for long: do not grow without bound
                     time.sleep(0.05)
@@ -162,7 +173,8 @@ class ActorProcess:
 
     def poll(self, received: int, durable: int, weights: dict | None = None, version: int = -1) -> dict:
         with self.lock:
-            if weights is not None and version > self.worker.policy.version:
+            have = self.worker.policy.version if self.worker else -1
+            if weights is not None and version > have:
                 self.outbox.weights = (weights, version)
             kept = [c for c in self.chunks if c["seq"] > durable]
             self.backlog -= sum(sum(m[0] == "step" for m in c["messages"]) for c in self.chunks if c["seq"] <= durable)
@@ -170,17 +182,18 @@ class ActorProcess:
             return {
                 "chunks": [c for c in kept if c["seq"] > received],
                 "incarnation": self.incarnation,
-                "pid": os.getpid(),
+                "pid": os.getpid() if self.worker or self.error else None,  # None: still building the env
                 "steps": self.steps,
-                "idle_s": time.monotonic() - self.last_step,
-                "version": self.worker.policy.version,
+                "idle_s": time.monotonic() - self.last_step if self.worker else 0.0,
+                "version": have,
                 "error": self.error,
             }
 
     def close(self) -> None:
         self.stop.set()
         self.thread.join(timeout=5)
-        self.env.close()
+        if self.worker is not None:
+            self.env.close()
 
 
 # ---------------------------------------------------------------------- the learner side
@@ -211,6 +224,7 @@ class _Slot:
     pending: object = None  # the ObjectRef of the poll in flight
     reconnect: dict | None = None  # the checkpoint's record of this slot, until the first answer
     pending_since: float = 0.0
+    answered: float = 0.0  # when the last answer arrived
     started: float = 0.0
     version: int = -1
     pid: int | None = None
@@ -237,12 +251,14 @@ class ActorPool:
         max_failures: int = 3,
         names: Callable[[int], str] | None = None,
         start_timeout: float = 120.0,
+        poll_interval: float = 0.02,
     ):
         self.ray = require_ray()
         if n < 1:
             raise ValueError(f"actors must be >= 1, got {n}")
         self.make_actor, self.deadline, self.max_failures, self.names = make_actor, deadline, max_failures, names
         self.start_timeout = max(start_timeout, deadline)  # building an env and a policy takes seconds
+        self.poll_interval = poll_interval
         self.slots = [_Slot(i) for i in range(n)]
         self.weights_ref, self.weights, self.version = None, None, -1
         self.counts = {"restarts": 0, "dropped_episodes": 0, "dropped_transitions": 0, "duplicate_chunks": 0}
@@ -326,24 +342,27 @@ class ActorPool:
         faults; the episodes that ended since the last call, in arrival order."""
         ray, now = self.ray, time.monotonic()
         for slot in self.slots:
-            if slot.pending is None:
+            # at most one poll per `poll_interval`: each answer costs the actor's stepping thread some GIL time
+            if slot.pending is None and now - slot.answered >= self.poll_interval:
                 lagging = slot.version < self.version
                 slot.pending = slot.handle.poll.remote(
                     slot.received, slot.durable, self.weights_ref if lagging else None, self.version
                 )
                 slot.pending_since = now
-        refs = [s.pending for s in self.slots]
-        ready, _ = ray.wait(refs, num_returns=len(refs), timeout=wait)
+        refs = [s.pending for s in self.slots if s.pending is not None]
+        ready, _ = ray.wait(refs, num_returns=len(refs), timeout=wait) if refs else ([], None)
         ready = set(ready)
         episodes: list[Episode] = []
         for slot in self.slots:
+            if slot.pending is None:
+                continue
             if slot.pending not in ready:
                 if slot.pid is None and time.monotonic() - slot.started > self.start_timeout:
                     self._replace(slot, f"not started within {self.start_timeout:g} s (resources not in the cluster?)")
                 elif slot.pid is not None and time.monotonic() - slot.pending_since > self.deadline:
                     self._replace(slot, f"no answer to a poll within {self.deadline:g} s (hung)")
                 continue
-            ref, slot.pending = slot.pending, None
+            ref, slot.pending, slot.answered = slot.pending, None, time.monotonic()
             try:
                 answer = ray.get(ref)
             except ray.exceptions.RayActorError as err:
@@ -357,6 +376,9 @@ class ActorPool:
                     self._replace(slot, "the actor under this name belongs to no checkpoint of this run")
                     continue
             slot.pid, slot.steps, slot.version = answer["pid"], answer["steps"], answer["version"]
+            if slot.pid is None and time.monotonic() - slot.started > self.start_timeout:
+                self._replace(slot, f"env not built within {self.start_timeout:g} s")
+                continue
             for chunk in answer["chunks"]:
                 episodes += self._stage(slot, chunk)
             if answer["error"]:

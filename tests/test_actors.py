@@ -126,7 +126,7 @@ def _pool(fake_ray, actors: dict, deadline=30.0, names=None):
         actor.incarnation = actor.incarnation or incarnation
         return actor
 
-    return ActorPool(len(actors), make_actor, deadline=deadline, names=names)
+    return ActorPool(len(actors), make_actor, deadline=deadline, names=names, poll_interval=0.0)
 
 
 def test_pool_files_whole_episodes_once_even_when_an_answer_is_lost(fake_ray):

@@ -432,8 +432,8 @@ def test_compare_hilserl_jobs_give_the_serial_results(tmp_path, capsys):
         runs = [tmp_path / part / "tennis_ball_pnp_v0" / m / "s0" for part in ("serial", "parallel")]
         lines = [[json.loads(x) for x in (r / "metrics.jsonl").read_text().splitlines()] for r in runs]
         for a, b in zip(*lines, strict=True):
-            assert {k: v for k, v in a.items() if "time" not in k and "per_s" not in k} == {
-                k: v for k, v in b.items() if "time" not in k and "per_s" not in k
+            assert {k: v for k, v in a.items() if "time" not in k and "per_s" not in k and k != "elapsed_s"} == {
+                k: v for k, v in b.items() if "time" not in k and "per_s" not in k and k != "elapsed_s"
             }
     with pytest.raises(SystemExit):
         compare.main([*argv, "--out", str(tmp_path / "x"), "--jobs", "2", "--threads", "2"])

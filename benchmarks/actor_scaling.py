@@ -28,15 +28,16 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from harc_marl.cli import HelpFormatter  # noqa: E402
+from harc_marl.config import METHOD_TABLE  # noqa: E402
 from harc_marl.metrics import read_jsonl  # noqa: E402
 
 SMALL = ["--no-progress", "--threads", "1", "--num-demos", "2", "--eval-episodes", "1", "--eval-every", "0"]
 
 
-def run(out: Path, flags: list[str], timeout: float) -> dict:
+def run(out: Path, flags: list[str], timeout: float, trainer: str = "trainers.harc") -> dict:
     """One trainer run: its eval.json, wall seconds, and samples (t, env steps the actors made) of the
     `actors.json` it rewrites every second (actors file episodes in bursts; their own counters do not)."""
-    cmd = [sys.executable, "-m", "trainers.harc", "--out", str(out), "--overwrite", *flags]
+    cmd = [sys.executable, "-m", trainer, "--out", str(out), "--overwrite", *flags]
     t0 = time.perf_counter()
     samples = []
     with subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) as proc:
@@ -122,11 +123,13 @@ def learning(args) -> list[dict]:
         out = args.out / "learning" / name
         flags = ["--no-progress", "--threads", "1", "--env", args.env, "--obs", "state", "--steps", str(args.steps)]
         flags += ["--eval-every", str(args.eval_every), "--eval-episodes", "20", "--seed", str(args.seed)]
-        flags += ["--method", args.method]
+        trainer = f"trainers.{METHOD_TABLE[args.method].cli}"
+        if trainer == "trainers.harc":
+            flags += ["--method", args.method]
         if actors:
             flags += ["--actors", str(actors), "--actor-rate", str(args.actor_rate)]
         if not (out / "eval.json").exists():
-            run(out, flags, timeout=6 * 3600)
+            run(out, flags, timeout=6 * 3600, trainer=trainer)
         recs = read_jsonl(out / "metrics.jsonl")
         evals = [(r["step"], r["elapsed_s"], r["success_rate"]) for r in recs if r["kind"] == "eval"]
         learner = [r for r in recs if r["kind"] == "learner"]

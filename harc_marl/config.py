@@ -160,7 +160,11 @@ class TrainConfig:
     steps: int = _f(30000, "env steps of training")
     seed: int = _f(0, "seed of env, networks, sampling")
     device: str = _f("auto", "torch device", ("auto", "cpu", "cuda"))
-    operator: str = _f("scripted", "intervention source", ("scripted", "none"))
+    operator: str = _f(
+        "scripted",
+        "intervention source (teleop devices: DESIGN §6)",
+        ("scripted", "none", "keyboard", "gamepad", "spacemouse"),
+    )
     out: str = _f("", "run directory (default runs/<env>-<method>-<obs_mode>-s<seed>)")
     demos: str = _f("", "demo file; empty: record num_demos expert episodes into the run directory")
     num_demos: int = _f(20, "expert demonstrations to record when no demo file is given")

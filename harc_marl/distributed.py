@@ -9,7 +9,8 @@ checkpoints and logs and talks to every actor with one call, never blocking on i
 - A *chunk* is (seq, messages, versions): the transitions of at most `chunk_steps` steps, ending at the
   latest at an episode's end, with the policy version that produced each step. The actor returns every
   chunk with seq > `received` (a lost answer is simply sent again) and frees those with seq <= `durable`
-  (already in a learner checkpoint), so a restarted learner that reconnects to the same actors (named,
+  (already in a learner checkpoint; for local actors, which end with the learner, what it received), so a
+  restarted learner that reconnects to the same actors (named,
   detached actors on a running cluster) has them resend what its checkpoint lacks: no transition is
   stored twice, none the learner acknowledged is lost.
 - The learner stages chunks per actor and files an episode into the replay buffers only when its end
@@ -345,8 +346,10 @@ class ActorPool:
             # at most one poll per `poll_interval`: each answer costs the actor's stepping thread some GIL time
             if slot.pending is None and now - slot.answered >= self.poll_interval:
                 lagging = slot.version < self.version
+                # unnamed (local) actors end with the learner, so nothing is kept for a reconnect: free on receipt
+                free = slot.durable if self.names else slot.received
                 slot.pending = slot.handle.poll.remote(
-                    slot.received, slot.durable, self.weights_ref if lagging else None, self.version
+                    slot.received, free, self.weights_ref if lagging else None, self.version
                 )
                 slot.pending_since = now
         refs = [s.pending for s in self.slots if s.pending is not None]

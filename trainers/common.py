@@ -30,6 +30,7 @@ from harc_marl.config import (
 from harc_marl.demos import DemoWriter, read_header
 from harc_marl.loop import joint_obs, transition_fields
 from harc_marl.rollout import run_episode
+from harc_marl.teleop import DeviceUnavailable
 from harc_marl.trainer import RunInterrupted, Trainer, spec_from_env
 
 RUN_LOGS = ("metrics.jsonl", "tb", "eval.json")  # what a run writes besides its checkpoint
@@ -312,6 +313,8 @@ def train(
         raise
     except ValueError as err:
         raise SystemExit(f"{prog}: error: {err}") from err
+    except DeviceUnavailable as err:  # a teleop operator whose library or device is missing
+        raise SystemExit(f"{prog}: --operator {cfg.train.operator}: {err}") from err
     print(
         f"eval success {result['success_rate']:.2f} (deterministic arm {result['success_rate_deterministic_arm']:.2f})"
         f" after {result['env_steps']} env steps -> {run_dir}",

@@ -1,2 +1,3 @@
-"""The real-hardware backend's parts (DESIGN §6): camera readers so far; the robot server protocol,
-safety and teleop devices are issue #14's remaining items."""
+"""The real-hardware backend's parts (DESIGN §6): camera readers (`cameras`) and safety checks
+(`safety`) so far; the Robot/Camera seam, the robot server protocol and `backend="real"` are issue #14's
+remaining items."""

@@ -243,7 +243,8 @@ def test_two_actors_run_to_the_end_with_consistent_counts(tmp_path):
 @pytest.mark.parametrize("fault", ["kill9", "hang"])
 def test_a_killed_or_hung_actor_is_replaced_and_training_goes_on(tmp_path, fault):
     out = tmp_path / "run"
-    proc = _start(out, "--steps", "1500", "--actor-deadline", "5")
+    # paced (50 steps/s each), so the run outlives the 3 s deadline on an idle machine too
+    proc = _start(out, "--steps", "1500", "--actor-deadline", "3", "--actor-rate", "50")
     status = _wait_for(out, lambda s: s["env_step"] > 150 and all(a["pid"] for a in s["per_actor"]), proc)
     victim = status["per_actor"][0]["pid"]
     os.kill(victim, signal.SIGKILL if fault == "kill9" else signal.SIGSTOP)

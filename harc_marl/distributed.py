@@ -121,7 +121,6 @@ class ActorProcess:
         self.last_step = time.monotonic()
         self.error: str | None = None
         self.lock = threading.Lock()
-        self.stop = threading.Event()
         self.thread = threading.Thread(target=self._run, name=f"harc-actor-{index}", daemon=True)
         self.thread.start()
 
@@ -151,7 +150,7 @@ class ActorProcess:
             worker = self._make_worker()
             with self.lock:
                 self.worker, self.last_step = worker, time.monotonic()
-            while not self.stop.is_set():
+            while True:  # until Ray kills the process
                 if self.backlog >= self.max_backlog:  # no learner has polled for long: do not grow without bound
                     time.sleep(0.05)
                     continue
@@ -189,12 +188,6 @@ class ActorProcess:
                 "version": have,
                 "error": self.error,
             }
-
-    def close(self) -> None:
-        self.stop.set()
-        self.thread.join(timeout=5)
-        if self.worker is not None:
-            self.env.close()
 
 
 # ---------------------------------------------------------------------- the learner side
@@ -261,7 +254,7 @@ class ActorPool:
         self.start_timeout = max(start_timeout, deadline)  # building an env and a policy takes seconds
         self.poll_interval = poll_interval
         self.slots = [_Slot(i) for i in range(n)]
-        self.weights_ref, self.weights, self.version = None, None, -1
+        self.weights_ref, self.version = None, -1
         self.counts = {"restarts": 0, "dropped_episodes": 0, "dropped_transitions": 0, "duplicate_chunks": 0}
         self.events: list[dict] = []  # restarts and their reasons not yet in the metrics log
         self.history: list[dict] = []
@@ -301,7 +294,7 @@ class ActorPool:
     def publish(self, weights: dict, version: int) -> None:
         """One `ray.put` of the newest actor weights; polls hand its reference to actors that lag."""
         if version > self.version:
-            self.weights_ref, self.weights, self.version = self.ray.put(weights), weights, version
+            self.weights_ref, self.version = self.ray.put(weights), version
 
     def _replace(self, slot: _Slot, reason: str) -> None:
         event = {"actor": slot.index, "reason": reason, "pid": slot.pid}

@@ -8,6 +8,19 @@ import torch
 from harc_marl.agents import AgentCore, AgentSpec
 from harc_marl.config import AgentConfig
 
+# trainer flags of a tiny, quiet run, shared by the tests that start the trainer
+SMALL_RUN_FLAGS = [
+    "--hidden-dim",
+    "32",
+    "--batch-size",
+    "32",
+    "--vector-features",
+    "16",
+    "--no-progress",
+    "--threads",
+    "1",
+]
+
 STATE_SPEC = AgentSpec(
     {"scene_state": (5,), "wrist_state": (4,), "proprio": (3,)},
     ("proprio", "scene_state", "wrist_state"),

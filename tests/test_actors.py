@@ -15,8 +15,9 @@ from harc_marl import distributed
 from harc_marl.distributed import ActorFailedError, ActorPool
 from harc_marl.metrics import read_jsonl
 from harc_marl.replay import ReplayBuffer
+from tests.agent_fixtures import SMALL_RUN_FLAGS
 
-SMALL = ["--hidden-dim", "32", "--batch-size", "32", "--vector-features", "16", "--no-progress", "--threads", "1"]
+SMALL = SMALL_RUN_FLAGS
 QUICK = [
     *SMALL,
     "--training-starts",

@@ -13,10 +13,11 @@ from pathlib import Path
 import pytest
 
 from harc_marl.metrics import read_jsonl
+from tests.agent_fixtures import SMALL_RUN_FLAGS
 from trainers import harc as harc_cli
 from trainers import hilserl as hilserl_cli
 
-SMALL = ["--hidden-dim", "32", "--batch-size", "32", "--vector-features", "16", "--no-progress", "--threads", "1"]
+SMALL = SMALL_RUN_FLAGS
 QUICK = [*SMALL, "--training-starts", "50", "--num-demos", "1", "--eval-episodes", "1", "--log-every", "50"]
 
 

@@ -15,11 +15,11 @@ from harc_marl.loop import InProcessTransport, Learner
 from harc_marl.operator import ScriptedOperator, with_task_defaults
 from harc_marl.replay import MixedSampler, ReplayBuffer
 from harc_marl.trainer import OUTCOMES, episode_outcome
-from tests.agent_fixtures import STATE_SPEC, tiny_core
+from tests.agent_fixtures import SMALL_RUN_FLAGS, STATE_SPEC, tiny_core
 from trainers import harc as harc_cli
 from trainers.common import record_demos
 
-SMALL = ["--hidden-dim", "32", "--batch-size", "32", "--vector-features", "16", "--no-progress", "--threads", "1"]
+SMALL = SMALL_RUN_FLAGS
 
 
 def _benchmark(name: str):

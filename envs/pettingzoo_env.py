@@ -2,23 +2,26 @@
 
 Both agents act every 10 Hz step: the arm with a 6-D delta pose, the gripper with open / stay / close.
 The team reward is r_task + r_grasp, with its parts and the grasp potentials in `infos` from `reset()` on.
+The env talks to a `World` (its `Robot`, cameras and the task's judge, docs/design.md §6): the MuJoCo
+sim by default, a robot server over HTTP with `backend="real"`. This module imports neither.
 """
 
 from __future__ import annotations
 
 import logging
-import os
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import gymnasium
-import mujoco
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from envs.interfaces import World
 from envs.sim.geometry import euler_xyz_to_mat, mat_to_euler_xyz, rot6d
-from envs.sim.robot import SimRobot
-from envs.tasks.base import Task
+
+if TYPE_CHECKING:
+    from envs.tasks.base import Task
 
 logger = logging.getLogger(__name__)
 
@@ -37,6 +40,7 @@ class HarcParallelEnv(ParallelEnv):
     def __init__(
         self,
         task: Task,
+        world: World | None = None,
         obs_mode: str = "pixels",
         image_size: int = 128,
         visual_randomization: bool = False,
@@ -92,17 +96,15 @@ class HarcParallelEnv(ParallelEnv):
         self.proprio_noise_std, self.state_noise_std = float(proprio_noise_std), float(state_noise_std)
         self.metadata = {**self.metadata, "name": f"{task.name}_v0"}
 
-        root, arm, gripper = task.build_scene()
-        self.robot = SimRobot(root, arm, gripper, control_hz=cfg.control_hz)
-        task.bind(self.robot)
         self.home_pos, self.home_mat = np.array(cfg.home_tcp_pos), HOME_MAT
-        self.home_q = self.robot.solve_ik(self.home_pos, self.home_mat, arm.home_qpos)
-        self.robot.controller.home = self.home_q
+        if world is None:
+            world = task.make_world(self.home_pos, self.home_mat, visual_randomization=self.visual_randomization)
+        self.world = world
+        self.robot = world.robot
         self._ws_low, self._ws_high = np.array(cfg.workspace_low), np.array(cfg.workspace_high)
-        self._scene_cams = list(cfg.scene_cameras)
         # observation keys of the scene cameras: the camera name without its model prefix ("arm/head" -> "head")
-        self.scene_camera_keys = [cam.split("/")[-1] for cam in self._scene_cams]
-        self._nominal_visuals = self._visual_state()
+        self.scene_camera_keys = [cam.split("/")[-1] for cam in cfg.scene_cameras]
+        self._cameras: dict = {}
 
         self.possible_agents = [ARM, GRIPPER]
         self.agents: list[str] = []
@@ -110,7 +112,6 @@ class HarcParallelEnv(ParallelEnv):
         self._rng = np.random.default_rng()
         self.gripper_closed = False
         self.num_cycles = 0
-        self._viewer = None
         self._human_warned = False
         self._reset_sim(self._rng)
         obs = self._observations()
@@ -164,17 +165,14 @@ class HarcParallelEnv(ParallelEnv):
         return self._observations(), {a: dict(info) for a in self.agents}
 
     def _reset_sim(self, rng: np.random.Generator) -> None:
-        robot, cfg = self.robot, self.task.config
-        mujoco.mj_resetData(robot.model, robot.data)
-        self._apply_visuals(rng)
-        self.task.reset_objects(rng)
+        """The world's episode setup (sim: visuals, then objects), then the TCP's random start pose."""
+        cfg = self.task.config
+        self.world.begin_episode(rng)
         offset = rng.uniform(-cfg.ee_xy_range, cfg.ee_xy_range, size=2)
         yaw = rng.uniform(-cfg.ee_yaw_range, cfg.ee_yaw_range)
         pos = self.home_pos + np.array([offset[0], offset[1], 0.0])
         mat = euler_xyz_to_mat((0.0, 0.0, yaw)) @ self.home_mat
-        robot.set_gripper_open()
-        robot.set_arm_configuration(robot.solve_ik(pos, mat, self.home_q))
-        robot.step(pos, mat, n_substeps=25)  # let contacts and the controller settle
+        self.robot.reset(pos, mat)
         self.gripper_closed = False
         self.num_cycles = 0
         self._noise_rng = np.random.default_rng(rng.integers(2**63))
@@ -191,14 +189,15 @@ class HarcParallelEnv(ParallelEnv):
         if grip_action != STAY:
             self.gripper_closed = grip_action == CLOSE
         robot.command_gripper(self.gripper_closed)
+        now = robot.state()
         target_pos, target_mat = self._clip_target(
-            robot.tcp_pos + arm_action[:3] * cfg.action_pos_scale,
-            euler_xyz_to_mat(arm_action[3:] * cfg.action_rot_scale) @ robot.tcp_mat,
+            now.tcp_pos + arm_action[:3] * cfg.action_pos_scale,
+            euler_xyz_to_mat(arm_action[3:] * cfg.action_rot_scale) @ now.tcp_mat,
         )
-        robot.step(target_pos, target_mat)
+        robot.command_pose(target_pos, target_mat)
         self.num_cycles += 1
         phi_next = self._potential()
-        success = self.task.is_success()
+        success = self.world.success()
         penalty = self.switch_penalty if flip else 0.0
         r_task = 1.0 if success else 0.0
         r_grasp = self.shaping_gamma * phi_next - phi + penalty
@@ -260,7 +259,7 @@ class HarcParallelEnv(ParallelEnv):
     # ------------------------------------------------------------------ rewards
     def _potential(self) -> float:
         """Phi(s), the task's grasp potential (DESIGN §2.3)."""
-        return self.task.grasp_potential()
+        return self.world.potential()
 
     def _info(self, r_task, r_grasp, phi, phi_next, penalty, success) -> dict:
         return {
@@ -270,9 +269,9 @@ class HarcParallelEnv(ParallelEnv):
             "next_potential": float(phi_next),
             "switch_penalty": float(penalty),
             "is_success": float(success),
-            "progress": float(self.task.progress()),
-            "stage": float(self.task.stage()),
-            "object_in_workspace": float(self.task.object_in_workspace()),
+            "progress": float(self.world.progress()),
+            "stage": float(self.world.stage()),
+            "object_in_workspace": float(self.world.object_in_workspace()),
         }
 
     # ------------------------------------------------------------------ observations
@@ -282,10 +281,10 @@ class HarcParallelEnv(ParallelEnv):
 
         `proprio_noise_std` adds Gaussian noise to the measured entries (not to the command, which the
         robot knows exactly)."""
-        r = self.robot
-        parts = [r.tcp_pos, rot6d(r.tcp_mat), r.tcp_velocity(), [r.gripper_opening()]]
+        r = self.robot.state()
+        parts = [r.tcp_pos, rot6d(r.tcp_mat), r.tcp_vel, [r.gripper_opening]]
         if self.task.config.gripper_force_in_proprio:
-            parts.append([r.gripper_force()])
+            parts.append([r.gripper_force])
         measured = self._noisy(np.concatenate(parts), self.proprio_noise_std)
         if self.gripper_command_in_proprio:
             measured = np.append(measured, float(self.gripper_closed))
@@ -302,17 +301,17 @@ class HarcParallelEnv(ParallelEnv):
         Rotations are left out for objects whose orientation carries no task information (a ball).
         `state_noise_std` adds Gaussian noise to every feature.
         """
-        tcp, tcp_mat = self.robot.tcp_pos, self.robot.tcp_mat
+        r = self.robot.state()
+        tcp, tcp_mat = r.tcp_pos, r.tcp_mat
         scene, wrist = [], []
         with_rotation = self.task.config.object_orientation_in_state
-        for i in range(len(self.task.object_ids)):
-            p, m = self.task.object_pos(i), self.task.object_mat(i)
+        for i, (p, m) in enumerate(self.world.objects()):
             scene.append(p)
             wrist.append(tcp_mat.T @ (p - tcp))
             if with_rotation[i]:
                 scene.append(rot6d(m))
                 wrist.append(rot6d(tcp_mat.T @ m))
-        target = self.task.target_pos()
+        target = self.world.target_pos()
         scene.append(target)
         wrist.append(tcp_mat.T @ (target - tcp))
         std = self.state_noise_std
@@ -321,8 +320,10 @@ class HarcParallelEnv(ParallelEnv):
             self._noisy(np.concatenate(wrist), std).astype(np.float32),
         )
 
-    def _camera_image(self, camera: str) -> np.ndarray:
-        img = self.robot.render(camera, self.image_size, self.image_size)
+    def _camera_image(self, key: str) -> np.ndarray:
+        if key not in self._cameras:
+            self._cameras[key] = self.world.camera(key, self.image_size)
+        img, _ = self._cameras[key].read()
         if self.image_noise_std > 0:
             noise = self._noise_rng.normal(0.0, self.image_noise_std, img.shape)
             img = np.clip(img + noise, 0, 255).astype(np.uint8)
@@ -331,10 +332,8 @@ class HarcParallelEnv(ParallelEnv):
     def _observations(self) -> dict:
         proprio = self.proprio()
         if self.obs_mode == "pixels":
-            wrist = self._camera_image(self.robot.wrist_camera)
-            arm = {
-                key: self._camera_image(cam) for key, cam in zip(self.scene_camera_keys, self._scene_cams, strict=True)
-            }
+            wrist = self._camera_image("wrist")
+            arm = {key: self._camera_image(key) for key in self.scene_camera_keys}
             arm.update(wrist=wrist, proprio=proprio)
             return {ARM: arm, GRIPPER: {"wrist": wrist, "proprio": proprio}}
         scene, wrist = self._state_features()
@@ -345,76 +344,29 @@ class HarcParallelEnv(ParallelEnv):
 
     def state(self) -> np.ndarray:
         """Flat privileged state: TCP pose and velocity, gripper, every object's pose and velocity, target."""
-        r, t = self.robot, self.task
-        quat = np.zeros(4)
-        mujoco.mju_mat2Quat(quat, r.tcp_mat.reshape(-1))
-        gripper = [r.gripper_opening(), r.gripper_force(), float(self.gripper_closed)]
-        parts = [r.tcp_pos, quat, r.tcp_velocity(), gripper]
-        for i, b in enumerate(t.object_ids):
-            q = r.data.xquat[b]
-            parts += [t.object_pos(i), q, r.data.qvel[t.object_dofs[i] : t.object_dofs[i] + 6]]
-        parts.append(t.target_pos())
-        return np.concatenate(parts).astype(np.float32)
+        return self.world.flat_state(self.gripper_closed)
 
     # ------------------------------------------------------------------ snapshots (exact resume)
     def snapshot(self) -> dict:
         """The env's full state (physics, controller, episode counters, random streams, visuals)."""
-        m = self.robot.model
         return {
-            "robot": self.robot.snapshot(),
+            **self.world.snapshot(),  # "robot", "visuals" in the sim
             "gripper_closed": self.gripper_closed,
             "num_cycles": self.num_cycles,
             "agents": list(self.agents),
             "rng": self._rng.bit_generator.state,
             "noise_rng": self._noise_rng.bit_generator.state,
-            "visuals": {k: getattr(m, k).copy() for k in self._nominal_visuals},
         }
 
     def restore(self, snap: dict) -> None:
         """Continue exactly from a `snapshot()` of an env built with the same arguments."""
-        m = self.robot.model
-        for k, v in snap["visuals"].items():
-            getattr(m, k)[:] = v
-        self.robot.restore(snap["robot"])
+        self.world.restore(snap)
         self.gripper_closed = bool(snap["gripper_closed"])
         self.num_cycles = int(snap["num_cycles"])
         self.agents = list(snap["agents"])
         self._has_reset = True
         self._rng.bit_generator.state = snap["rng"]
         self._noise_rng.bit_generator.state = snap["noise_rng"]
-
-    # ------------------------------------------------------------------ visual randomization
-    def _visual_state(self) -> dict:
-        m = self.robot.model
-        return {
-            "light_diffuse": m.light_diffuse.copy(),
-            "light_pos": m.light_pos.copy(),
-            "geom_rgba": m.geom_rgba.copy(),
-            "mat_rgba": m.mat_rgba.copy(),
-            "cam_pos": m.cam_pos.copy(),
-            "cam_quat": m.cam_quat.copy(),
-        }
-
-    def _apply_visuals(self, rng: np.random.Generator) -> None:
-        """Restore nominal visuals, then jitter lights, colours and policy-camera poses (DESIGN §2.1)."""
-        m, nominal = self.robot.model, self._nominal_visuals
-        for key, value in nominal.items():
-            getattr(m, key)[:] = value
-        if not self.visual_randomization:
-            return
-        m.light_diffuse[:] = np.clip(nominal["light_diffuse"] * rng.uniform(0.6, 1.4, (m.nlight, 1)), 0, 1)
-        m.light_pos[:] = nominal["light_pos"] + rng.uniform(-0.3, 0.3, m.light_pos.shape)
-        m.geom_rgba[:, :3] = np.clip(nominal["geom_rgba"][:, :3] + rng.uniform(-0.08, 0.08, (m.ngeom, 3)), 0, 1)
-        m.mat_rgba[:, :3] = np.clip(nominal["mat_rgba"][:, :3] + rng.uniform(-0.1, 0.1, (m.nmat, 3)), 0, 1)
-        render_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "render")
-        for cam in range(m.ncam):
-            if cam == render_id:
-                continue
-            m.cam_pos[cam] = nominal["cam_pos"][cam] + rng.uniform(-0.01, 0.01, 3)
-            axis = rng.normal(size=3)
-            dq = np.zeros(4)
-            mujoco.mju_axisAngle2Quat(dq, axis / np.linalg.norm(axis), np.deg2rad(rng.uniform(0, 2.0)))
-            mujoco.mju_mulQuat(m.cam_quat[cam], nominal["cam_quat"][cam], dq)
 
     # ------------------------------------------------------------------ rendering
     def render(self):
@@ -423,24 +375,14 @@ class HarcParallelEnv(ParallelEnv):
             return None
         if self.render_mode == "rgb_array":
             h, w = self.render_size
-            return self.robot.render("render", h, w, fast=False)
-        self._render_human()
+            return self.world.render(h, w)
+        if not self.world.show() and not self._human_warned:
+            logger.warning("render_mode='human' needs a display; none found, so nothing is shown")
+            self._human_warned = True
         return None
 
-    def _render_human(self) -> None:
-        if self._viewer is None:
-            if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-                if not self._human_warned:
-                    logger.warning("render_mode='human' needs a display; none found, so nothing is shown")
-                    self._human_warned = True
-                return
-            import mujoco.viewer
-
-            self._viewer = mujoco.viewer.launch_passive(self.robot.model, self.robot.data)
-        self._viewer.sync()
-
     def close(self) -> None:
-        if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None
-        self.robot.close()
+        for cam in self._cameras.values():
+            cam.close()
+        self._cameras.clear()
+        self.world.close()

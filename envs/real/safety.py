@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from envs.sim.geometry import axis_angle_to_mat, rotation_error
+
 
 class SafetyError(RuntimeError):
     """A command the safety layer refuses (malformed, or from a robot in an error state)."""
@@ -65,6 +67,22 @@ class SafetyLimits:
         delta = np.asarray(delta, float)
         angle = float(np.linalg.norm(delta))
         return delta * (self.max_rotation_step / angle) if angle > self.max_rotation_step else delta
+
+
+    def limit_pose(self, pos, mat, target_pos, target_mat) -> tuple[np.ndarray, np.ndarray, bool]:
+        """A TCP target at most one step (`max_step`, `max_rotation_step`) from the pose (pos, mat), inside the
+        workspace box; and whether it was changed. SafetyError for a malformed pose."""
+        target_mat = np.asarray(target_mat, float)
+        if target_mat.shape != (3, 3) or not np.all(np.isfinite(target_mat)):
+            raise SafetyError(f"orientation must be a finite 3 x 3 matrix, got shape {target_mat.shape}")
+        if not np.allclose(target_mat @ target_mat.T, np.eye(3), atol=1e-4):
+            raise SafetyError("orientation is not a rotation matrix (R R^T != I)")
+        new_pos, moved = self.limit_target(pos, target_pos)
+        delta = rotation_error(target_mat, np.asarray(mat, float))
+        limited = self.limit_rotation(delta)
+        turned = not np.allclose(limited, delta)
+        new_mat = axis_angle_to_mat(limited) @ np.asarray(mat, float) if turned else target_mat
+        return new_pos, new_mat, moved or turned
 
 
 class Watchdog:

@@ -57,6 +57,17 @@ def rotation_error(target: np.ndarray, current: np.ndarray) -> np.ndarray:
     return axis * (angle / (2.0 * s))
 
 
+def axis_angle_to_mat(v: np.ndarray) -> np.ndarray:
+    """The rotation matrix of an axis-angle vector (Rodrigues' formula)."""
+    v = np.asarray(v, dtype=float)
+    angle = float(np.linalg.norm(v))
+    if angle < 1e-12:
+        return np.eye(3)
+    k = v / angle
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * kx + (1.0 - np.cos(angle)) * kx @ kx
+
+
 def yaw_mat(yaw: float) -> np.ndarray:
     c, s = np.cos(yaw), np.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

@@ -16,6 +16,7 @@ from envs.sim.controller import OperationalSpaceController
 from envs.sim.geometry import rotation_error
 from envs.sim.grippers import GripperSpec
 from envs.sim.rendering import CameraRenderer
+from envs.interfaces import Robot, RobotState
 
 
 def compile_model(root: mjcf.RootElement) -> mujoco.MjModel:
@@ -23,8 +24,8 @@ def compile_model(root: mjcf.RootElement) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
 
 
-class SimRobot:
-    """Physics, controller, gripper servo and cameras of one composed scene."""
+class SimRobot(Robot):
+    """Physics, controller, gripper servo and cameras of one composed scene; the sim's `Robot` (docs/design.md §6)."""
 
     def __init__(self, root: mjcf.RootElement, arm: ArmSpec, gripper: GripperSpec, control_hz: float = 10.0):
         def full(kind: str, part: mjcf.RootElement, name: str) -> str:
@@ -68,6 +69,34 @@ class SimRobot:
         self._jacp = np.zeros((3, m.nv))
         self._jacr = np.zeros((3, m.nv))
         self._vel = np.zeros(6)
+        self.control_hz = float(control_hz)
+        self.home_q = np.array(arm.home_qpos, dtype=float)  # the IK seed of `reset` (the env sets its home pose)
+
+    # ---------------------------------------------------------------- the Robot interface (docs/design.md §6)
+    def state(self) -> RobotState:
+        return RobotState(
+            tcp_pos=self.tcp_pos,
+            tcp_mat=self.tcp_mat,
+            tcp_vel=self.tcp_velocity(),
+            gripper_opening=self.gripper_opening(),
+            gripper_force=self.gripper_force(),
+            gripper_closed=self.gripper_commanded_closed,
+            stamp=float(self.data.time),
+        )
+
+    def reset(self, pos: np.ndarray, mat: np.ndarray) -> None:
+        """Open the gripper, put the arm at the IK solution of the pose, and let contacts settle (50 ms)."""
+        self.set_gripper_open()
+        self.set_arm_configuration(self.solve_ik(pos, mat, self.home_q))
+        self.step(pos, mat, n_substeps=25)
+
+    def command_pose(self, pos: np.ndarray, mat: np.ndarray) -> None:
+        self.step(pos, mat)
+
+    def stop(self) -> None:
+        """Hold the current TCP pose (the next `command_pose` moves again; the sim has no brakes to set)."""
+        self.target_pos, self.target_mat = self.tcp_pos, self.tcp_mat
+        self.controller.set_target(self.target_pos, self.target_mat)
 
     # ---------------------------------------------------------------- state
     @property

@@ -15,6 +15,7 @@ from dm_control import mjcf
 from envs.sim.arms import ArmSpec
 from envs.sim.grippers import GripperSpec
 from envs.sim.robot import SimRobot
+from envs.sim.world import SimWorld
 
 
 @dataclass(frozen=True)
@@ -86,6 +87,10 @@ class Task:
         return TaskConfig()
 
     # --- scene
+    def make_world(self, home_pos, home_mat, visual_randomization: bool = False) -> SimWorld:
+        """The task's MuJoCo world, the env's default backend (docs/design.md §6)."""
+        return SimWorld(self, home_pos, home_mat, visual_randomization=visual_randomization)
+
     def build_scene(self) -> tuple[mjcf.RootElement, ArmSpec, GripperSpec]:
         """The composed MJCF world, the arm and the gripper in it."""
         raise NotImplementedError

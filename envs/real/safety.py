@@ -68,7 +68,6 @@ class SafetyLimits:
         angle = float(np.linalg.norm(delta))
         return delta * (self.max_rotation_step / angle) if angle > self.max_rotation_step else delta
 
-
     def limit_pose(self, pos, mat, target_pos, target_mat) -> tuple[np.ndarray, np.ndarray, bool]:
         """A TCP target at most one step (`max_step`, `max_rotation_step`) from the pose (pos, mat), inside the
         workspace box; and whether it was changed. SafetyError for a malformed pose."""

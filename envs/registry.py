@@ -18,7 +18,7 @@ _TASKS: dict[str, str] = {
     "block_relocation_v0": "envs.tasks.block_relocation:BlockRelocation",
 }
 ENV_IDS: tuple[str, ...] = tuple(_TASKS)
-BACKENDS = ("sim",)
+BACKENDS = ("sim", "real")
 
 
 def task_class(env_id: str) -> type[Task]:
@@ -28,15 +28,36 @@ def task_class(env_id: str) -> type[Task]:
     return getattr(importlib.import_module(module), cls)
 
 
-def make(env_id: str, backend: str = "sim", **kwargs) -> HarcParallelEnv:
-    """Build the parallel env of a registered task; `kwargs` go to `HarcParallelEnv`."""
+def make(
+    env_id: str,
+    backend: str = "sim",
+    robot_url: str | None = None,
+    cameras: dict | str | None = None,
+    robot_token: str | None = None,
+    **kwargs,
+) -> HarcParallelEnv:
+    """Build the parallel env of a registered task; `kwargs` go to `HarcParallelEnv`.
+
+    `backend="real"` builds it over the robot server at `robot_url` (protocol v1, DESIGN §6) with
+    `cameras` {observation key: OpenCV source} or "server" (the server's streams); `robot_token` defaults
+    to $HARC_ROBOT_TOKEN."""
     task_cls = task_class(env_id)
     if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; available backends: {', '.join(BACKENDS)}")
+    if backend == "sim":
+        if robot_url or cameras:
+            raise ValueError("robot_url and cameras are options of backend='real'")
+        return HarcParallelEnv(task_cls(), **kwargs)
+    if not robot_url:
         raise ValueError(
-            f"unknown backend {backend!r}; available backends: {', '.join(BACKENDS)} "
-            "(the real-hardware backend of DESIGN §6 is not implemented yet)"
+            "backend='real' needs robot_url (e.g. http://127.0.0.1:8765 of `python -m envs.real.sim_server`)"
         )
-    return HarcParallelEnv(task_cls(), **kwargs)
+    if kwargs.get("visual_randomization"):
+        raise ValueError("visual_randomization is a sim option; the real backend's visuals are the real ones")
+    from envs.real.world import RealWorld
+
+    task = task_cls()
+    return HarcParallelEnv(task, RealWorld(task, robot_url, cameras=cameras, token=robot_token), **kwargs)
 
 
 def make_aec(env_id: str, **kwargs):
@@ -53,12 +74,23 @@ def make_gymnasium(env_id: str, backend: str = "sim", **kwargs):
 
 
 def make_expert(env):
-    """The scripted expert of an env made by `make` (DESIGN §2.4); call `reset()` after each `env.reset`."""
+    """The scripted expert of an env made by `make` (DESIGN §2.4); call `reset()` after each `env.reset`.
+    Over a sim server it is the server's expert (it needs ground truth); a real robot has none."""
     base = getattr(env, "unwrapped", env)
     if not isinstance(base, HarcParallelEnv):  # the Gymnasium view wraps the parallel env
         base = getattr(base, "env", base)
     if not isinstance(base, HarcParallelEnv):
         raise ValueError(f"make_expert needs an env made by envs.make, got {type(env).__name__}")
+    world = base.world
+    if type(world).__name__ == "RealWorld":
+        if not world.has_ground_truth:
+            raise ValueError(
+                "the scripted expert needs the sim's ground truth, which a real robot server does not report: "
+                "use a teleop operator (--operator keyboard|gamepad|spacemouse) and recorded demos"
+            )
+        from envs.real.client import RemoteExpert
+
+        return RemoteExpert(world.client)
     return base.task.make_expert(base)
 
 

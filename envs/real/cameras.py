@@ -16,6 +16,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from envs.interfaces import Camera
+
 
 class CameraError(RuntimeError):
     """A camera cannot be opened, has no frame yet, or its newest frame is stale."""
@@ -40,7 +42,7 @@ class CameraSpec:
             raise ValueError(f"camera {self.name!r}: max_age must be > 0 seconds, got {self.max_age}")
 
 
-class CameraReader:
+class CameraReader(Camera):
     """Reads `spec.source` on a daemon thread; `read()` gives the newest processed frame and its age."""
 
     def __init__(self, spec: CameraSpec, loop: bool = False, open_timeout: float = 5.0):

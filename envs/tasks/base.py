@@ -60,6 +60,20 @@ class TaskConfig:
     operator_takeover: int = 60  # most steps one takeover lasts (it hands back at the next stage)
 
 
+def band_potential(bands, opening: float, x: float, held=None) -> float:
+    """Phi from gripper readings (DESIGN §2.3): the max over objects whose band holds `opening` (and, where
+    `held` is given, that are held) of clip((x - x_min) / (x_max - x_min), 0, 1); x is the normalized force,
+    or the closure in m where the gripper senses no force. A real gripper's Phi is this with `held=None`."""
+    phi = 0.0
+    for i, band in enumerate(bands):
+        lo, hi = band.opening
+        if not lo <= opening <= hi or (held is not None and not held[i]):
+            continue
+        x_min, x_max = band.bounds
+        phi = max(phi, float(np.clip((x - x_min) / (x_max - x_min), 0.0, 1.0)))
+    return phi
+
+
 def mount_robot(arena: mjcf.RootElement, arm: ArmSpec, gripper: GripperSpec, base_pos=(0.0, 0.0, 0.0)) -> None:
     """Attach the gripper to the arm's flange and the arm to the arena at `base_pos`."""
     arm.model.find("site", arm.flange_site).attach(gripper.model)
@@ -175,18 +189,9 @@ class Task:
         closure (m). `needs_contact=False` gives the sensor-only value (what a real gripper can report)."""
         r, cfg = self.robot, self.config
         needs_contact = cfg.grasp_needs_contact if needs_contact is None else needs_contact
-        opening = r.gripper_opening()
         x = r.gripper_force() if r.gripper.force_sensor else r.gripper.width_open - r.gripper_width()
-        phi = 0.0
-        for i, band in enumerate(cfg.grasp_bands):
-            lo, hi = band.opening
-            if not lo <= opening <= hi:
-                continue
-            if needs_contact and r.contacts_with_fingers(self.object_ids[i]) < 2:
-                continue
-            x_min, x_max = band.bounds
-            phi = max(phi, float(np.clip((x - x_min) / (x_max - x_min), 0.0, 1.0)))
-        return phi
+        held = [not needs_contact or r.contacts_with_fingers(b) >= 2 for b in self.object_ids]
+        return band_potential(cfg.grasp_bands, r.gripper_opening(), x, held)
 
     # --- helpers shared by tasks
     def object_pos(self, i: int = 0) -> np.ndarray:

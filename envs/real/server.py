@@ -105,7 +105,7 @@ class CameraSource:
             next_t += self.period
             self._stop.wait(max(0.0, next_t - time.monotonic()))
 
-    def newest(self, after: int = -1, timeout: float = 2.0) -> tuple[bytes, float, int]:
+    def newest(self, after: int = 0, timeout: float = 2.0) -> tuple[bytes, float, int]:
         """The newest JPEG newer than frame number `after`: (bytes, capture time, frame number)."""
         self.start()
         with self._new:
@@ -308,7 +308,7 @@ class RobotServer:
             return cam
 
         def frames() -> Iterator[bytes]:
-            seen = -1
+            seen = 0
             while True:
                 try:
                     jpeg, stamp, seen = cam.newest(after=seen)

@@ -70,8 +70,17 @@ class ArmDriver(ABC):
 class CameraSource:
     """A camera the server streams: `grab()` returns an RGB frame; frames are taken on a thread at `fps`."""
 
-    def __init__(self, name: str, grab: Callable[[], np.ndarray], fps: float = 20.0, quality: int = 90):
+    def __init__(
+        self,
+        name: str,
+        grab: Callable[[], np.ndarray],
+        fps: float = 20.0,
+        quality: int = 90,
+        release: Callable[[], None] | None = None,
+    ):
+        """`release` runs on the camera's thread when it stops (a GL context must be freed where it was made)."""
         self.name, self._grab, self.period, self.quality = name, grab, 1.0 / fps, quality
+        self._release = release
         self.jpeg: bytes | None = None
         self.stamp = 0.0
         self.frames = 0
@@ -86,6 +95,13 @@ class CameraSource:
             self._thread.start()
 
     def _run(self) -> None:
+        try:
+            self._capture()
+        finally:
+            if self._release is not None:
+                self._release()
+
+    def _capture(self) -> None:
         next_t = time.monotonic()
         while not self._stop.is_set():
             try:

@@ -79,7 +79,10 @@ class SimDriver(ArmDriver):
                 "progress": w.progress(),
                 "stage": w.stage(),
                 "object_in_workspace": w.object_in_workspace(),
-                "objects": [{"pos": p.tolist(), "mat": m.reshape(-1).tolist()} for p, m in w.objects()],
+                "objects": [
+                    {"pos": p.tolist(), "mat": m.reshape(-1).tolist(), "vel": v.tolist()}
+                    for (p, m), v in zip(w.objects(), w.object_velocities(), strict=True)
+                ],
                 "target_pos": np.asarray(w.target_pos(), float).tolist(),
             }
         }
@@ -105,7 +108,12 @@ def sim_cameras(driver: SimDriver, server_lock: threading.RLock, size: int, fps:
             with server_lock:
                 return state["renderer"].render(driver.robot.data, cam)
 
-        sources[key] = CameraSource(key, grab, fps=fps)
+        def release(state=state) -> None:
+            if state["renderer"] is not None:
+                state["renderer"].close()
+                state["renderer"] = None
+
+        sources[key] = CameraSource(key, grab, fps=fps, release=release)
     return sources
 
 

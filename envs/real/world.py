@@ -133,8 +133,9 @@ class RealWorld(World):
         s = self.robot.state()
         parts = [s.tcp_pos, mat_to_quat(s.tcp_mat), s.tcp_vel, [s.gripper_opening, s.gripper_force, gripper_closed]]
         if self.has_objects:
-            for p, m in self.objects():
-                parts += [p, mat_to_quat(m)]
+            objs = self.robot.extras().get("objects", self.client.last.get("objects"))
+            for (p, m), o in zip(self.objects(), objs, strict=True):
+                parts += [p, mat_to_quat(m), o.get("vel", np.zeros(6))]
             parts.append(self.target_pos())
         return np.concatenate(parts).astype(np.float32)
 

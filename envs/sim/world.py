@@ -101,6 +101,11 @@ class SimWorld(World):
         t = self.task
         return [(t.object_pos(i), t.object_mat(i)) for i in range(len(t.object_ids))]
 
+    def object_velocities(self) -> list[np.ndarray]:
+        """Linear then angular velocity (6) of every task object."""
+        qvel, dofs = self.robot.data.qvel, self.task.object_dofs
+        return [qvel[a : a + 6].copy() for a in dofs]
+
     def target_pos(self) -> np.ndarray:
         return self.task.target_pos()
 

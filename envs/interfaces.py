@@ -115,11 +115,14 @@ class World(ABC):
     def flat_state(self, gripper_closed: bool) -> np.ndarray:
         """The flat privileged state of `env.state()`."""
 
+    restorable: bool = False  # can `restore` put the scene back as it was (only a sim can)?
+
     def snapshot(self) -> dict:
-        raise NotImplementedError(f"{type(self).__name__} cannot be snapshotted (only the sim can)")
+        """What `restore` needs; {} where the scene cannot be put back (a real robot)."""
+        return {}
 
     def restore(self, snap: dict) -> None:
-        raise NotImplementedError(f"{type(self).__name__} cannot be restored (only the sim can)")
+        raise NotImplementedError(f"{type(self).__name__} cannot be restored: a real scene cannot be put back")
 
     def render(self, height: int, width: int) -> np.ndarray:
         """A third-person RGB view for `render_mode='rgb_array'`."""

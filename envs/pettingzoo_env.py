@@ -19,6 +19,7 @@ from pettingzoo import ParallelEnv
 
 from envs.interfaces import World
 from envs.sim.geometry import euler_xyz_to_mat, mat_to_euler_xyz, rot6d
+from envs.success import make_detector
 
 if TYPE_CHECKING:
     from envs.tasks.base import Task
@@ -53,6 +54,8 @@ class HarcParallelEnv(ParallelEnv):
         gripper_command_in_proprio: bool = True,
         proprio_noise_std: float = 0.0,
         state_noise_std: float = 0.0,
+        reward: str = "sim",
+        classifier: str = "",
     ):
         if obs_mode not in OBS_MODES:
             raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {obs_mode!r}")
@@ -101,6 +104,11 @@ class HarcParallelEnv(ParallelEnv):
             world = task.make_world(self.home_pos, self.home_mat, visual_randomization=self.visual_randomization)
         self.world = world
         self.robot = world.robot
+        # r_task's source (docs/design.md §6): ground truth (None), the success classifier or a human key
+        self.reward_source = reward
+        self.success_detector = make_detector(reward, classifier)
+        if hasattr(self.success_detector, "check"):
+            self.success_detector.check(self)
         self._ws_low, self._ws_high = np.array(cfg.workspace_low), np.array(cfg.workspace_high)
         # observation keys of the scene cameras: the camera name without its model prefix ("arm/head" -> "head")
         self.scene_camera_keys = [cam.split("/")[-1] for cam in cfg.scene_cameras]
@@ -159,6 +167,8 @@ class HarcParallelEnv(ParallelEnv):
             self._rng = np.random.default_rng(int(seed))
         self._has_reset = True
         self._reset_sim(self._rng)
+        if self.success_detector is not None:
+            self.success_detector.reset()
         self.agents = list(self.possible_agents)
         phi = self._potential()
         info = self._info(0.0, 0.0, phi, phi, 0.0, False)
@@ -197,11 +207,13 @@ class HarcParallelEnv(ParallelEnv):
         robot.command_pose(target_pos, target_mat)
         self.num_cycles += 1
         phi_next = self._potential()
-        success = self.world.success()
+        success = self.world.success() if self.success_detector is None else self.success_detector(self)
         penalty = self.switch_penalty if flip else 0.0
         r_task = 1.0 if success else 0.0
         r_grasp = self.shaping_gamma * phi_next - phi + penalty
         info = self._info(r_task, r_grasp, phi, phi_next, penalty, success)
+        if self.success_detector is not None and self.world.has_ground_truth:
+            info["true_success"] = float(self.world.success())  # what the detector is measured against
         # the time limit, or the object out of the arm's reach (nothing left to do in this episode)
         truncated = (not success) and (self.num_cycles >= self.max_cycles or info["object_in_workspace"] < 0.5)
         agents = self.agents
@@ -357,6 +369,11 @@ class HarcParallelEnv(ParallelEnv):
             "rng": self._rng.bit_generator.state,
             "noise_rng": self._noise_rng.bit_generator.state,
         }
+
+    @property
+    def restorable(self) -> bool:
+        """Can `restore` continue an episode exactly (the sim), or must a resumed run start a new one (real)?"""
+        return self.world.restorable
 
     def restore(self, snap: dict) -> None:
         """Continue exactly from a `snapshot()` of an env built with the same arguments."""

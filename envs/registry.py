@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import json
 from collections.abc import Callable
 
 from pettingzoo.utils import parallel_to_aec, wrappers
@@ -28,6 +29,21 @@ def task_class(env_id: str) -> type[Task]:
     return getattr(importlib.import_module(module), cls)
 
 
+def parse_cameras(cameras):
+    """`cameras` as given on a command line: "" (none), "server", or JSON {key: device index, file or URL}."""
+    if not isinstance(cameras, str):
+        return cameras
+    if cameras in ("", "server"):
+        return cameras or None
+    try:
+        parsed = json.loads(cameras)
+    except json.JSONDecodeError as err:
+        raise ValueError(f"cameras must be 'server' or JSON {{key: source}}, got {cameras!r} ({err})") from None
+    if not isinstance(parsed, dict):
+        raise ValueError(f"cameras JSON must be an object {{key: source}}, got {cameras!r}")
+    return {k: int(v) if isinstance(v, str) and v.isdigit() else v for k, v in parsed.items()}
+
+
 def make(
     env_id: str,
     backend: str = "sim",
@@ -42,6 +58,7 @@ def make(
     `cameras` {observation key: OpenCV source} or "server" (the server's streams); `robot_token` defaults
     to $HARC_ROBOT_TOKEN."""
     task_cls = task_class(env_id)
+    cameras = parse_cameras(cameras)
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; available backends: {', '.join(BACKENDS)}")
     if backend == "sim":

@@ -200,6 +200,14 @@ class EnvConfig:
     state_noise_std: float = _f(0.0, "Gaussian noise (std) on the privileged state features")
     image_noise_std: float = _f(0.0, "Gaussian pixel noise (std, in 0-255 units)")
     visual_randomization: bool = _f(False, "randomize lighting, colours and camera poses per episode")
+    # DESIGN §6: the backend, and where r_task comes from
+    backend: str = _f("sim", "sim: MuJoCo in this process; real: a robot server (--robot-url)", ("sim", "real"))
+    robot_url: str = _f("", "the robot server (backend real), e.g. http://127.0.0.1:8765; token: $HARC_ROBOT_TOKEN")
+    cameras: str = _f("", "backend real: 'server' (its streams) or JSON {key: device index, file or URL}")
+    reward: str = _f(
+        "sim", "r_task from ground truth, the success classifier or a human key", ("sim", "classifier", "human")
+    )
+    classifier: str = _f("", "success classifier checkpoint (reward classifier; python -m trainers.train_classifier)")
 
 
 # the first version's run configs kept env options in `train` under other names

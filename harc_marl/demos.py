@@ -87,7 +87,8 @@ def load_demos(path: str | os.PathLike, buffer: ReplayBuffer, env_id: str, env_o
     if header["env_id"] != env_id:
         raise ValueError(f"{path}: demos were recorded on {header['env_id']!r}, not {env_id!r}")
     recorded = header.get("env_options", {"obs_mode": header["obs_mode"]})
-    differ = sorted(k for k in recorded if k in env_options and recorded[k] != env_options[k])
+    connection = {"robot_url", "cameras", "classifier"}  # where the data came from, not what it is
+    differ = sorted(k for k in recorded if k in env_options and k not in connection and recorded[k] != env_options[k])
     if differ:
         what = ", ".join(f"{k} {recorded[k]!r} (the run: {env_options[k]!r})" for k in differ)
         raise ValueError(f"{path}: demos were recorded with other env options: {what}")

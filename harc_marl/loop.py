@@ -7,12 +7,15 @@ one only has to implement the same four methods, and neither component needs to 
 
 from __future__ import annotations
 
+import logging
 from typing import Protocol
 
 import numpy as np
 
 from harc_marl.agents.core import AgentCore, Policy
 from harc_marl.replay import MixedSampler, ReplayBuffer
+
+logger = logging.getLogger(__name__)
 
 
 class Transport(Protocol):
@@ -122,7 +125,7 @@ class ActorWorker:
         if self.env.agents:
             return None
         self.episodes += 1
-        return {
+        record = {
             "success": float(info["is_success"]),
             "intervention_rate": self.episode_intervened / self.episode_steps,
             "episode_steps": self.episode_steps,
@@ -130,6 +133,9 @@ class ActorWorker:
             "max_stage": self.episode_max_stage,
             "episode": self.episodes,
         }
+        if "true_success" in info:  # a classifier or human gave r_task: what ground truth said (docs/design.md §6)
+            record["true_success"] = float(info["true_success"])
+        return record
 
     def state_dict(self) -> dict:
         return {
@@ -145,8 +151,12 @@ class ActorWorker:
         }
 
     def load_state_dict(self, s: dict) -> None:
-        self.env.restore(s["env"])
-        self.obs, self.info = s["obs"], s["info"]
+        if getattr(self.env, "restorable", True):
+            self.env.restore(s["env"])
+            self.obs, self.info = s["obs"], s["info"]
+        else:  # a real robot's scene cannot be put back: the episode in progress is dropped, a new one starts
+            logger.warning("the env cannot be restored (real backend): the next step starts a new episode")
+            self.env.agents = []
         self.operator.load_state_dict(s["operator"])
         self.policy.load_state_dict(s["policy"])
         self.policy.version = int(s["policy_version"])

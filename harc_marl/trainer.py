@@ -494,7 +494,11 @@ class Trainer:
         env = self.eval_env_factory()
         devices = [self.device.index or 0] if self.device.type == "cuda" else []
         with torch.random.fork_rng(devices=devices):  # evaluation never shifts the training random streams
-            return self._evaluate_on(env, t)
+            result = self._evaluate_on(env, t)
+        if not getattr(self.env, "restorable", True):
+            # one real robot: the evaluation moved it, so the training episode it interrupted ends here
+            self.env.agents = []
+        return result
 
     def _evaluate_on(self, env, t) -> dict:
         try:

@@ -184,7 +184,12 @@ def test_the_expert_succeeds_through_the_sim_server_as_in_the_sim(sim_server):
 
 def test_pixels_over_the_sim_servers_camera_streams(sim_server):
     env = envs.make(
-        "tennis_ball_pnp_v0", backend="real", robot_url=sim_server.url, obs_mode="pixels", image_size=48, cameras="server"
+        "tennis_ball_pnp_v0",
+        backend="real",
+        robot_url=sim_server.url,
+        obs_mode="pixels",
+        image_size=48,
+        cameras="server",
     )
     obs, _ = env.reset(seed=3)
     first = obs["arm"]["side"].copy()

@@ -123,8 +123,12 @@ def env_kwargs(cfg: RunConfig) -> dict:
     return dataclasses.asdict(cfg.env)
 
 
-def make_env(cfg: RunConfig):
-    return envs.make(cfg.train.env, **env_kwargs(cfg))
+def make_env(cfg: RunConfig, for_eval: bool = False):
+    """The run's env; evaluations in the sim judge success by ground truth, whatever gives r_task in training."""
+    kwargs = env_kwargs(cfg)
+    if for_eval and kwargs["backend"] == "sim":
+        kwargs.update(reward="sim", classifier="")
+    return envs.make(cfg.train.env, **kwargs)
 
 
 def record_demos(
@@ -297,7 +301,7 @@ def train(
             cfg,
             run_dir,
             make_env=lambda: make_env(cfg),
-            make_eval_env=lambda: make_env(cfg),
+            make_eval_env=lambda: make_env(cfg, for_eval=True),
             make_expert=envs.make_expert,
             demo_path=use_demos,
             resume=resume,

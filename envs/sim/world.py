@@ -31,6 +31,8 @@ class SimCamera(Camera):
 class SimWorld(World):
     """A task's MuJoCo scene as the env's world (ground truth for success, potential and object poses)."""
 
+    restorable = True
+
     def __init__(self, task, home_pos: np.ndarray, home_mat: np.ndarray, visual_randomization: bool = False):
         cfg = task.config
         self.task = task

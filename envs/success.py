@@ -1,0 +1,96 @@
+"""Where the task reward comes from (docs/design.md §6): `reward="sim" | "classifier" | "human"`.
+
+`sim` asks the world's ground truth (the simulator, or the sim server's report). `classifier` runs the
+learned success classifier (`python -m trainers.train_classifier`) on its scene camera after every step.
+`human` ends the episode with success when a person presses a key (default `s`; pynput, the
+`harc-marl[keyboard]` extra). Each gives r_task = 1 and ends the episode exactly as ground truth does.
+"""
+
+from __future__ import annotations
+
+import threading
+
+REWARD_SOURCES = ("sim", "classifier", "human")
+
+
+class ClassifierSuccess:
+    """Success when the classifier's P(success) of its camera's newest frame exceeds its threshold."""
+
+    def __init__(self, path: str):
+        from harc_marl.classifier import SuccessClassifier  # torch only where a classifier is used
+
+        self.path = path
+        self.classifier = SuccessClassifier.load(path)
+        self.last_probability = 0.0
+
+    def check(self, env) -> None:
+        """Refuse a classifier made for another task or for a camera the env does not have."""
+        clf, name = self.classifier, env.metadata["name"]
+        if clf.env_id and clf.env_id != name:
+            raise ValueError(f"{self.path}: classifier trained on {clf.env_id}, not {name}")
+        if clf.camera not in env.scene_camera_keys:
+            raise ValueError(f"{self.path}: classifier reads camera {clf.camera!r}; {name} has {env.scene_camera_keys}")
+
+    def reset(self) -> None:
+        self.last_probability = 0.0
+
+    def __call__(self, env) -> bool:
+        clf = self.classifier
+        frame, _ = env.world.camera(clf.camera, clf.image_size).read()
+        self.last_probability = float(clf.probability(frame))
+        return self.last_probability > clf.threshold
+
+
+class HumanSuccess:
+    """Success when `key` was pressed since the last step (`press()` does the same from any UI or a test)."""
+
+    def __init__(self, key: str = "s", listen: bool = True):
+        self.key = key
+        self._pressed = threading.Event()
+        self._listener = None
+        if listen:
+            from harc_marl.teleop import DeviceUnavailable
+
+            try:
+                from pynput import keyboard
+            except Exception as err:  # ImportError, or no display for the X backend
+                raise DeviceUnavailable(
+                    f"reward='human' needs a keyboard listener: pip install 'harc-marl[keyboard]' ({err})"
+                ) from err
+            self._listener = keyboard.Listener(on_press=self._on_press)
+            self._listener.start()
+
+    def _on_press(self, key) -> None:
+        if getattr(key, "char", None) == self.key:
+            self.press()
+
+    def press(self) -> None:
+        self._pressed.set()
+
+    def reset(self) -> None:
+        self._pressed.clear()
+
+    def __call__(self, env) -> bool:
+        if self._pressed.is_set():
+            self._pressed.clear()
+            return True
+        return False
+
+    def close(self) -> None:
+        if self._listener is not None:
+            self._listener.stop()
+
+
+def make_detector(reward: str, classifier: str = "", human_key: str = "s"):
+    """None for ground truth, else the detector of `reward`."""
+    if reward not in REWARD_SOURCES:
+        raise ValueError(f"reward must be one of {REWARD_SOURCES}, got {reward!r}")
+    if reward == "classifier":
+        if not classifier:
+            raise ValueError("reward='classifier' needs classifier=<path> (python -m trainers.train_classifier)")
+        return ClassifierSuccess(classifier)
+    if classifier:
+        raise ValueError(f"classifier={classifier!r} is only used with reward='classifier' (got reward={reward!r})")
+    if reward == "human":
+        return HumanSuccess(human_key)
+    return None

@@ -1,0 +1,118 @@
+"""The learned success classifier (docs/design.md §6): a small CNN on one scene camera, P(success | frame).
+
+On a real robot nothing tells the env that the task succeeded; this network, trained on scene frames
+labelled while demonstrations were recorded (in the sim: by ground truth), does. Its checkpoint holds
+weights and plain settings only, so it loads with `torch.load(..., weights_only=True)`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from harc_marl import checkpoint
+from harc_marl.nets import SmallCNN, SpatialEmbedding
+
+FORMAT = "harc-success-classifier"
+
+
+class SuccessNet(nn.Module):
+    """SmallCNN -> spatial softmax-free embedding -> MLP -> one logit; input uint8 (B, H, W, 3)."""
+
+    def __init__(self, image_size: int, hidden: int = 64):
+        super().__init__()
+        self.cnn = SmallCNN()
+        with torch.no_grad():
+            h = self.cnn(torch.zeros(1, 3, image_size, image_size)).shape[-1]
+        self.pool = SpatialEmbedding(self.cnn.out_channels, h, h)
+        self.head = nn.Sequential(nn.Linear(self.cnn.out_channels * 8, hidden), nn.ReLU(), nn.Linear(hidden, 1))
+
+    def forward(self, img: torch.Tensor) -> torch.Tensor:
+        x = img.permute(0, 3, 1, 2).float().div(255.0)
+        return self.head(self.pool(self.cnn(x))).squeeze(-1)
+
+
+class SuccessClassifier:
+    """A trained `SuccessNet` with its camera, image size and decision threshold."""
+
+    def __init__(self, net: SuccessNet, camera: str, image_size: int, threshold: float = 0.5, env_id: str = ""):
+        if not 0.0 < threshold < 1.0:
+            raise ValueError(f"classifier threshold must be in (0, 1), got {threshold}")
+        self.net, self.camera, self.image_size, self.threshold, self.env_id = net, camera, image_size, threshold, env_id
+        self.net.eval()
+
+    @torch.no_grad()
+    def probability(self, frames: np.ndarray) -> np.ndarray:
+        """P(success) of frames (H, W, 3) or (B, H, W, 3) uint8."""
+        x = torch.as_tensor(np.asarray(frames))
+        single = x.dim() == 3
+        if single:
+            x = x[None]
+        if tuple(x.shape[1:]) != (self.image_size, self.image_size, 3):
+            raise ValueError(
+                f"classifier expects ({self.image_size}, {self.image_size}, 3) frames, got {tuple(x.shape[1:])}"
+            )
+        p = torch.sigmoid(self.net(x)).numpy()
+        return p[0] if single else p
+
+    def __call__(self, frame: np.ndarray) -> bool:
+        return bool(self.probability(frame) > self.threshold)
+
+    def save(self, path) -> None:
+        checkpoint.save(
+            path,
+            {
+                "format": FORMAT,
+                "state_dict": self.net.state_dict(),
+                "camera": self.camera,
+                "image_size": self.image_size,
+                "threshold": self.threshold,
+                "env_id": self.env_id,
+            },
+        )
+
+    @classmethod
+    def load(cls, path) -> SuccessClassifier:
+        payload = checkpoint.load(path)
+        if payload.get("format") != FORMAT:
+            raise ValueError(f"{path}: not a success classifier (format {payload.get('format')!r})")
+        net = SuccessNet(int(payload["image_size"]))
+        net.load_state_dict(payload["state_dict"])
+        return cls(net, payload["camera"], int(payload["image_size"]), float(payload["threshold"]), payload["env_id"])
+
+
+def train_classifier(
+    frames: np.ndarray,
+    labels: np.ndarray,
+    epochs: int = 8,
+    batch_size: int = 128,
+    lr: float = 1e-3,
+    seed: int = 0,
+    log=print,
+) -> SuccessNet:
+    """Fit a `SuccessNet` with a class-balanced BCE loss (successes are the rarer frames) and random shifts."""
+    from harc_marl.augment import random_shift
+
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    net = SuccessNet(frames.shape[1])
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    pos = max(1, int(labels.sum()))
+    pos_weight = torch.tensor((len(labels) - pos) / pos)
+    loss_fn = nn.BCEWithLogitsLoss(pos_weight=pos_weight)
+    x_all, y_all = torch.as_tensor(frames), torch.as_tensor(labels, dtype=torch.float32)
+    for epoch in range(epochs):
+        order = rng.permutation(len(labels))
+        total = 0.0
+        for i in range(0, len(order), batch_size):
+            idx = torch.as_tensor(order[i : i + batch_size])
+            x = random_shift(x_all[idx], pad=2)
+            loss = loss_fn(net(x), y_all[idx])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += loss.item() * len(idx)
+        log(f"epoch {epoch + 1}/{epochs}: loss {total / len(labels):.4f}")
+    net.eval()
+    return net

@@ -1,0 +1,158 @@
+"""Train the success classifier of a task (docs/design.md §6) on scene frames labelled while demos are recorded.
+
+    python -m trainers.train_classifier --env tennis_ball_pnp_v0 --out runs/classifier/tennis.pt
+    python -m trainers.harc --env tennis_ball_pnp_v0 --reward classifier --classifier runs/classifier/tennis.pt
+
+Frames come from the scripted expert's episodes (sometimes with a stretch of random actions, so failures
+and odd states are seen too) and, after each success, from the arm backing away from the placed object
+(the frames a successful episode ends on). In the sim, ground truth labels every frame; on a real robot
+the same recorder is used with a person's key presses. Held-out episodes (other seeds) measure accuracy,
+balanced accuracy and the rates on success and non-success frames; the figures go to `<out>.json`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+import envs  # noqa: E402
+from harc_marl.classifier import SuccessClassifier, train_classifier  # noqa: E402
+from harc_marl.cli import HelpFormatter  # noqa: E402
+
+
+def record_frames(
+    env_id: str,
+    episodes: int,
+    seed: int,
+    camera: str,
+    image_size: int,
+    visual_randomization: bool,
+    random_share: float = 0.3,
+    after_success: int = 15,
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """(frames (N, H, W, 3) uint8, labels (N,) 0/1, counts) from `episodes` expert episodes of seeds seed, seed+1..."""
+    env = envs.make(env_id, obs_mode="state", visual_randomization=visual_randomization)
+    if camera not in env.scene_camera_keys:
+        raise ValueError(f"{env_id} has no scene camera {camera!r}; it has {env.scene_camera_keys}")
+    cam = env.world.camera(camera, image_size)
+    expert, rng = envs.make_expert(env), np.random.default_rng(seed)
+    frames, labels = [], []
+    successes = 0
+
+    def grab() -> None:
+        frames.append(cam.read()[0])
+        labels.append(int(env.world.success()))
+
+    for ep in range(episodes):
+        env.reset(seed=seed + ep)
+        expert.reset()
+        grab()
+        noisy_from = int(rng.integers(10, 80)) if rng.random() < random_share else -1
+        t, info = 0, {}
+        while env.agents:
+            if 0 <= noisy_from <= t < noisy_from + 15:
+                action = {"arm": rng.uniform(-1, 1, 6).astype(np.float32), "gripper": np.int64(rng.integers(3))}
+            else:
+                action = expert.act()
+            _, _, _, _, infos = env.step(action)
+            info = infos["arm"]
+            grab()
+            t += 1
+        if info.get("is_success"):
+            successes += 1
+            robot = env.robot
+            for _ in range(after_success):  # back away from the placed object: the frames success ends on
+                s = robot.state()
+                robot.command_pose(s.tcp_pos + np.array([0.0, 0.0, 0.015]) + rng.normal(0, 0.004, 3), s.tcp_mat)
+                grab()
+    env.close()
+    y = np.asarray(labels, np.int64)
+    counts = {"episodes": episodes, "expert_successes": successes, "frames": len(y), "success_frames": int(y.sum())}
+    return np.stack(frames), y, counts
+
+
+def scores(prob: np.ndarray, labels: np.ndarray, threshold: float) -> dict:
+    pred = prob > threshold
+    pos, neg = labels == 1, labels == 0
+    tpr = float(pred[pos].mean()) if pos.any() else float("nan")
+    tnr = float((~pred[neg]).mean()) if neg.any() else float("nan")
+    return {
+        "accuracy": float((pred == pos).mean()),
+        "balanced_accuracy": (tpr + tnr) / 2,
+        "true_positive_rate": tpr,
+        "true_negative_rate": tnr,
+        "false_positives": int((pred & neg).sum()),
+        "false_negatives": int((~pred & pos).sum()),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="python -m trainers.train_classifier", description=__doc__.split("\n\n")[0], formatter_class=HelpFormatter
+    )
+    p.add_argument("--env", default="tennis_ball_pnp_v0", choices=envs.ENV_IDS)
+    p.add_argument("--out", default="", help="checkpoint path (default runs/classifier/<env>.pt)")
+    p.add_argument("--episodes", type=int, default=80, help="training episodes (seeds 0..)")
+    p.add_argument("--eval-episodes", type=int, default=30, help="held-out episodes (seeds 100000..)")
+    p.add_argument("--camera", default="", help="scene camera key (default: the task's first)")
+    p.add_argument("--image-size", type=int, default=64)
+    p.add_argument("--epochs", type=int, default=8)
+    p.add_argument("--threshold", type=float, default=0.5, help="P(success) above which the episode succeeds")
+    p.add_argument("--visual-randomization", action=argparse.BooleanOptionalAction, default=True)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=1)
+    args = p.parse_args(argv)
+    if args.episodes < 1 or args.eval_episodes < 1:
+        p.error("--episodes and --eval-episodes must be >= 1")
+    if not 0 < args.threshold < 1:
+        p.error("--threshold must be in (0, 1)")
+    torch.set_num_threads(args.threads)
+    out = Path(args.out or f"runs/classifier/{args.env}.pt")
+    camera = args.camera or envs.make(args.env, obs_mode="state").scene_camera_keys[0]
+    t0 = time.time()
+    x, y, train_counts = record_frames(
+        args.env, args.episodes, args.seed, camera, args.image_size, args.visual_randomization
+    )
+    x_eval, y_eval, eval_counts = record_frames(
+        args.env, args.eval_episodes, 100_000 + args.seed, camera, args.image_size, args.visual_randomization
+    )
+    print(f"frames: train {train_counts}, held-out {eval_counts} ({time.time() - t0:.0f} s)", flush=True)
+    if y.sum() == 0:
+        print("no success frame was recorded: the expert never succeeded", file=sys.stderr)
+        return 1
+    net = train_classifier(x, y, epochs=args.epochs, seed=args.seed)
+    clf = SuccessClassifier(net, camera, args.image_size, args.threshold, env_id=args.env)
+    report = {
+        "env": args.env,
+        "camera": camera,
+        "image_size": args.image_size,
+        "threshold": args.threshold,
+        "visual_randomization": args.visual_randomization,
+        "train": {**train_counts, **scores(clf.probability(x), y, args.threshold)},
+        "held_out": {**eval_counts, **scores(clf.probability(x_eval), y_eval, args.threshold)},
+        "seconds": round(time.time() - t0, 1),
+        "command": "python -m trainers.train_classifier " + " ".join(argv if argv is not None else sys.argv[1:]),
+    }
+    out.parent.mkdir(parents=True, exist_ok=True)
+    clf.save(out)
+    out.with_suffix(".json").write_text(json.dumps(report, indent=2))
+    h = report["held_out"]
+    print(
+        f"held-out: accuracy {h['accuracy']:.4f}, balanced {h['balanced_accuracy']:.4f} "
+        f"(success frames {h['true_positive_rate']:.3f}, others {h['true_negative_rate']:.3f}; "
+        f"{h['success_frames']} of {h['frames']} frames are successes) -> {out}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -104,15 +104,15 @@ class HarcParallelEnv(ParallelEnv):
             world = task.make_world(self.home_pos, self.home_mat, visual_randomization=self.visual_randomization)
         self.world = world
         self.robot = world.robot
+        self._ws_low, self._ws_high = np.array(cfg.workspace_low), np.array(cfg.workspace_high)
+        # observation keys of the scene cameras: the camera name without its model prefix ("arm/head" -> "head")
+        self.scene_camera_keys = [cam.split("/")[-1] for cam in cfg.scene_cameras]
+        self._cameras: dict = {}
         # r_task's source (docs/design.md §6): ground truth (None), the success classifier or a human key
         self.reward_source = reward
         self.success_detector = make_detector(reward, classifier)
         if hasattr(self.success_detector, "check"):
             self.success_detector.check(self)
-        self._ws_low, self._ws_high = np.array(cfg.workspace_low), np.array(cfg.workspace_high)
-        # observation keys of the scene cameras: the camera name without its model prefix ("arm/head" -> "head")
-        self.scene_camera_keys = [cam.split("/")[-1] for cam in cfg.scene_cameras]
-        self._cameras: dict = {}
 
         self.possible_agents = [ARM, GRIPPER]
         self.agents: list[str] = []

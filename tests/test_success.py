@@ -1,0 +1,127 @@
+"""Where r_task comes from (DESIGN §6, issue #14 items 6-7): the success classifier, a human key, and a
+training run against the sim server with `--backend real`."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+import envs
+from envs.real.server import ServerThread
+from envs.real.sim_server import build_server
+from envs.success import HumanSuccess, make_detector
+from harc_marl import checkpoint
+from harc_marl.classifier import SuccessClassifier, SuccessNet, train_classifier
+from harc_marl.metrics import read_jsonl
+from tests.agent_fixtures import SMALL_RUN_FLAGS
+from trainers import harc as harc_cli
+from trainers import train_classifier as clf_cli
+
+STAY = {"gripper": np.int64(1)}
+
+
+def squares(n: int, rng) -> tuple[np.ndarray, np.ndarray]:
+    """Noisy 32 px frames; label 1 where a bright square sits in the lower right."""
+    x = rng.integers(0, 80, (n, 32, 32, 3), dtype=np.uint8)
+    y = rng.integers(0, 2, n)
+    x[y == 1, 18:28, 18:28] = 230
+    return x, y
+
+
+def rigged(path, bias: float, env_id: str = "tennis_ball_pnp_v0") -> str:
+    """A classifier that always (bias > 0) or never (bias < 0) says success."""
+    net = SuccessNet(32)
+    with torch.no_grad():
+        net.head[-1].weight.zero_()
+        net.head[-1].bias.fill_(bias)
+    SuccessClassifier(net, "side", 32, 0.5, env_id).save(path)
+    return str(path)
+
+
+def test_classifier_learns_and_round_trips_with_weights_only(tmp_path):
+    rng = np.random.default_rng(0)
+    x, y = squares(600, rng)
+    net = train_classifier(x, y, epochs=4, log=lambda *_: None)
+    clf = SuccessClassifier(net, "side", 32, 0.5, "tennis_ball_pnp_v0")
+    x_test, y_test = squares(200, rng)
+    assert ((clf.probability(x_test) > 0.5) == (y_test == 1)).mean() > 0.95
+    clf.save(tmp_path / "c.pt")
+    assert torch.load(tmp_path / "c.pt", weights_only=True)["format"] == "harc-success-classifier"
+    again = SuccessClassifier.load(tmp_path / "c.pt")
+    np.testing.assert_allclose(again.probability(x_test), clf.probability(x_test), rtol=1e-6)
+    with pytest.raises(ValueError, match=r"expects \(32, 32, 3\) frames, got \(64, 64, 3\)"):
+        again.probability(np.zeros((64, 64, 3), np.uint8))
+    checkpoint.save(tmp_path / "other.pt", {"format": "harc-checkpoint"})
+    with pytest.raises(ValueError, match="not a success classifier"):
+        SuccessClassifier.load(tmp_path / "other.pt")
+
+
+def test_the_classifier_gives_r_task_and_ends_the_episode(tmp_path):
+    always = envs.make(
+        "tennis_ball_pnp_v0", obs_mode="state", reward="classifier", classifier=rigged(tmp_path / "a.pt", 10)
+    )
+    always.reset(seed=0)
+    _, rewards, terms, _, infos = always.step({"arm": np.zeros(6, np.float32), **STAY})
+    assert terms["arm"] and infos["arm"]["reward_task"] == 1.0 and infos["arm"]["true_success"] == 0.0
+    assert not always.agents
+    never = envs.make(
+        "tennis_ball_pnp_v0", obs_mode="state", reward="classifier", classifier=rigged(tmp_path / "n.pt", -10)
+    )
+    expert = envs.make_expert(never)
+    never.reset(seed=0)
+    expert.reset()
+    truth = []
+    for _ in range(150):
+        _, _, terms, _, infos = never.step(expert.act())
+        truth.append(infos["arm"]["true_success"])
+        assert not terms["arm"] and infos["arm"]["reward_task"] == 0.0
+        if not never.agents:
+            break
+    assert max(truth) == 1.0  # the expert succeeded; the classifier (rigged to say no) did not end the episode
+    with pytest.raises(ValueError, match="trained on pot_reset_v0, not tennis_ball_pnp_v0"):
+        envs.make("tennis_ball_pnp_v0", reward="classifier", classifier=rigged(tmp_path / "p.pt", 1, "pot_reset_v0"))
+    with pytest.raises(ValueError, match="needs classifier=<path>"):
+        make_detector("classifier")
+    with pytest.raises(ValueError, match="only used with reward='classifier'"):
+        make_detector("sim", classifier="x.pt")
+    with pytest.raises(ValueError, match="reward must be one of"):
+        make_detector("oracle")
+
+
+def test_a_human_key_ends_the_episode_with_success():
+    env = envs.make("tennis_ball_pnp_v0", obs_mode="state")
+    env.success_detector = key = HumanSuccess(listen=False)
+    env.reset(seed=0)
+    _, _, terms, _, infos = env.step({"arm": np.zeros(6, np.float32), **STAY})
+    assert not terms["arm"] and infos["arm"]["true_success"] == 0.0
+    key.press()
+    _, _, terms, _, infos = env.step({"arm": np.zeros(6, np.float32), **STAY})
+    assert terms["arm"] and infos["arm"]["reward_task"] == 1.0 and not env.agents
+    env.reset(seed=1)  # a press is for one step only
+    _, _, terms, _, _ = env.step({"arm": np.zeros(6, np.float32), **STAY})
+    assert not terms["arm"]
+
+
+def test_train_classifier_cli_writes_a_checkpoint_and_its_figures(tmp_path):
+    out = tmp_path / "c.pt"
+    clf_cli.main(["--episodes", "3", "--eval-episodes", "2", "--epochs", "1", "--image-size", "32", "--out", str(out)])
+    report = json.loads(out.with_suffix(".json").read_text())
+    assert report["held_out"]["frames"] > 100 and report["train"]["success_frames"] > 0
+    assert 0.0 <= report["held_out"]["accuracy"] <= 1.0
+    env = envs.make("tennis_ball_pnp_v0", obs_mode="state", reward="classifier", classifier=str(out))
+    env.reset(seed=5)
+    env.step({"arm": np.zeros(6, np.float32), **STAY})  # the classifier runs on the env's side camera
+
+
+def test_training_against_the_sim_server_with_the_real_backend(tmp_path):
+    with ServerThread(build_server("tennis_ball_pnp_v0")) as server:
+        flags = ["--backend", "real", "--robot-url", server.url, "--steps", "150", "--num-demos", "1"]
+        flags += ["--eval-every", "150", "--eval-episodes", "1", "--checkpoint-every", "100"]
+        harc_cli.main(["--out", str(tmp_path / "run"), *SMALL_RUN_FLAGS, *flags])
+        records = read_jsonl(tmp_path / "run" / "metrics.jsonl")
+        assert [r["step"] for r in records if r["kind"] == "eval"] == [150]
+        assert sum(r["episode_steps"] for r in records if r["kind"] == "episode") <= 150
+        # resume: the real scene cannot be put back, so the run goes on with a new episode
+        harc_cli.main(["--out", str(tmp_path / "run"), "--resume", "--steps", "200", "--no-progress"])
+        assert read_jsonl(tmp_path / "run" / "metrics.jsonl")[-1]["step"] == 200

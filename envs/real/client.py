@@ -80,7 +80,8 @@ class HttpRobot(Robot):
         self.realtime = bool(health["realtime"])
         self.pending_scene_seed: int | None = None  # set by the world before each reset (the sim server's scene)
         self._stamp = 0.0  # when `client.last` arrived
-        self._next_command = 0.0
+        self._woke: float | None = None  # when the last paced command_pose returned
+        self._overhead = 0.0  # running estimate of the time spent between commands (observations, policy)
 
     def _remember(self, d: dict) -> RobotState:
         self._stamp = time.monotonic()
@@ -95,20 +96,26 @@ class HttpRobot(Robot):
         body = pose_body(pos, mat, scene_seed=self.pending_scene_seed)
         self.pending_scene_seed = None
         self._remember(self.client.request("POST", "/reset", body))
-        self._next_command = time.monotonic()
+        self._woke = None
 
     def command_gripper(self, closed: bool) -> None:
         self._remember(self.client.request("POST", "/gripper", {"closed": bool(closed)}))
 
     def command_pose(self, pos: np.ndarray, mat: np.ndarray) -> None:
+        """Send the target; a real-time robot then moves for the control period, so return at its end (less
+        the time the caller spends between commands), and the next `state()` is measured after the motion."""
         now = self.state()
         pos, mat, _ = self.limits.limit_pose(now.tcp_pos, now.tcp_mat, pos, mat)
-        if self.realtime:  # one command per control period, as the robot's controller expects
-            wait = self._next_command - time.monotonic()
-            if wait > 0:
-                time.sleep(wait)
-            self._next_command = max(self._next_command + 1.0 / self.control_hz, time.monotonic())
+        period = 1.0 / self.control_hz
+        start = time.monotonic()
+        if self.realtime and self._woke is not None:
+            outside = min(start - self._woke, period / 2)
+            self._overhead = 0.8 * self._overhead + 0.2 * outside
         self._remember(self.client.request("POST", "/pose", pose_body(pos, mat)))
+        if self.realtime:
+            time.sleep(max(0.0, start + period - self._overhead - time.monotonic()))
+            self._woke = time.monotonic()
+            self._stamp = -1.0  # the state in the answer predates the motion: measure it again
 
     def stop(self) -> None:
         self._remember(self.client.request("POST", "/stop"))

@@ -1,11 +1,12 @@
 """Serve a MuJoCo task over the robot server protocol (docs/design.md §6), so the real path runs on loopback.
 
     python -m envs.real.sim_server --env tennis_ball_pnp_v0                 # http://127.0.0.1:8765
-    python -m envs.real.sim_server --env tennis_ball_pnp_v0 --realtime      # 10 Hz wall clock, like an arm
+    python -m envs.real.sim_server --env tennis_ball_pnp_v0 --realtime      # clients pace at 10 Hz, as for an arm
     python -m envs.real.sim_server --env ID --host 0.0.0.0 --token SECRET   # another address needs a token
 
 `SimDriver` is the `ArmDriver` of the sim (and the reference for writing one for a real arm): /pose steps
-the physics one control period (at once, or in real time with `--realtime`), /reset sets the scene up from
+the physics one control period at once (with `--realtime` the server says it moves in real time, so
+clients pace their commands at the control rate and measure the state after each period), /reset sets the scene up from
 the client's `scene_seed`, the state carries the sim's ground truth in `sim`, and `/sim/expert` answers
 with the scripted expert's action. Its cameras render the task's cameras on their own threads.
 """
@@ -16,7 +17,6 @@ import argparse
 import os
 import signal
 import threading
-import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -51,10 +51,7 @@ class SimDriver(ArmDriver):
         return self.robot.state()
 
     def move(self, pos: np.ndarray, mat: np.ndarray) -> None:
-        t0 = time.monotonic()
-        self.robot.command_pose(pos, mat)
-        if self.realtime:
-            time.sleep(max(0.0, 1.0 / self.control_hz - (time.monotonic() - t0)))
+        self.robot.command_pose(pos, mat)  # the period's physics at once; with --realtime the client paces
 
     def gripper(self, closed: bool) -> None:
         self.env.gripper_closed = bool(closed)  # the expert reads the commanded state here
@@ -122,7 +119,7 @@ def build_server(
     token: str | None = None,
     realtime: bool = False,
     camera_size: int = 64,
-    camera_fps: float = 20.0,
+    camera_fps: float = 30.0,
     watchdog_timeout: float = 0.3,
 ) -> RobotServer:
     driver = SimDriver(env_id, realtime=realtime)
@@ -159,9 +156,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--host", default="127.0.0.1", help="address to bind (not loopback: needs --token)")
     p.add_argument("--port", type=int, default=8765)
     p.add_argument("--token", default=os.environ.get("HARC_ROBOT_TOKEN", ""), help="required in every request")
-    p.add_argument("--realtime", action="store_true", help="one control period of wall clock per /pose")
+    p.add_argument("--realtime", action="store_true", help="tell clients to pace at the control rate, as for an arm")
     p.add_argument("--camera-size", type=int, default=64, help="px of the served camera frames")
-    p.add_argument("--camera-fps", type=float, default=20.0)
+    p.add_argument("--camera-fps", type=float, default=30.0)
     args = p.parse_args(argv)
     server = build_server(args.env, args.token or None, args.realtime, args.camera_size, args.camera_fps)
     try:

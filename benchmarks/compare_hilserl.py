@@ -33,6 +33,7 @@ import numpy as np  # noqa: E402
 
 from harc_marl.cli import HelpFormatter
 from harc_marl.config import METHOD_TABLE, METHODS, preset_conflicts  # noqa: E402
+from harc_marl.metrics import read_jsonl  # noqa: E402
 from harc_marl.report import plot_runs  # noqa: E402
 from trainers.common import (  # noqa: E402
     build_parser,
@@ -71,6 +72,14 @@ def summarize(results: dict, methods: list[str]) -> str:
                     cell += " (+inf%)" if r["mean"] > 0 else " (n/a)"
             cells.append(cell)
         lines.append(f"| `{task}` | " + " | ".join(cells) + " |")
+    lines += ["", "Wall clock to 90 % eval success (minutes per seed; - never within the budget):", "", head]
+    lines.append("|" + "---|" * (len(methods) + 1))
+    for task, per_method in results.items():
+        cells = []
+        for m in methods:
+            times = per_method[m].get("time_to_90", [])
+            cells.append(", ".join("-" if t is None else f"{t['elapsed_s'] / 60:.0f}" for t in times) or "-")
+        lines.append(f"| `{task}` | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -106,11 +115,20 @@ def plot_expert_data(task: str, per_method: dict, out: Path) -> Path:
     return out
 
 
+def time_to(run: Path, rate: float) -> dict | None:
+    """The first evaluation at or above `rate` success: its env step and wall-clock seconds (None: never)."""
+    for r in read_jsonl(run / "metrics.jsonl"):
+        if r["kind"] == "eval" and r["success_rate"] >= rate:
+            return {"step": r["step"], "elapsed_s": r.get("elapsed_s")}
+    return None
+
+
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--tasks", default="tennis_ball_pnp_v0", help="comma-separated env ids")
     p.add_argument("--methods", default="harc,hilserl", help=f"comma-separated, from {', '.join(METHODS)}")
-    p.add_argument("--seeds", type=int, default=3, help="seeds per (task, method): 0..N-1")
+    p.add_argument("--seeds", type=int, default=3, help="seeds per (task, method): first-seed .. first-seed + N - 1")
+    p.add_argument("--first-seed", type=int, default=0, help="the first seed (screening 0, held-out comparison 100)")
     p.add_argument("--steps", type=int, default=30000, help="env steps per run")
     p.add_argument("--obs", default="state", choices=["state", "pixels"], help="observation mode")
     p.add_argument("--image-size", type=int, default=64, help="camera size in pixels mode")
@@ -138,7 +156,8 @@ def main(argv=None) -> dict:
         p.error("--jobs must be >= 1")
     if args.jobs > 1 and args.threads != 1:
         p.error("--jobs > 1 runs one torch thread per run: leave --threads at 1")
-    ignored = ("tasks", "methods", "seeds", "out", "threads", "jobs")
+    ignored = ("tasks", "methods", "seeds", "first_seed", "out", "threads", "jobs")
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     same_for_all = {k: v for k, v in vars(args).items() if k not in ignored}
     try:
         check_settings(out, {**same_for_all, "trainer_args": trainer_args})
@@ -154,12 +173,12 @@ def main(argv=None) -> dict:
     env_options = env_kwargs(base)
     jobs = []
     for task in tasks:
-        for seed in range(args.seeds):
+        for seed in seeds:
             demos = out / task / f"demos_s{seed}.npz"
             if not demos.exists():  # one demo set per (task, seed), shared by every method
                 record_demos(task, args.num_demos, demos, env_options, seed=seed)
         for method in methods:
-            for s in range(args.seeds):
+            for s in seeds:
                 run_dir = out / task / method / f"s{s}"
                 if not (run_dir / "eval.json").exists():  # finished runs are skipped
                     jobs.append(run_config(base, task, method, s, run_dir, out / task / f"demos_s{s}.npz", vars(args)))
@@ -168,7 +187,7 @@ def main(argv=None) -> dict:
     for task in tasks:
         results[task] = {}
         for method in methods:
-            evals = [json.loads((out / task / method / f"s{s}" / "eval.json").read_text()) for s in range(args.seeds)]
+            evals = [json.loads((out / task / method / f"s{s}" / "eval.json").read_text()) for s in seeds]
             rates = [e["success_rate"] for e in evals]
             results[task][method] = {
                 "success_rates": rates,
@@ -178,11 +197,13 @@ def main(argv=None) -> dict:
                 "demo_transitions": [e["demo_transitions"] for e in evals],
                 "intervened_transitions": [e["intervened_transitions"] for e in evals],
                 "expert_episodes": [e["expert_episodes"] for e in evals],
+                "seeds": seeds,
+                "time_to_90": [time_to(out / task / method / f"s{s}", 0.9) for s in seeds],
                 "env_steps": args.steps,
                 "eval_episodes": args.eval_episodes,
                 "trainer_args": trainer_args,
             }
-        groups = {LABELS[m]: [out / task / m / f"s{s}" for s in range(args.seeds)] for m in methods}
+        groups = {LABELS[m]: [out / task / m / f"s{s}" for s in seeds] for m in methods}
         plot_runs(groups, out / f"{task}_curves.png", title=f"{task}, {args.obs} obs, {args.seeds} seeds")
         plot_expert_data(task, results[task], out / f"{task}_expert_data.png")
     (out / "results.json").write_text(json.dumps(results, indent=2))

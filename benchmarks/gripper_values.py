@@ -63,6 +63,10 @@ def query(core: AgentCore, obs: dict, a_c: np.ndarray) -> dict:
             q = method.q_values(core, critics["critic"], z, arm, torch.zeros(1)).mean(dim=1)[:, 0]  # (H, 3)
             for i, head in enumerate(method.heads):
                 out[f"Q_{head}{suffix}"] = q[i].numpy()
+    else:  # HARC's default per-agent critics: the gripper's own critic Q_d(s, d), blind to the arm's action
+        q = critics["gripper"](z, z.new_zeros(1, 0)).mean(dim=1)[:, 0]  # (H, 3)
+        for i, head in enumerate(method.heads):
+            out[f"Q_{head}"] = q[i].numpy()
     logits = core.gripper(core.cat(feats, method.gripper_input_keys(spec)))
     out["p_gripper"] = F.softmax(logits, dim=-1)[0].numpy()
     return out
@@ -135,8 +139,6 @@ def main(argv=None) -> dict:
     p.add_argument("--outcomes", type=int, default=0, help="also classify this many policy episodes")
     args = p.parse_args(argv)
     core, cfg = load_core(Path(args.run))
-    if "critic" not in core.critics and not core.method.gripper_is_critic:
-        p.error(f"method {cfg.agent.method!r} has separate arm and gripper critics; this script reads one joint critic")
     env = make_env(cfg)
     expert = envs.make_expert(env)
     rows: dict[str, list[dict]] = {"grasp": [], "release": []}

@@ -28,6 +28,7 @@ import numpy as np  # noqa: E402
 
 import envs  # noqa: E402
 from envs.real.client import RobotClient  # noqa: E402
+from harc_marl.cli import HelpFormatter  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -139,7 +140,7 @@ def watchdog(url: str, repeats: int) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--n", type=int, default=300, help="requests / steps per measurement")
     p.add_argument("--out", default="", help="folder for latency.json and latency.md")
     args = p.parse_args(argv)

@@ -3,7 +3,8 @@
     python benchmarks/screen_harc.py --variants all --seeds 3 --steps 12000 --jobs 2 --out runs/screen
     python benchmarks/screen_harc.py --summary-only --out runs/screen      # the table of what has run
 
-A variant is one or more methods with trainer flags (the table VARIANTS below); `base` is HIL-SERL and
+A variant is one or more methods with trainer flags (the table VARIANTS below; the flags are HARC's
+choices, so a variant's HIL-SERL runs without them); `base` is HIL-SERL and
 paper-literal HARC, the `path_*` variants walk from HIL-SERL to HARC one piece at a time. All runs of
 all variants share one pool of `--jobs` processes (one torch thread each), the same env, operator and
 demonstrations per (task, seed), and resume: finished runs are skipped, interrupted ones continue.
@@ -28,6 +29,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 
 from harc_marl.cli import HelpFormatter  # noqa: E402
+from harc_marl.config import METHOD_TABLE  # noqa: E402
 from harc_marl.metrics import read_jsonl  # noqa: E402
 from trainers.common import (  # noqa: E402
     build_parser,
@@ -47,45 +49,55 @@ class Variant(NamedTuple):
 
 
 NO_GRASP_VALUE = ("--grasp-value-coef", "0", "--arm-grasp-value-coef", "0")
+# the screening ran before issue #11 chose HARC's defaults: its `harc` runs are the joint critic with the
+# paper's lambda_g = 1 unless a variant says otherwise, and every flag is spelled out so the runs stay the same
+JOINT = ("--critic", "joint", "--grasp-value-coef", "1", "--arm-grasp-value-coef", "1")
 VARIANTS: dict[str, Variant] = {
-    "base": Variant(("hilserl", "harc"), (), "HIL-SERL; HARC paper-literal"),
+    "base": Variant(("hilserl", "harc"), JOINT, "HIL-SERL; HARC paper-literal"),
     # the path from HIL-SERL to HARC, one piece at a time (issue #11)
     "path_joint_obs": Variant(
         ("harc_independent",), (*NO_GRASP_VALUE, "--gripper-joint-obs"), "SAC gripper on the joint obs, own critics"
     ),
     "indep_g0": Variant(("harc_independent",), NO_GRASP_VALUE, "SAC gripper on its own obs, own critics"),
-    "harc_g0": Variant(("harc",), NO_GRASP_VALUE, "HARC's joint critic, no grasp value in either actor"),
+    "harc_g0": Variant(("harc",), (*JOINT, *NO_GRASP_VALUE), "HARC's joint critic, no grasp value in either actor"),
     # single changes to HARC
     "arm0_resid": Variant(
-        ("harc",), ("--arm-grasp-value-coef", "0", "--grasp-head", "residual"), "arm lambda_g 0, residual grasp head"
+        ("harc",),
+        (*JOINT, "--arm-grasp-value-coef", "0", "--grasp-head", "residual"),
+        "arm lambda_g 0, residual grasp head",
     ),
     "arm0_input": Variant(
-        ("harc",), ("--arm-grasp-value-coef", "0", "--critic-gripper-input", "input"), "arm lambda_g 0, a_d as input"
+        ("harc",),
+        (*JOINT, "--arm-grasp-value-coef", "0", "--critic-gripper-input", "input"),
+        "arm lambda_g 0, a_d as input",
     ),
     "arm0_exec_dq": Variant(
         ("harc",),
         (
+            *JOINT,
             *("--arm-grasp-value-coef", "0", "--arm-objective", "executed"),
             *("--gripper-update-every", "1", "--gripper-collect", "greedy"),
         ),
         "arm lambda_g 0, arm at the executed a_d, gripper every critic step and greedy",
     ),
-    "critic_greedy": Variant(("harc",), ("--next-gripper-value", "critic_greedy"), "V(s') at the greedy a_d"),
+    "critic_greedy": Variant(("harc",), (*JOINT, "--next-gripper-value", "critic_greedy"), "V(s') at the greedy a_d"),
     "indep_arm0": Variant(
         ("harc_independent",),
-        ("--arm-grasp-value-coef", "0"),
+        ("--grasp-value-coef", "1", "--arm-grasp-value-coef", "0"),
         "own critics, grasp value in the gripper's objective only",
     ),
     "hilserl": Variant(("hilserl",), (), "the baseline alone (other tasks)"),
     # fixes for the joint critic, from harc_g0 (the step of the path where success drops)
     "g0_exec": Variant(
-        ("harc",), (*NO_GRASP_VALUE, "--arm-objective", "executed"), "harc_g0 with the arm at the executed a_d"
+        ("harc",), (*JOINT, *NO_GRASP_VALUE, "--arm-objective", "executed"), "harc_g0 with the arm at the executed a_d"
     ),
     "g0_input": Variant(
-        ("harc",), (*NO_GRASP_VALUE, "--critic-gripper-input", "input"), "harc_g0 with a_d as a critic input"
+        ("harc",), (*JOINT, *NO_GRASP_VALUE, "--critic-gripper-input", "input"), "harc_g0 with a_d as a critic input"
     ),
     "g0_cgreedy": Variant(
-        ("harc",), (*NO_GRASP_VALUE, "--next-gripper-value", "critic_greedy"), "harc_g0 with V(s') at the greedy a_d"
+        ("harc",),
+        (*JOINT, *NO_GRASP_VALUE, "--next-gripper-value", "critic_greedy"),
+        "harc_g0 with V(s') at the greedy a_d",
     ),
 }
 
@@ -137,11 +149,12 @@ def table(out: Path, variants: list[str], tasks: list[str], seeds: list[int]) ->
                 done = [r["eval"] for r in rows if r["finished"]]
                 mean = f"{100 * np.mean(done):.0f} +- {100 * np.std(done):.0f} ({len(done)} seeds)" if done else "-"
                 outcomes: dict = {}
+                harc_family = METHOD_TABLE[method].cli == "harc"
                 for r in rows:
                     for k, n in r["outcomes"].items():
                         outcomes[k] = outcomes.get(k, 0) + n
                 cells = [
-                    f"{name}: {v.label}" + (f" (`{' '.join(v.flags)}`)" if v.flags else ""),
+                    f"{name}: {v.label}" + (f" (`{' '.join(v.flags)}`)" if v.flags and harc_family else ""),
                     method,
                     f"`{task}`",
                     ", ".join(evals),
@@ -189,7 +202,9 @@ def main(argv=None) -> dict:
         for name in variants:
             v = VARIANTS[name]
             base = config_from_args(build_parser(p.prog, "", v.methods).parse_args([*v.flags, *common_flags]))
-            base.env.obs_mode, base.env.image_size = args.obs, args.image_size
+            plain = config_from_args(build_parser(p.prog, "", v.methods).parse_args(common_flags))
+            for cfg in (base, plain):
+                cfg.env.obs_mode, cfg.env.image_size = args.obs, args.image_size
             for task in tasks:
                 for s in seeds:  # one demo set per (task, seed, env options), shared by every variant
                     options = env_kwargs(base)
@@ -201,7 +216,9 @@ def main(argv=None) -> dict:
                     for method in v.methods:
                         run_dir = out / name / task / method / f"s{s}"
                         if not (run_dir / "eval.json").exists():
-                            jobs.append(run_config(base, task, method, s, run_dir, demos, budget))
+                            # a variant's flags are HARC's choices: HIL-SERL runs as it is beside them
+                            cfg = base if METHOD_TABLE[method].cli == "harc" else plain
+                            jobs.append(run_config(cfg, task, method, s, run_dir, demos, budget))
         train_all(jobs, args.jobs)
     text, results = table(out, variants, tasks, seeds)
     out.mkdir(parents=True, exist_ok=True)

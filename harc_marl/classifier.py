@@ -39,7 +39,8 @@ class SuccessClassifier:
     def __init__(self, net: SuccessNet, camera: str, image_size: int, threshold: float = 0.5, env_id: str = ""):
         if not 0.0 < threshold < 1.0:
             raise ValueError(f"classifier threshold must be in (0, 1), got {threshold}")
-        self.net, self.camera, self.image_size, self.threshold, self.env_id = net, camera, image_size, threshold, env_id
+        self.net, self.camera, self.env_id = net, str(camera), str(env_id)
+        self.image_size, self.threshold = int(image_size), float(threshold)  # plain types: weights_only loads them
         self.net.eval()
 
     @torch.no_grad()
@@ -67,7 +68,7 @@ class SuccessClassifier:
                 "state_dict": self.net.state_dict(),
                 "camera": self.camera,
                 "image_size": self.image_size,
-                "threshold": self.threshold,
+                "threshold": float(self.threshold),
                 "env_id": self.env_id,
             },
         )

@@ -21,7 +21,7 @@ def _f(default: Any, help: str, choices: tuple | None = None):  # noqa: A002 - m
 class MethodInfo:
     """One row of the method table: the loss class, how it is labelled, which CLI trains it, presets."""
 
-    losses: str  # "module:Class" of the loss set
+    losses: str  # "module:Class" of the loss set; "harc": HARC's, by the config's `critic` (DESIGN §3.3)
     label: str  # name in tables and plots
     cli: str  # the trainer module that trains it: "harc" or "hilserl"
     kwargs: tuple[tuple[str, Any], ...] = ()  # constructor arguments of the loss class
@@ -34,6 +34,7 @@ class MethodInfo:
 
 
 PAPER_CHOICES: tuple[tuple[str, Any], ...] = (
+    ("critic", "joint"),
     ("grasp_value_coef", 1.0),
     ("arm_grasp_value_coef", 1.0),
     ("grasp_head", "direct"),
@@ -49,13 +50,16 @@ PAPER_CHOICES: tuple[tuple[str, Any], ...] = (
 
 # The one method table (DESIGN §3, §4): config choices, the loss classes, CLIs, labels and presets.
 METHOD_TABLE: dict[str, MethodInfo] = {
-    "harc": MethodInfo("harc_marl.agents.harc:HARC", "HARC", "harc"),
+    "harc": MethodInfo("harc", "HARC", "harc"),
     "hilserl": MethodInfo("harc_marl.agents.hilserl:HILSERL", "HIL-SERL", "hilserl", presets=(("norm", "layer"),)),
-    "harc_no_hra": MethodInfo("harc_marl.agents.harc:HARC", "HARC w/o HRA", "harc", (("decomposed", False),)),
-    "harc_independent": MethodInfo("harc_marl.agents.independent:IndependentHARC", "HARC independent critics", "harc"),
-    "harc_layernorm": MethodInfo("harc_marl.agents.harc:HARC", "HARC LayerNorm", "harc", presets=(("norm", "layer"),)),
+    # ablations on HARC's defaults (issue #11): one head; the paper's centralized critic; LayerNorm
+    "harc_no_hra": MethodInfo("harc", "HARC w/o HRA", "harc", (("decomposed", False),)),
+    "harc_joint": MethodInfo("harc", "HARC joint critic", "harc", presets=(("critic", "joint"),)),
+    "harc_layernorm": MethodInfo("harc", "HARC LayerNorm", "harc", presets=(("norm", "layer"),)),
     # the paper's form, whatever HARC's defaults become (DESIGN §3.3): every open choice pinned
-    "harc_paper": MethodInfo("harc_marl.agents.harc:HARC", "HARC (paper)", "harc", presets=PAPER_CHOICES),
+    "harc_paper": MethodInfo("harc", "HARC (paper)", "harc", presets=PAPER_CHOICES),
+    # before issue #11 the per-agent critics were this ablation; now they are HARC's default (same losses)
+    "harc_independent": MethodInfo("harc", "HARC independent critics", "harc", presets=(("critic", "agents"),)),
 }
 METHODS = tuple(METHOD_TABLE)
 
@@ -85,6 +89,11 @@ class AgentConfig:
     """Networks, losses and the update schedule (DESIGN §3.1-3.4, Table I)."""
 
     method: str = _f("harc", "which losses: HARC or a baseline/ablation", METHODS)
+    critic: str = _f(
+        "agents",
+        "each actor's own critic on its own action (agents), or the paper's one critic on the joint action (joint)",
+        ("agents", "joint"),
+    )
     gamma: float = _f(0.97, "discount")
     ensemble_size: int = _f(2, "critic ensemble members E per head")
     hidden_dim: int = _f(256, "width of the two hidden layers of critic, heads and actors")
@@ -105,8 +114,8 @@ class AgentConfig:
     init_alpha_d: float = _f(0.01, "initial gripper temperature alpha_d")
     target_entropy_c: float = _f(-3.0, "arm target entropy Hbar_c (nats)")
     target_entropy_d: float = _f(0.1, "gripper target entropy Hbar_d (nats; max ln 3)")
-    grasp_value_coef: float = _f(1.0, "lambda_g: weight of the grasp head in the gripper's Q_mix")
-    arm_grasp_value_coef: float = _f(1.0, "lambda_g in the arm's Q_mix (DESIGN §3.3: the paper's acts on the gripper)")
+    grasp_value_coef: float = _f(0.0, "lambda_g: weight of the grasp head in the gripper's Q_mix (paper: 1)")
+    arm_grasp_value_coef: float = _f(0.0, "lambda_g in the arm's Q_mix (paper: 1; DESIGN §3.3)")
     grasp_head: str = _f("direct", "grasp head: direct, or -Phi(s) + a learned residual", ("direct", "residual"))
     arm_objective: str = _f(
         "expected", "the arm climbs Q_mix under the gripper's p, or at the batch's a_d", ("expected", "executed")
@@ -210,6 +219,9 @@ class EnvConfig:
     classifier: str = _f("", "success classifier checkpoint (reward classifier; python -m trainers.train_classifier)")
 
 
+# HARC's defaults before issue #11 chose new ones (configs written before lack the newer fields)
+_OLD_AGENT_DEFAULTS = {"critic": "joint", "grasp_value_coef": 1.0, "arm_grasp_value_coef": 1.0}
+
 # the first version's run configs kept env options in `train` under other names
 _OLD_ENV_FIELDS = {"obs": "obs_mode", "image_size": "image_size", "gripper_command_obs": "gripper_command_in_proprio"}
 _OLD_ENV_FIELDS.update({k: k for k in ("proprio_noise_std", "state_noise_std")})
@@ -232,9 +244,10 @@ class RunConfig:
         if "env" not in d:  # a config written before EnvConfig existed
             env = {new: train.pop(old) for old, new in _OLD_ENV_FIELDS.items() if old in train}
             env.setdefault("gripper_command_in_proprio", False)  # the first version's default
+        agent = {**_OLD_AGENT_DEFAULTS, **d["agent"]}  # a field a config lacks had its old default then
         return cls(
             train=TrainConfig(**train),
-            agent=AgentConfig(**d["agent"]),
+            agent=AgentConfig(**agent),
             operator=OperatorConfig(**d["operator"]),
             env=EnvConfig(**env),
         )

@@ -109,7 +109,7 @@ def test_gripper_actor_ignores_the_scene_camera():
 def test_pixel_update_runs_with_augmentation():
     core = tiny_core(PIXEL_SPEC, drq_pad=2)
     m = core.update(lambda: hand_batch(PIXEL_SPEC))
-    assert np.isfinite(float(m["loss/critic_task"]))
+    assert np.isfinite(float(m["loss/critic_arm_task"])) and np.isfinite(float(m["loss/critic_gripper_task"]))
 
 
 def test_random_shift_is_an_integer_crop_of_the_padded_image():

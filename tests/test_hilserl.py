@@ -1,5 +1,7 @@
 """HIL-SERL baseline losses (DESIGN §4) against independent numpy / loop computations."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -120,14 +122,19 @@ def test_hilserl_requires_layernorm():
 
 
 def test_one_method_table_names_every_method_its_losses_cli_and_label():
-    from harc_marl.agents.methods import make_method
+    from harc_marl.agents.methods import HARC_LOSSES, make_method
     from harc_marl.config import METHOD_TABLE, METHODS, AgentConfig, methods_of
 
     assert METHODS == tuple(METHOD_TABLE) and set(methods_of("harc")) | set(methods_of("hilserl")) == set(METHODS)
     assert methods_of("harc")[0] == "harc" and methods_of("hilserl") == ("hilserl",)
     for name, info in METHOD_TABLE.items():
-        method = make_method(AgentConfig(**{"method": name, **dict(info.presets)}))
-        assert type(method).__name__ == info.losses.split(":")[1] and info.label
+        cfg = AgentConfig(**{"method": name, **dict(info.presets)})
+        method = make_method(cfg)
+        losses = HARC_LOSSES[cfg.critic] if info.losses == "harc" else info.losses
+        assert type(method).__name__ == losses.split(":")[1] and info.label
+    # HARC's default critics are the per-agent ones; the paper's joint critic is an ablation (issue #11)
+    assert type(make_method(AgentConfig())).__name__ == "IndependentHARC"
+    assert type(make_method(AgentConfig(method="harc_joint", critic="joint"))).__name__ == "HARC"
     with pytest.raises(ValueError, match="unknown method 'dqn'"):
         make_method(AgentConfig(method="dqn"))
 
@@ -135,7 +142,8 @@ def test_one_method_table_names_every_method_its_losses_cli_and_label():
 @pytest.mark.parametrize(
     "method, flag, value",
     [
-        ("hilserl", "arm_grasp_value_coef", 0.0),
+        ("hilserl", "arm_grasp_value_coef", 1.0),
+        ("hilserl", "critic", "joint"),
         ("hilserl", "gripper_collect", "greedy"),
         ("harc_independent", "critic_gripper_input", "input"),
         ("harc_no_hra", "grasp_head", "residual"),
@@ -154,11 +162,13 @@ def test_harc_paper_pins_the_papers_choices_whatever_the_defaults():
     from harc_marl.agents.methods import make_method
     from harc_marl.config import PAPER_CHOICES, AgentConfig, apply_presets, preset_conflicts
 
-    cfg = apply_presets(AgentConfig(method="harc_paper", arm_grasp_value_coef=0.0, grasp_head="residual"))
+    cfg = apply_presets(AgentConfig(method="harc_paper", arm_grasp_value_coef=0.5, grasp_head="residual"))
     assert all(getattr(cfg, k) == v for k, v in PAPER_CHOICES)
     make_method(cfg)
     with pytest.raises(ValueError, match="defined with arm_grasp_value_coef=1.0"):
-        make_method(AgentConfig(method="harc_paper", arm_grasp_value_coef=0.0))
+        make_method(dataclasses.replace(apply_presets(AgentConfig(method="harc_paper")), arm_grasp_value_coef=0.0))
+    with pytest.raises(ValueError, match="defined with critic='joint'"):
+        make_method(AgentConfig(method="harc_paper"))
     explicit = AgentConfig(method="harc_paper", arm_grasp_value_coef=0.0)
     assert preset_conflicts(explicit, {"arm_grasp_value_coef"}) == [
         "arm_grasp_value_coef=0.0 (method 'harc_paper' is defined with 1.0)"

@@ -1,4 +1,5 @@
-"""The `harc_independent` ablation's losses against independent numpy / loop computations."""
+"""HARC's per-agent critics (the default since issue #11; `harc_independent` names them too, `harc_no_hra` is
+their one-head form): losses against independent numpy / loop computations."""
 
 import numpy as np
 import pytest
@@ -8,8 +9,9 @@ from harc_marl.agents.core import to_torch
 from tests.agent_fixtures import hand_batch, softmax, tiny_core, to_np
 
 
-def test_independent_critic_losses_match_independent_computation():
-    core = tiny_core(method="harc_independent")
+@pytest.mark.parametrize("method", ["harc", "harc_no_hra"])
+def test_independent_critic_losses_match_independent_computation(method):
+    core = tiny_core(method=method)
     cfg, spec = core.cfg, core.spec
     b = to_torch(hand_batch(), core.device)
     torch.manual_seed(6)
@@ -26,18 +28,21 @@ def test_independent_critic_losses_match_independent_computation():
         qc, qd = to_np(core.critics["arm"](z, b["a_c"])), to_np(core.critics["gripper"](z, empty))
         alpha_d = float(core.alpha_d())
     n, ens = len(b["a_d"]), cfg.ensemble_size
-    sums = {k: 0.0 for k in ("critic_arm_task", "critic_arm_grasp", "critic_gripper_task", "critic_gripper_grasp")}
+    heads = ("task", "grasp") if method == "harc" else ("total",)
+    sums = {f"critic_{agent}_{h}": 0.0 for agent in ("arm", "gripper") for h in heads}
     for j in range(n):
         mask = 1.0 - float(b["terminated"][j])
         r = [
             float(b["r_task"][j]),
             cfg.gamma * float(b["next_potential"][j]) - float(b["potential"][j]) + float(b["switch_penalty"][j]),
         ]
+        if method == "harc_no_hra":  # one head regresses the sum
+            r = [r[0] + r[1]]
         p = softmax(logits[j])
-        for h, head in enumerate(("task", "grasp")):
+        for h, head in enumerate(heads):
             yc = r[h] + cfg.gamma * mask * min(qc_t[h, i, j, 0] for i in range(ens))
             m = [min(qd_t[h, i, j, d] for i in range(ens)) for d in range(3)]
-            v = sum(p[d] * (m[d] - (alpha_d * np.log(p[d]) if head == "task" else 0.0)) for d in range(3))
+            v = sum(p[d] * (m[d] - (alpha_d * np.log(p[d]) if head != "grasp" else 0.0)) for d in range(3))
             yd = r[h] + cfg.gamma * mask * v
             for i in range(ens):
                 sums[f"critic_arm_{head}"] += (qc[h, i, j, 0] - yc) ** 2
@@ -47,7 +52,7 @@ def test_independent_critic_losses_match_independent_computation():
 
 
 def test_independent_actor_losses_use_own_critics_only():
-    core = tiny_core(method="harc_independent")
+    core = tiny_core(method="harc_independent", grasp_value_coef=0.7, arm_grasp_value_coef=0.4)
     cfg, spec = core.cfg, core.spec
     b = to_torch(hand_batch(), core.device)
     torch.manual_seed(7)
@@ -65,7 +70,7 @@ def test_independent_actor_losses_use_own_critics_only():
     n = len(logp)
     arm = grip = 0.0
     for j in range(n):
-        mix_c = qc[0, :, j, 0].mean() + cfg.grasp_value_coef * qc[1, :, j, 0].mean()
+        mix_c = qc[0, :, j, 0].mean() + cfg.arm_grasp_value_coef * qc[1, :, j, 0].mean()
         arm += alpha_c * logp[j] - mix_c
         p = softmax(logits[j])
         mix_d = qd[0, :, j].mean(0) + cfg.grasp_value_coef * qd[1, :, j].mean(0)

@@ -8,6 +8,11 @@ from harc_marl.agents.core import to_torch
 from tests.agent_fixtures import hand_batch, softmax, tiny_core, to_np
 
 
+def joint_core(*args, **kw):
+    """HARC's joint critic (`critic="joint"`, the paper's) with lambda_g = 1 for both actors unless a test sets it."""
+    return tiny_core(*args, **{"critic": "joint", "grasp_value_coef": 1.0, "arm_grasp_value_coef": 1.0, **kw})
+
+
 def _member_q(critic, z, a_c, head, member, cfg=None, phi=None):
     """Q-values (B, 3) of one head's member, read from the critic's raw output: one call per gripper
     action with a one-hot input (`critic_gripper_input="input"`), else its three outputs; the residual
@@ -42,7 +47,7 @@ def _member_q(critic, z, a_c, head, member, cfg=None, phi=None):
     ],
 )
 def test_harc_critic_loss_matches_independent_computation(flags):
-    core = tiny_core(**flags)
+    core = joint_core(**flags)
     cfg = core.cfg
     b = to_torch(hand_batch(), core.device)
     torch.manual_seed(1)
@@ -118,7 +123,7 @@ def test_harc_critic_loss_matches_independent_computation(flags):
     ],
 )
 def test_harc_actor_and_temperature_losses_match_independent_computation(flags):
-    core = tiny_core(**flags)
+    core = joint_core(**flags)
     cfg, spec = core.cfg, core.spec
     b = to_torch(hand_batch(), core.device)
     torch.manual_seed(2)
@@ -165,7 +170,7 @@ def test_harc_actor_and_temperature_losses_match_independent_computation(flags):
 
 def test_temperature_gradient_sign():
     """alpha falls when the entropy is below its target and rises above it (L = alpha (H - Hbar))."""
-    core = tiny_core(target_entropy_c=100.0, target_entropy_d=-100.0)  # H_c far below, H_d far above
+    core = joint_core(target_entropy_c=100.0, target_entropy_d=-100.0)  # H_c far below, H_d far above
     b = to_torch(hand_batch(), core.device)
     a_c0, a_d0 = float(core.alpha_c()), float(core.alpha_d())
     for _ in range(3):
@@ -175,7 +180,7 @@ def test_temperature_gradient_sign():
 
 
 def test_no_hra_ablation_regresses_the_sum():
-    core = tiny_core(method="harc_no_hra")
+    core = tiny_core(method="harc_no_hra", critic="joint")
     b = to_torch(hand_batch(), core.device)
     losses, _ = core.method.critic_loss(core, b)
     assert set(losses) == {"critic_total"}
@@ -184,7 +189,7 @@ def test_no_hra_ablation_regresses_the_sum():
 
 def test_arm_log_prob_matches_change_of_variables():
     """tanh-Gaussian log-density: log N(u) - sum log(1 - tanh(u)^2), checked in numpy."""
-    core = tiny_core()
+    core = joint_core()
     x = torch.randn(5, core.encoder.dim(core.spec.arm_keys))
     torch.manual_seed(3)
     a, logp = core.arm_actor.sample(x)
@@ -198,7 +203,7 @@ def test_arm_log_prob_matches_change_of_variables():
 def test_residual_grasp_head_shifts_values_by_minus_phi_only():
     """`grasp_head="residual"`: the same network, the grasp head's values lowered by Phi(s), the task head's
     unchanged, and no effect on the actors' gradients (a per-state constant)."""
-    direct, residual = tiny_core(), tiny_core(grasp_head="residual")
+    direct, residual = joint_core(), joint_core(grasp_head="residual")
     residual.load_state_dict(direct.state_dict())
     b = to_torch(hand_batch(), direct.device)
     z = direct.cat(direct.encode(b["obs"]), direct.spec.all_keys)
@@ -218,7 +223,7 @@ def test_residual_grasp_head_shifts_values_by_minus_phi_only():
 
 def test_gripper_update_every_schedules_the_gripper_apart_from_the_arm():
     """`gripper_update_every=1`: the gripper actor and alpha_d step every critic step, the arm every 4th."""
-    core = tiny_core(gripper_update_every=1, actor_update_every=4, utd=4)
+    core = joint_core(gripper_update_every=1, actor_update_every=4, utd=4)
     batch = hand_batch()
     arm0 = [p.detach().clone() for p in core.arm_actor.parameters()]
     grip0 = [p.detach().clone() for p in core.gripper.parameters()]
@@ -226,7 +231,7 @@ def test_gripper_update_every_schedules_the_gripper_apart_from_the_arm():
     assert any(not torch.equal(a, p) for a, p in zip(arm0, core.arm_actor.parameters(), strict=True))
     assert any(not torch.equal(a, p) for a, p in zip(grip0, core.gripper.parameters(), strict=True))
     assert core.actor_steps == 4  # the gripper's four steps, the arm's one among them
-    only_gripper = tiny_core(gripper_update_every=1, actor_update_every=4)
+    only_gripper = joint_core(gripper_update_every=1, actor_update_every=4)
     before = [p.detach().clone() for p in only_gripper.arm_actor.parameters()]
     b = to_torch(batch, only_gripper.device)
     only_gripper.actor_step(b, arm=False, gripper=True)
@@ -235,7 +240,7 @@ def test_gripper_update_every_schedules_the_gripper_apart_from_the_arm():
 
 def test_gripper_joint_obs_feeds_the_gripper_both_agents_features():
     """`gripper_joint_obs`: the gripper actor reads every key (as HIL-SERL's does); its losses use them."""
-    own, joint = tiny_core(), tiny_core(gripper_joint_obs=True)
+    own, joint = joint_core(), joint_core(gripper_joint_obs=True)
     spec = own.spec
     assert own.method.gripper_input_keys(spec) == tuple(sorted(spec.gripper_keys))
     assert joint.method.gripper_input_keys(spec) == spec.all_keys

@@ -105,10 +105,12 @@ def test_a_human_key_ends_the_episode_with_success():
 
 def test_train_classifier_cli_writes_a_checkpoint_and_its_figures(tmp_path):
     out = tmp_path / "c.pt"
-    clf_cli.main(["--episodes", "3", "--eval-episodes", "2", "--epochs", "1", "--image-size", "32", "--out", str(out)])
+    flags = ["--episodes", "3", "--val-episodes", "2", "--eval-episodes", "2", "--epochs", "1", "--image-size", "32"]
+    clf_cli.main([*flags, "--out", str(out)])
     report = json.loads(out.with_suffix(".json").read_text())
     assert report["held_out"]["frames"] > 100 and report["train"]["success_frames"] > 0
-    assert 0.0 <= report["held_out"]["accuracy"] <= 1.0
+    assert 0.0 <= report["held_out"]["accuracy"] <= 1.0 and 0.5 <= report["threshold"] <= 0.99
+    assert torch.load(out, weights_only=True)["threshold"] == report["threshold"]  # the CLI's file loads safely
     env = envs.make("tennis_ball_pnp_v0", obs_mode="state", reward="classifier", classifier=str(out))
     env.reset(seed=5)
     env.step({"arm": np.zeros(6, np.float32), **STAY})  # the classifier runs on the env's side camera

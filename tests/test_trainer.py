@@ -77,8 +77,10 @@ def test_cli_smoke_run_writes_a_complete_run_directory(tmp_path):
         "bound/q_grasp_plus_phi",  # how far the grasp head breaks Q_grasp <= -Phi (DESIGN §3.3)
         "bound/q_grasp_plus_phi_above_0",
         "value/demo_start_task",  # the task value at the demos' first states
-        "loss/critic_task",
-        "loss/critic_grasp",
+        "loss/critic_arm_task",  # HARC's default critics: the arm's and the gripper's, two heads each
+        "loss/critic_arm_grasp",
+        "loss/critic_gripper_task",
+        "loss/critic_gripper_grasp",
         "q/task",
         "q/grasp",
         "alpha_c",
@@ -188,19 +190,19 @@ def test_demo_file_checks(tmp_path, demo_file):
 
 
 def test_nan_loss_stops_training_and_keeps_the_last_checkpoint(tmp_path, demo_file, monkeypatch):
-    from harc_marl.agents import harc as harc_losses
+    from harc_marl.agents import independent as harc_losses
 
-    original = harc_losses.HARC.critic_loss
+    original = harc_losses.IndependentHARC.critic_loss
     calls = {"n": 0}
 
     def poisoned(self, core, b):
         calls["n"] += 1
         losses, metrics = original(self, core, b)
         if calls["n"] > 40:
-            losses["critic_task"] = losses["critic_task"] * float("nan")
+            losses["critic_arm_task"] = losses["critic_arm_task"] * float("nan")
         return losses, metrics
 
-    monkeypatch.setattr(harc_losses.HARC, "critic_loss", poisoned)
+    monkeypatch.setattr(harc_losses.IndependentHARC, "critic_loss", poisoned)
     run = tmp_path / "nan"
     with pytest.raises(SystemExit, match=r"stopped at env step \d+.*critic step 40.*intact"):
         _run(
@@ -381,9 +383,9 @@ def test_hilserl_cli_shares_the_run_format(tmp_path, demo_file):
 def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path, capsys):
     compare = _benchmark("compare_hilserl")
     out = tmp_path / "cmp"
-    results = compare.main(["--quick", "--out", str(out), "--methods", "harc,hilserl,harc_independent"])
+    results = compare.main(["--quick", "--out", str(out), "--methods", "harc,hilserl,harc_joint"])
     task = results["tennis_ball_pnp_v0"]
-    assert set(task) == {"harc", "hilserl", "harc_independent"} and len(task["harc"]["success_rates"]) == 1
+    assert set(task) == {"harc", "hilserl", "harc_joint"} and len(task["harc"]["success_rates"]) == 1
     for name in ("results.json", "results.md", "tennis_ball_pnp_v0_curves.png", "tennis_ball_pnp_v0_expert_data.png"):
         assert (out / name).exists(), name
     assert "| `tennis_ball_pnp_v0` |" in (out / "results.md").read_text()
@@ -396,7 +398,7 @@ def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path, capsys):
     n = ev["demo_transitions"]
     assert ev["expert_episodes"] == pytest.approx(2 * (n + ev["intervened_transitions"]) / n)  # 2 demos
     stamp = (out / "tennis_ball_pnp_v0" / "harc" / "s0" / "eval.json").stat().st_mtime_ns
-    again = compare.main(["--quick", "--out", str(out), "--methods", "harc,hilserl,harc_independent"])
+    again = compare.main(["--quick", "--out", str(out), "--methods", "harc,hilserl,harc_joint"])
     assert again == results  # finished runs are skipped, not rerun
     assert (out / "tennis_ball_pnp_v0" / "harc" / "s0" / "eval.json").stat().st_mtime_ns == stamp
     with pytest.raises(SystemExit):
@@ -409,7 +411,7 @@ def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path, capsys):
     # the gripper-value diagnostic reads these runs (benchmarks/gripper_values.py)
     values = _benchmark("gripper_values")
     runs = out / "tennis_ball_pnp_v0"
-    harc = values.main(["--run", str(runs / "harc" / "s0"), "--episodes", "1", "--outcomes", "1"])
+    harc = values.main(["--run", str(runs / "harc_joint" / "s0"), "--episodes", "1", "--outcomes", "1"])
     assert sum(harc["outcomes"].values()) == 1
     assert harc["progress"]["best_mean"] >= harc["progress"]["final_mean"]
     assert set(harc["grasp"]) >= {"Q_task", "Q_grasp", "Q_task_expert_arm", "p_gripper", "advantage_Q_task"}
@@ -417,8 +419,8 @@ def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path, capsys):
     assert sum(harc["release"]["p_gripper"]) == pytest.approx(1.0, abs=1e-3)
     hil = values.main(["--run", str(runs / "hilserl" / "s0"), "--episodes", "1"])
     assert "Q_g" in hil["release"] and "p_gripper" not in hil["release"]
-    with pytest.raises(SystemExit):  # separate arm and gripper critics: no joint critic to read
-        values.main(["--run", str(runs / "harc_independent" / "s0"), "--episodes", "1"])
+    own = values.main(["--run", str(runs / "harc" / "s0"), "--episodes", "1"])  # the gripper's own critic
+    assert {"Q_task", "Q_grasp", "p_gripper"} <= set(own["grasp"]) and "Q_task_expert_arm" not in own["grasp"]
 
 
 def test_compare_hilserl_jobs_give_the_serial_results(tmp_path, capsys):
@@ -524,7 +526,7 @@ def test_compare_summary_gives_the_change_relative_to_hilserl():
     compare = _benchmark("compare_hilserl")
 
     def table(harc, hil):
-        return compare.summarize({"t": {"harc": harc, "hilserl": hil}}, ["harc", "hilserl"]).splitlines()[-1]
+        return compare.summarize({"t": {"harc": harc, "hilserl": hil}}, ["harc", "hilserl"]).splitlines()[2]
 
     assert table({"mean": 0.95, "std": 0.05}, {"mean": 0.25, "std": 0.1}) == "| `t` | 95 +- 5 (+280%) | 25 +- 10 |"
     assert table({"mean": 0.0, "std": 0.0}, {"mean": 0.0, "std": 0.0}) == "| `t` | 0 +- 0 (n/a) | 0 +- 0 |"

@@ -6,8 +6,10 @@
 Frames come from the scripted expert's episodes (sometimes with a stretch of random actions, so failures
 and odd states are seen too) and, after each success, from the arm backing away from the placed object
 (the frames a successful episode ends on). In the sim, ground truth labels every frame; on a real robot
-the same recorder is used with a person's key presses. Held-out episodes (other seeds) measure accuracy,
-balanced accuracy and the rates on success and non-success frames; the figures go to `<out>.json`.
+the same recorder is used with a person's key presses. The decision threshold is the one with the best
+accuracy on validation episodes (`--threshold auto`; a false success is worse than one found a step
+late, and the balanced loss leans toward saying success). Held-out episodes (other seeds again) measure
+accuracy, balanced accuracy and the rates on success and non-success frames; the figures go to `<out>.json`.
 """
 
 from __future__ import annotations
@@ -102,19 +104,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--env", default="tennis_ball_pnp_v0", choices=envs.ENV_IDS)
     p.add_argument("--out", default="", help="checkpoint path (default runs/classifier/<env>.pt)")
     p.add_argument("--episodes", type=int, default=80, help="training episodes (seeds 0..)")
+    p.add_argument("--val-episodes", type=int, default=20, help="episodes that choose the threshold (seeds 50000..)")
     p.add_argument("--eval-episodes", type=int, default=30, help="held-out episodes (seeds 100000..)")
     p.add_argument("--camera", default="", help="scene camera key (default: the task's first)")
     p.add_argument("--image-size", type=int, default=64)
-    p.add_argument("--epochs", type=int, default=8)
-    p.add_argument("--threshold", type=float, default=0.5, help="P(success) above which the episode succeeds")
+    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--threshold", default="auto", help="P(success) above which the episode succeeds, or auto")
     p.add_argument("--visual-randomization", action=argparse.BooleanOptionalAction, default=True)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1)
     args = p.parse_args(argv)
-    if args.episodes < 1 or args.eval_episodes < 1:
-        p.error("--episodes and --eval-episodes must be >= 1")
-    if not 0 < args.threshold < 1:
-        p.error("--threshold must be in (0, 1)")
+    if min(args.episodes, args.val_episodes, args.eval_episodes) < 1:
+        p.error("--episodes, --val-episodes and --eval-episodes must be >= 1")
+    try:
+        fixed = None if args.threshold == "auto" else float(args.threshold)
+    except ValueError:
+        p.error(f"--threshold must be a number in (0, 1) or auto, got {args.threshold!r}")
+    if fixed is not None and not 0 < fixed < 1:
+        p.error(f"--threshold must be in (0, 1), got {fixed}")
     torch.set_num_threads(args.threads)
     out = Path(args.out or f"runs/classifier/{args.env}.pt")
     camera = args.camera or envs.make(args.env, obs_mode="state").scene_camera_keys[0]
@@ -122,23 +129,32 @@ def main(argv: list[str] | None = None) -> int:
     x, y, train_counts = record_frames(
         args.env, args.episodes, args.seed, camera, args.image_size, args.visual_randomization
     )
+    x_val, y_val, val_counts = record_frames(
+        args.env, args.val_episodes, 50_000 + args.seed, camera, args.image_size, args.visual_randomization
+    )
     x_eval, y_eval, eval_counts = record_frames(
         args.env, args.eval_episodes, 100_000 + args.seed, camera, args.image_size, args.visual_randomization
     )
-    print(f"frames: train {train_counts}, held-out {eval_counts} ({time.time() - t0:.0f} s)", flush=True)
+    print(f"frames: train {train_counts}, validation {val_counts}, held-out {eval_counts} ({time.time() - t0:.0f} s)")
     if y.sum() == 0:
         print("no success frame was recorded: the expert never succeeded", file=sys.stderr)
         return 1
     net = train_classifier(x, y, epochs=args.epochs, seed=args.seed)
-    clf = SuccessClassifier(net, camera, args.image_size, args.threshold, env_id=args.env)
+    clf = SuccessClassifier(net, camera, args.image_size, 0.5, env_id=args.env)
+    p_val = clf.probability(x_val)
+    grid = [round(float(t), 2) for t in np.arange(0.5, 0.991, 0.01)]
+    threshold = fixed if fixed is not None else max(grid, key=lambda t: (scores(p_val, y_val, t)["accuracy"], -t))
+    clf.threshold = threshold
     report = {
         "env": args.env,
         "camera": camera,
         "image_size": args.image_size,
-        "threshold": args.threshold,
+        "threshold": threshold,
+        "threshold_chosen_on": "validation accuracy" if fixed is None else "--threshold",
         "visual_randomization": args.visual_randomization,
-        "train": {**train_counts, **scores(clf.probability(x), y, args.threshold)},
-        "held_out": {**eval_counts, **scores(clf.probability(x_eval), y_eval, args.threshold)},
+        "train": {**train_counts, **scores(clf.probability(x), y, threshold)},
+        "validation": {**val_counts, **scores(p_val, y_val, threshold)},
+        "held_out": {**eval_counts, **scores(clf.probability(x_eval), y_eval, threshold)},
         "seconds": round(time.time() - t0, 1),
         "command": "python -m trainers.train_classifier " + " ".join(argv if argv is not None else sys.argv[1:]),
     }
@@ -147,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     out.with_suffix(".json").write_text(json.dumps(report, indent=2))
     h = report["held_out"]
     print(
-        f"held-out: accuracy {h['accuracy']:.4f}, balanced {h['balanced_accuracy']:.4f} "
+        f"threshold {threshold:.2f}; held-out: accuracy {h['accuracy']:.4f}, balanced {h['balanced_accuracy']:.4f} "
         f"(success frames {h['true_positive_rate']:.3f}, others {h['true_negative_rate']:.3f}; "
         f"{h['success_frames']} of {h['frames']} frames are successes) -> {out}"
     )

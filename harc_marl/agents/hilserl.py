@@ -23,6 +23,7 @@ class GraspCritic(GripperActor):
 class HILSERL:
     # a DQN gripper that acts greedily on its own critic: none of HARC's actor or critic choices apply
     unsupported_flags = (
+        "critic",
         "grasp_head",
         "critic_gripper_input",
         "next_gripper_value",

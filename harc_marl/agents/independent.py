@@ -1,4 +1,5 @@
-"""The `harc_independent` ablation: each actor has its own two-head critic that sees only its own action.
+"""HARC's critics since issue #11 (`critic="agents"`, DESIGN §3.3): each actor has its own critic that sees
+only its own action (two heads; one with `decomposed=False`, the `harc_no_hra` ablation).
 
 Arm critic Q_c^k(s, a_c) (one output), gripper critic Q_d^k(s, d) (3 outputs, no arm action); both on
 the shared encoder's joint features z, both with task and grasp heads (DESIGN §3 with the joint
@@ -19,21 +20,22 @@ from harc_marl.agents.harc import HARC
 from harc_marl.config import AgentConfig
 from harc_marl.nets import Critic, ObservationEncoder
 
-HEADS = ("task", "grasp")
-
 
 class IndependentHARC(HARC):
-    def __init__(self):
-        super().__init__(decomposed=True)
+    def __init__(self, decomposed: bool = True):
+        super().__init__(decomposed=decomposed)
         # its critics are split by agent: none of the joint critic's choices apply
-        self.unsupported_flags = ("grasp_head", "critic_gripper_input", "next_gripper_value", "arm_objective")
+        joint_only = ("grasp_head", "critic_gripper_input", "next_gripper_value", "arm_objective")
+        self.unsupported_flags = tuple(dict.fromkeys((*self.unsupported_flags, *joint_only)))
 
     def build_critics(self, spec: AgentSpec, cfg: AgentConfig, enc: ObservationEncoder) -> nn.ModuleDict:
         z = enc.dim(spec.all_keys)
         return nn.ModuleDict(
             {
-                "arm": Critic(z, spec.action_dim, HEADS, cfg.ensemble_size, cfg.hidden_dim, 1, cfg.norm),
-                "gripper": Critic(z, 0, HEADS, cfg.ensemble_size, cfg.hidden_dim, spec.num_gripper_actions, cfg.norm),
+                "arm": Critic(z, spec.action_dim, self.heads, cfg.ensemble_size, cfg.hidden_dim, 1, cfg.norm),
+                "gripper": Critic(
+                    z, 0, self.heads, cfg.ensemble_size, cfg.hidden_dim, spec.num_gripper_actions, cfg.norm
+                ),
             }
         )
 
@@ -46,11 +48,15 @@ class IndependentHARC(HARC):
         with torch.no_grad():
             a_next, _, p_next, logp_d_next, z_next = self._next_state(core, b)
             mask = core.bootstrap_mask(b)
-            rewards = torch.stack([b["r_task"], core.grasp_reward(b)])  # (2, B)
-            qc_next = core.target_critics["arm"](z_next, a_next)[..., 0].min(dim=1).values  # (2, B)
-            qd_next = core.target_critics["gripper"](z_next, self._no_action(z_next)).min(dim=1).values  # (2, B, 3)
+            if self.decomposed:
+                rewards = torch.stack([b["r_task"], core.grasp_reward(b)])  # (2, B)
+            else:
+                rewards = (b["r_task"] + core.grasp_reward(b))[None]  # (1, B): one head for the sum
+            qc_next = core.target_critics["arm"](z_next, a_next)[..., 0].min(dim=1).values  # (H, B)
+            qd_next = core.target_critics["gripper"](z_next, self._no_action(z_next)).min(dim=1).values  # (H, B, 3)
             alpha_d = core.alpha_d()
-            vd = torch.stack([(p_next * (qd_next[0] - alpha_d * logp_d_next)).sum(-1), (p_next * qd_next[1]).sum(-1)])
+            v_first = (p_next * (qd_next[0] - alpha_d * logp_d_next)).sum(-1)  # the entropy bonus: first head only
+            vd = torch.stack([v_first, (p_next * qd_next[1]).sum(-1)]) if self.decomposed else v_first[None]
             y_c = rewards + cfg.gamma * mask * qc_next
             y_d = rewards + cfg.gamma * mask * vd
         z = core.cat(core.encode(b["obs"]), keys)
@@ -60,18 +66,14 @@ class IndependentHARC(HARC):
         qd = qd_all.gather(-1, index).squeeze(-1)
         lc = ((qc - y_c[:, None]) ** 2).mean(dim=(1, 2))
         ld = ((qd - y_d[:, None]) ** 2).mean(dim=(1, 2))
-        losses = {
-            "critic_arm_task": lc[0],
-            "critic_arm_grasp": lc[1],
-            "critic_gripper_task": ld[0],
-            "critic_gripper_grasp": ld[1],
-        }
-        metrics = {
-            "q/task": qc[0].mean().detach(),
-            "q/grasp": qc[1].mean().detach(),
-            "q/gripper_task": qd[0].mean().detach(),
-            "q/gripper_grasp": qd[1].mean().detach(),
-        }
+        losses, metrics = {}, {}
+        for i, head in enumerate(self.heads):
+            losses[f"critic_arm_{head}"], losses[f"critic_gripper_{head}"] = lc[i], ld[i]
+            metrics[f"q/{head}"], metrics[f"q/gripper_{head}"] = qc[i].mean().detach(), qd[i].mean().detach()
+        if self.decomposed:  # the arm's grasp head against its bound -Phi(s) (DESIGN §3.3), as HARC's joint one
+            excess = qc[1].detach().mean(0) + b["potential"]
+            metrics["bound/q_grasp_plus_phi"] = excess.mean()
+            metrics["bound/q_grasp_plus_phi_above_0"] = (excess > 0).float().mean()
         return losses, metrics
 
     def task_value(self, core, obs: dict) -> torch.Tensor:

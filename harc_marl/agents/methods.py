@@ -7,6 +7,9 @@ import importlib
 
 from harc_marl.config import METHOD_TABLE, AgentConfig
 
+# HARC's losses by the critic they train (DESIGN §3.3): per-agent critics (the default) or the joint one
+HARC_LOSSES = {"agents": "harc_marl.agents.independent:IndependentHARC", "joint": "harc_marl.agents.harc:HARC"}
+
 
 def make_method(cfg: AgentConfig):
     info = METHOD_TABLE.get(cfg.method)
@@ -15,7 +18,8 @@ def make_method(cfg: AgentConfig):
     for field, value in info.presets:
         if getattr(cfg, field) != value:
             raise ValueError(f"method {cfg.method!r} is defined with {field}={value!r} (the trainers set it)")
-    module, name = info.losses.split(":")
+    losses = HARC_LOSSES[cfg.critic] if info.losses == "harc" else info.losses
+    module, name = losses.split(":")
     method = getattr(importlib.import_module(module), name)(**dict(info.kwargs))
     if hasattr(method, "configure"):
         method.configure(cfg)

@@ -108,8 +108,9 @@ def test_train_classifier_cli_writes_a_checkpoint_and_its_figures(tmp_path):
     flags = ["--episodes", "3", "--val-episodes", "2", "--eval-episodes", "2", "--epochs", "1", "--image-size", "32"]
     clf_cli.main([*flags, "--out", str(out)])
     report = json.loads(out.with_suffix(".json").read_text())
-    assert report["held_out"]["frames"] > 100 and report["train"]["success_frames"] > 0
-    assert 0.0 <= report["held_out"]["accuracy"] <= 1.0 and 0.5 <= report["threshold"] <= 0.99
+    nominal, randomized = report["held_out"]["visual_randomization_off"], report["held_out"]["visual_randomization_on"]
+    assert nominal["frames"] > 100 and randomized["frames"] > 100 and report["train"]["success_frames"] > 0
+    assert 0.0 <= nominal["accuracy"] <= 1.0 and 0.5 <= report["threshold"] <= 0.99
     assert torch.load(out, weights_only=True)["threshold"] == report["threshold"]  # the CLI's file loads safely
     env = envs.make("tennis_ball_pnp_v0", obs_mode="state", reward="classifier", classifier=str(out))
     env.reset(seed=5)

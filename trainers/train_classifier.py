@@ -110,7 +110,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--image-size", type=int, default=64)
     p.add_argument("--epochs", type=int, default=30)
     p.add_argument("--threshold", default="auto", help="P(success) above which the episode succeeds, or auto")
-    p.add_argument("--visual-randomization", action=argparse.BooleanOptionalAction, default=True)
+    p.add_argument(
+        "--visual-randomization",
+        default="mix",
+        choices=["off", "on", "mix"],
+        help="frames with nominal visuals, randomized ones, or half of the episodes each",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1)
     args = p.parse_args(argv)
@@ -126,15 +131,26 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out or f"runs/classifier/{args.env}.pt")
     camera = args.camera or envs.make(args.env, obs_mode="state").scene_camera_keys[0]
     t0 = time.time()
-    x, y, train_counts = record_frames(
-        args.env, args.episodes, args.seed, camera, args.image_size, args.visual_randomization
-    )
-    x_val, y_val, val_counts = record_frames(
-        args.env, args.val_episodes, 50_000 + args.seed, camera, args.image_size, args.visual_randomization
-    )
-    x_eval, y_eval, eval_counts = record_frames(
-        args.env, args.eval_episodes, 100_000 + args.seed, camera, args.image_size, args.visual_randomization
-    )
+
+    def frames(episodes: int, seed: int, visuals: str):
+        """Frames of `episodes` episodes; "mix": the first half with nominal visuals, the rest randomized."""
+        if visuals != "mix":
+            return record_frames(args.env, episodes, seed, camera, args.image_size, visuals == "on")
+        half = max(1, episodes // 2)
+        a = record_frames(args.env, half, seed, camera, args.image_size, False)
+        b = record_frames(args.env, max(1, episodes - half), seed + half, camera, args.image_size, True)
+        counts = {k: a[2][k] + b[2][k] for k in a[2]}
+        return np.concatenate([a[0], b[0]]), np.concatenate([a[1], b[1]]), counts
+
+    x, y, train_counts = frames(args.episodes, args.seed, args.visual_randomization)
+    x_val, y_val, val_counts = frames(args.val_episodes, 50_000 + args.seed, args.visual_randomization)
+    held_out = {
+        visuals: record_frames(
+            args.env, args.eval_episodes, 100_000 + args.seed, camera, args.image_size, visuals == "on"
+        )
+        for visuals in (("off", "on") if args.visual_randomization == "mix" else (args.visual_randomization,))
+    }
+    eval_counts = {v: c for v, (_, _, c) in held_out.items()}
     print(f"frames: train {train_counts}, validation {val_counts}, held-out {eval_counts} ({time.time() - t0:.0f} s)")
     if y.sum() == 0:
         print("no success frame was recorded: the expert never succeeded", file=sys.stderr)
@@ -154,19 +170,23 @@ def main(argv: list[str] | None = None) -> int:
         "visual_randomization": args.visual_randomization,
         "train": {**train_counts, **scores(clf.probability(x), y, threshold)},
         "validation": {**val_counts, **scores(p_val, y_val, threshold)},
-        "held_out": {**eval_counts, **scores(clf.probability(x_eval), y_eval, threshold)},
+        "held_out": {
+            f"visual_randomization_{v}": {**c, **scores(clf.probability(xe), ye, threshold)}
+            for v, (xe, ye, c) in held_out.items()
+        },
         "seconds": round(time.time() - t0, 1),
         "command": "python -m trainers.train_classifier " + " ".join(argv if argv is not None else sys.argv[1:]),
     }
     out.parent.mkdir(parents=True, exist_ok=True)
     clf.save(out)
     out.with_suffix(".json").write_text(json.dumps(report, indent=2))
-    h = report["held_out"]
-    print(
-        f"threshold {threshold:.2f}; held-out: accuracy {h['accuracy']:.4f}, balanced {h['balanced_accuracy']:.4f} "
-        f"(success frames {h['true_positive_rate']:.3f}, others {h['true_negative_rate']:.3f}; "
-        f"{h['success_frames']} of {h['frames']} frames are successes) -> {out}"
-    )
+    for name, h in report["held_out"].items():
+        print(
+            f"threshold {threshold:.2f}; held-out, {name}: accuracy {h['accuracy']:.4f}, balanced "
+            f"{h['balanced_accuracy']:.4f} (success frames {h['true_positive_rate']:.3f}, others "
+            f"{h['true_negative_rate']:.3f}; {h['success_frames']} of {h['frames']} frames are successes)"
+        )
+    print(f"-> {out}")
     return 0
 
 

@@ -71,7 +71,11 @@ class SimWorld(World):
             return
         m.light_diffuse[:] = np.clip(nominal["light_diffuse"] * rng.uniform(0.6, 1.4, (m.nlight, 1)), 0, 1)
         m.light_pos[:] = nominal["light_pos"] + rng.uniform(-0.3, 0.3, m.light_pos.shape)
-        m.geom_rgba[:, :3] = np.clip(nominal["geom_rgba"][:, :3] + rng.uniform(-0.08, 0.08, (m.ngeom, 3)), 0, 1)
+        # a geom's rgba overrides its material's colour once it differs from MuJoCo's default, so only geoms
+        # without a material get jittered here (the rest through their material below); the draws stay the same
+        jitter = rng.uniform(-0.08, 0.08, (m.ngeom, 3))
+        plain = m.geom_matid < 0
+        m.geom_rgba[plain, :3] = np.clip(nominal["geom_rgba"][plain, :3] + jitter[plain], 0, 1)
         m.mat_rgba[:, :3] = np.clip(nominal["mat_rgba"][:, :3] + rng.uniform(-0.1, 0.1, (m.nmat, 3)), 0, 1)
         render_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "render")
         for cam in range(m.ncam):

@@ -310,6 +310,25 @@ def validate(cfg: RunConfig) -> None:
         parse_resources(t.actor_resources)
     if (t.ray_address or t.actor_resources) and not t.actors:
         raise ValueError("ray_address and actor_resources need actors >= 1 (--actors N)")
+    if e.backend == "real":  # DESIGN §6: one robot server is one robot
+        if not e.robot_url:
+            raise ValueError("backend real needs robot_url (--robot-url http://HOST:PORT)")
+        if t.actors > 1:
+            raise ValueError(
+                f"actors {t.actors} with backend real: every actor would drive the one robot at {e.robot_url}; "
+                "use --actors 1 (its own process next to the robot) or 0"
+            )
+        if t.actors == 1 and t.eval_every:
+            raise ValueError(
+                "backend real with --actors 1: an evaluation during training would move the robot the actor "
+                "is driving; use --eval-every 0 (the final evaluation runs after the actor stopped)"
+            )
+    elif e.robot_url or e.cameras:
+        raise ValueError("robot_url and cameras are options of backend real (--backend real)")
+    if (e.reward == "classifier") != bool(e.classifier):
+        raise ValueError(
+            "reward classifier and classifier=<checkpoint> go together (--reward classifier --classifier P)"
+        )
     if not 16 <= e.image_size <= 480:
         raise ValueError(f"image_size must be in [16, 480], got {e.image_size}")
     if not 0.0 <= a.demo_fraction <= 1.0:

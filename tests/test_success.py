@@ -3,6 +3,7 @@ training run against the sim server with `--backend real`."""
 
 import json
 
+import httpx
 import numpy as np
 import pytest
 import torch
@@ -128,3 +129,31 @@ def test_training_against_the_sim_server_with_the_real_backend(tmp_path):
         # resume: the real scene cannot be put back, so the run goes on with a new episode
         harc_cli.main(["--out", str(tmp_path / "run"), "--resume", "--steps", "200", "--no-progress"])
         assert read_jsonl(tmp_path / "run" / "metrics.jsonl")[-1]["step"] == 200
+
+
+@pytest.mark.ray
+def test_one_ray_actor_drives_the_sim_server_in_its_own_process(tmp_path):
+    """DESIGN §6 with §9: the actor process talks to the robot server; the learner evaluates after it stops."""
+    with ServerThread(build_server("tennis_ball_pnp_v0")) as server:
+        flags = ["--backend", "real", "--robot-url", server.url, "--actors", "1", "--eval-every", "0"]
+        flags += ["--steps", "120", "--num-demos", "1", "--eval-episodes", "1"]
+        result = harc_cli.main(["--out", str(tmp_path / "run"), *SMALL_RUN_FLAGS, *flags])
+        assert result["env_steps"] >= 120
+        poses = httpx.get(server.url + "/health").json()["counts"]["pose"]
+        assert poses >= result["env_steps"]  # every training step went through the server
+        episodes = [r for r in read_jsonl(tmp_path / "run" / "metrics.jsonl") if r["kind"] == "episode"]
+        assert episodes and all(r["actor"] == 0 for r in episodes)
+
+
+def test_real_backend_settings_are_checked_before_anything_starts(tmp_path, capsys):
+    url = ["--backend", "real", "--robot-url", "http://127.0.0.1:9"]
+    for flags, message in (
+        (["--backend", "real"], "needs robot_url"),
+        ([*url, "--actors", "2"], "every actor would drive the one robot"),
+        ([*url, "--actors", "1"], "use --eval-every 0"),
+        (["--robot-url", "http://x:1"], "options of backend real"),
+        (["--reward", "classifier"], "go together"),
+    ):
+        with pytest.raises(SystemExit) as stop:
+            harc_cli.main(["--out", str(tmp_path / "x"), *SMALL_RUN_FLAGS, *flags])
+        assert message in str(stop.value) + capsys.readouterr().err and not (tmp_path / "x").exists()

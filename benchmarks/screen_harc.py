@@ -51,9 +51,10 @@ class Variant(NamedTuple):
 NO_GRASP_VALUE = ("--grasp-value-coef", "0", "--arm-grasp-value-coef", "0")
 # the screening ran before issue #11 chose HARC's defaults: its `harc` runs are the joint critic with the
 # paper's lambda_g = 1 unless a variant says otherwise, and every flag is spelled out so the runs stay the same
-JOINT = ("--critic", "joint", "--grasp-value-coef", "1", "--arm-grasp-value-coef", "1")
+JOINT = ("--critic", "joint")
+PAPER_LAMBDA = ("--grasp-value-coef", "1", "--arm-grasp-value-coef", "1")
 VARIANTS: dict[str, Variant] = {
-    "base": Variant(("hilserl", "harc"), JOINT, "HIL-SERL; HARC paper-literal"),
+    "base": Variant(("hilserl", "harc"), (*JOINT, *PAPER_LAMBDA), "HIL-SERL; HARC paper-literal"),
     # the path from HIL-SERL to HARC, one piece at a time (issue #11)
     "path_joint_obs": Variant(
         ("harc_independent",), (*NO_GRASP_VALUE, "--gripper-joint-obs"), "SAC gripper on the joint obs, own critics"
@@ -63,24 +64,26 @@ VARIANTS: dict[str, Variant] = {
     # single changes to HARC
     "arm0_resid": Variant(
         ("harc",),
-        (*JOINT, "--arm-grasp-value-coef", "0", "--grasp-head", "residual"),
+        (*JOINT, "--grasp-value-coef", "1", "--arm-grasp-value-coef", "0", "--grasp-head", "residual"),
         "arm lambda_g 0, residual grasp head",
     ),
     "arm0_input": Variant(
         ("harc",),
-        (*JOINT, "--arm-grasp-value-coef", "0", "--critic-gripper-input", "input"),
+        (*JOINT, "--grasp-value-coef", "1", "--arm-grasp-value-coef", "0", "--critic-gripper-input", "input"),
         "arm lambda_g 0, a_d as input",
     ),
     "arm0_exec_dq": Variant(
         ("harc",),
         (
             *JOINT,
-            *("--arm-grasp-value-coef", "0", "--arm-objective", "executed"),
+            *("--grasp-value-coef", "1", "--arm-grasp-value-coef", "0", "--arm-objective", "executed"),
             *("--gripper-update-every", "1", "--gripper-collect", "greedy"),
         ),
         "arm lambda_g 0, arm at the executed a_d, gripper every critic step and greedy",
     ),
-    "critic_greedy": Variant(("harc",), (*JOINT, "--next-gripper-value", "critic_greedy"), "V(s') at the greedy a_d"),
+    "critic_greedy": Variant(
+        ("harc",), (*JOINT, *PAPER_LAMBDA, "--next-gripper-value", "critic_greedy"), "V(s') at the greedy a_d"
+    ),
     "indep_arm0": Variant(
         ("harc_independent",),
         ("--grasp-value-coef", "1", "--arm-grasp-value-coef", "0"),

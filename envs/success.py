@@ -36,8 +36,8 @@ class ClassifierSuccess:
 
     def __call__(self, env) -> bool:
         clf = self.classifier
-        frame, _ = env.world.camera(clf.camera, clf.image_size).read()
-        self.last_probability = float(clf.probability(frame))
+        frame, _ = env.world.camera(clf.camera, clf.frame_size).read()
+        self.last_probability = float(clf.probability(clf.preprocess(frame)))
         return self.last_probability > clf.threshold
 
 

@@ -7,6 +7,7 @@ weights and plain settings only, so it loads with `torch.load(..., weights_only=
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import torch
 from torch import nn
@@ -34,14 +35,38 @@ class SuccessNet(nn.Module):
 
 
 class SuccessClassifier:
-    """A trained `SuccessNet` with its camera, image size and decision threshold."""
+    """A trained `SuccessNet` with its camera, decision threshold and input window: the camera's
+    `frame_size` px frame, cropped to `crop` (x, y, width, height; None: whole frame), resized to `image_size`
+    (the goal region only, so an arm pose elsewhere in the picture cannot look like success)."""
 
-    def __init__(self, net: SuccessNet, camera: str, image_size: int, threshold: float = 0.5, env_id: str = ""):
+    def __init__(
+        self,
+        net: SuccessNet,
+        camera: str,
+        image_size: int,
+        threshold: float = 0.5,
+        env_id: str = "",
+        frame_size: int | None = None,
+        crop: tuple[int, int, int, int] | None = None,
+    ):
         if not 0.0 < threshold < 1.0:
             raise ValueError(f"classifier threshold must be in (0, 1), got {threshold}")
         self.net, self.camera, self.env_id = net, str(camera), str(env_id)
         self.image_size, self.threshold = int(image_size), float(threshold)  # plain types: weights_only loads them
+        self.frame_size = int(frame_size or image_size)
+        self.crop = None if crop is None else tuple(int(v) for v in crop)
+        if self.crop is not None:
+            x, y, w, h = self.crop
+            if min(x, y) < 0 or w < 1 or h < 1 or x + w > self.frame_size or y + h > self.frame_size:
+                raise ValueError(f"classifier crop {self.crop} is not inside a {self.frame_size} px frame")
         self.net.eval()
+
+    def preprocess(self, frame: np.ndarray) -> np.ndarray:
+        """A camera frame (frame_size, frame_size, 3) -> the network's input (image_size, image_size, 3)."""
+        frame = np.asarray(frame)
+        if frame.shape != (self.frame_size, self.frame_size, 3):
+            raise ValueError(f"classifier reads ({self.frame_size}, {self.frame_size}, 3) frames, got {frame.shape}")
+        return window(frame, self.crop, self.image_size)
 
     @torch.no_grad()
     def probability(self, frames: np.ndarray) -> np.ndarray:
@@ -58,7 +83,8 @@ class SuccessClassifier:
         return p[0] if single else p
 
     def __call__(self, frame: np.ndarray) -> bool:
-        return bool(self.probability(frame) > self.threshold)
+        """Is this camera frame a success?"""
+        return bool(self.probability(self.preprocess(frame)) > self.threshold)
 
     def save(self, path) -> None:
         checkpoint.save(
@@ -70,6 +96,8 @@ class SuccessClassifier:
                 "image_size": self.image_size,
                 "threshold": float(self.threshold),
                 "env_id": self.env_id,
+                "frame_size": self.frame_size,
+                "crop": None if self.crop is None else list(self.crop),
             },
         )
 
@@ -80,7 +108,26 @@ class SuccessClassifier:
             raise ValueError(f"{path}: not a success classifier (format {payload.get('format')!r})")
         net = SuccessNet(int(payload["image_size"]))
         net.load_state_dict(payload["state_dict"])
-        return cls(net, payload["camera"], int(payload["image_size"]), float(payload["threshold"]), payload["env_id"])
+        crop = payload.get("crop")
+        return cls(
+            net,
+            payload["camera"],
+            int(payload["image_size"]),
+            float(payload["threshold"]),
+            payload["env_id"],
+            frame_size=payload.get("frame_size"),
+            crop=None if crop is None else tuple(crop),
+        )
+
+
+def window(frame: np.ndarray, crop: tuple[int, int, int, int] | None, image_size: int) -> np.ndarray:
+    """`frame` cropped to (x, y, width, height) (None: all of it), resized to image_size x image_size."""
+    if crop is not None:
+        x, y, w, h = crop
+        frame = frame[y : y + h, x : x + w]
+    if frame.shape[:2] != (image_size, image_size):
+        frame = cv2.resize(frame, (image_size, image_size), interpolation=cv2.INTER_AREA)
+    return frame
 
 
 def train_classifier(

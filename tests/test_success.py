@@ -53,6 +53,17 @@ def test_classifier_learns_and_round_trips_with_weights_only(tmp_path):
     np.testing.assert_allclose(again.probability(x_test), clf.probability(x_test), rtol=1e-6)
     with pytest.raises(ValueError, match=r"expects \(32, 32, 3\) frames, got \(64, 64, 3\)"):
         again.probability(np.zeros((64, 64, 3), np.uint8))
+    # a cropped window: the goal region of a bigger frame, resized to the network's input
+    cropped = SuccessClassifier(net, "side", 32, 0.5, frame_size=96, crop=(40, 20, 48, 48))
+    frame = np.zeros((96, 96, 3), np.uint8)
+    frame[20:68, 40:88] = 200
+    assert cropped.preprocess(frame).shape == (32, 32, 3) and cropped.preprocess(frame).min() == 200
+    cropped.save(tmp_path / "crop.pt")
+    assert SuccessClassifier.load(tmp_path / "crop.pt").crop == (40, 20, 48, 48)
+    with pytest.raises(ValueError, match="not inside a 96 px frame"):
+        SuccessClassifier(net, "side", 32, 0.5, frame_size=96, crop=(60, 0, 48, 48))
+    with pytest.raises(ValueError, match=r"reads \(96, 96, 3\) frames"):
+        cropped.preprocess(np.zeros((64, 64, 3), np.uint8))
     checkpoint.save(tmp_path / "other.pt", {"format": "harc-checkpoint"})
     with pytest.raises(ValueError, match="not a success classifier"):
         SuccessClassifier.load(tmp_path / "other.pt")
@@ -107,9 +118,12 @@ def test_a_human_key_ends_the_episode_with_success():
 def test_train_classifier_cli_writes_a_checkpoint_and_its_figures(tmp_path):
     out = tmp_path / "c.pt"
     flags = ["--episodes", "3", "--val-episodes", "2", "--eval-episodes", "2", "--epochs", "1", "--image-size", "32"]
+    flags += ["--frame-size", "64", "--crop-size", "40"]
     clf_cli.main([*flags, "--out", str(out)])
     report = json.loads(out.with_suffix(".json").read_text())
     nominal, randomized = report["held_out"]["visual_randomization_off"], report["held_out"]["visual_randomization_on"]
+    x, y, w, h = report["crop"]
+    assert (w, h) == (40, 40) and 0 <= x <= 24 and 0 <= y <= 24  # around the goal, inside the 64 px frame
     assert nominal["frames"] > 100 and randomized["frames"] > 100 and report["train"]["success_frames"] > 0
     assert 0.0 <= nominal["accuracy"] <= 1.0 and 0.5 <= report["threshold"] <= 0.99
     assert torch.load(out, weights_only=True)["threshold"] == report["threshold"]  # the CLI's file loads safely

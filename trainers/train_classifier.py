@@ -27,8 +27,27 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 import envs  # noqa: E402
-from harc_marl.classifier import SuccessClassifier, train_classifier  # noqa: E402
+from harc_marl.classifier import SuccessClassifier, train_classifier, window  # noqa: E402
 from harc_marl.cli import HelpFormatter  # noqa: E402
+
+
+def goal_window(env_id: str, camera: str, frame_size: int, size: int) -> tuple[int, int, int, int]:
+    """A `size` px square of the camera's `frame_size` px frame around the task's goal (its projection, with
+    more room above it, where the gripper comes from): the classifier's crop (`--crop auto`, sim only)."""
+    import mujoco
+
+    env = envs.make(env_id, obs_mode="state")
+    env.reset(seed=0)
+    m, d = env.robot.model, env.robot.data
+    name = next(c for c in env.task.config.scene_cameras if c.split("/")[-1] == camera)
+    cid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, name)
+    p = d.cam_xmat[cid].reshape(3, 3).T @ (env.world.target_pos() - d.cam_xpos[cid])  # camera frame, looks along -z
+    f = 0.5 * frame_size / np.tan(np.deg2rad(m.cam_fovy[cid]) / 2)
+    u, v = frame_size / 2 + f * p[0] / -p[2], frame_size / 2 - f * p[1] / -p[2]
+    env.close()
+    x = int(np.clip(round(u - size / 2), 0, frame_size - size))
+    y = int(np.clip(round(v - 0.6 * size), 0, frame_size - size))
+    return x, y, size, size
 
 
 def record_frames(
@@ -40,18 +59,21 @@ def record_frames(
     visual_randomization: bool,
     random_share: float = 0.3,
     after_success: int = 15,
+    frame_size: int | None = None,
+    crop: tuple[int, int, int, int] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, dict]:
-    """(frames (N, H, W, 3) uint8, labels (N,) 0/1, counts) from `episodes` expert episodes of seeds seed, seed+1..."""
+    """(frames (N, H, W, 3) uint8, labels (N,) 0/1, counts) from `episodes` expert episodes of seeds seed, seed+1...;
+    each frame is the camera's `frame_size` px picture cropped to `crop` and resized to `image_size`."""
     env = envs.make(env_id, obs_mode="state", visual_randomization=visual_randomization)
     if camera not in env.scene_camera_keys:
         raise ValueError(f"{env_id} has no scene camera {camera!r}; it has {env.scene_camera_keys}")
-    cam = env.world.camera(camera, image_size)
+    cam = env.world.camera(camera, frame_size or image_size)
     expert, rng = envs.make_expert(env), np.random.default_rng(seed)
     frames, labels = [], []
     successes = 0
 
     def grab() -> None:
-        frames.append(cam.read()[0])
+        frames.append(window(cam.read()[0], crop, image_size))
         labels.append(int(env.world.success()))
 
     for ep in range(episodes):
@@ -107,7 +129,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--val-episodes", type=int, default=20, help="episodes that choose the threshold (seeds 50000..)")
     p.add_argument("--eval-episodes", type=int, default=30, help="held-out episodes (seeds 100000..)")
     p.add_argument("--camera", default="", help="scene camera key (default: the task's first)")
-    p.add_argument("--image-size", type=int, default=64)
+    p.add_argument("--image-size", type=int, default=64, help="px of the network's input")
+    p.add_argument("--frame-size", type=int, default=128, help="px of the camera frame it is cropped from")
+    p.add_argument(
+        "--crop",
+        default="auto",
+        help="x,y,width,height of the frame the classifier sees; auto: a square around the goal; none: all",
+    )
+    p.add_argument("--crop-size", type=int, default=48, help="px of the auto crop")
     p.add_argument("--epochs", type=int, default=30)
     p.add_argument("--threshold", default="auto", help="P(success) above which the episode succeeds, or auto")
     p.add_argument(
@@ -130,15 +159,26 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     out = Path(args.out or f"runs/classifier/{args.env}.pt")
     camera = args.camera or envs.make(args.env, obs_mode="state").scene_camera_keys[0]
+    if args.crop == "auto":
+        crop = goal_window(args.env, camera, args.frame_size, args.crop_size)
+    elif args.crop == "none":
+        crop = None
+    else:
+        try:
+            crop = tuple(int(v) for v in args.crop.split(","))
+            assert len(crop) == 4
+        except (ValueError, AssertionError):
+            p.error(f"--crop must be auto, none or x,y,width,height, got {args.crop!r}")
+    shape = {"frame_size": args.frame_size, "crop": crop}
     t0 = time.time()
 
     def frames(episodes: int, seed: int, visuals: str):
         """Frames of `episodes` episodes; "mix": the first half with nominal visuals, the rest randomized."""
         if visuals != "mix":
-            return record_frames(args.env, episodes, seed, camera, args.image_size, visuals == "on")
+            return record_frames(args.env, episodes, seed, camera, args.image_size, visuals == "on", **shape)
         half = max(1, episodes // 2)
-        a = record_frames(args.env, half, seed, camera, args.image_size, False)
-        b = record_frames(args.env, max(1, episodes - half), seed + half, camera, args.image_size, True)
+        a = record_frames(args.env, half, seed, camera, args.image_size, False, **shape)
+        b = record_frames(args.env, max(1, episodes - half), seed + half, camera, args.image_size, True, **shape)
         counts = {k: a[2][k] + b[2][k] for k in a[2]}
         return np.concatenate([a[0], b[0]]), np.concatenate([a[1], b[1]]), counts
 
@@ -146,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     x_val, y_val, val_counts = frames(args.val_episodes, 50_000 + args.seed, args.visual_randomization)
     held_out = {
         visuals: record_frames(
-            args.env, args.eval_episodes, 100_000 + args.seed, camera, args.image_size, visuals == "on"
+            args.env, args.eval_episodes, 100_000 + args.seed, camera, args.image_size, visuals == "on", **shape
         )
         for visuals in (("off", "on") if args.visual_randomization == "mix" else (args.visual_randomization,))
     }
@@ -156,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
         print("no success frame was recorded: the expert never succeeded", file=sys.stderr)
         return 1
     net = train_classifier(x, y, epochs=args.epochs, seed=args.seed)
-    clf = SuccessClassifier(net, camera, args.image_size, 0.5, env_id=args.env)
+    clf = SuccessClassifier(net, camera, args.image_size, 0.5, env_id=args.env, frame_size=args.frame_size, crop=crop)
     p_val = clf.probability(x_val)
     grid = [round(float(t), 2) for t in np.arange(0.5, 0.991, 0.01)]
     threshold = fixed if fixed is not None else max(grid, key=lambda t: (scores(p_val, y_val, t)["accuracy"], -t))
@@ -165,6 +205,8 @@ def main(argv: list[str] | None = None) -> int:
         "env": args.env,
         "camera": camera,
         "image_size": args.image_size,
+        "frame_size": args.frame_size,
+        "crop": None if crop is None else list(crop),
         "threshold": threshold,
         "threshold_chosen_on": "validation accuracy" if fixed is None else "--threshold",
         "visual_randomization": args.visual_randomization,

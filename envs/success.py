@@ -1,7 +1,10 @@
 """Where the task reward comes from (docs/design.md §6): `reward="sim" | "classifier" | "human"`.
 
 `sim` asks the world's ground truth (the simulator, or the sim server's report). `classifier` runs the
-learned success classifier (`python -m trainers.train_classifier`) on its scene camera after every step.
+learned success classifier (`python -m trainers.train_classifier`) on its scene camera after every step;
+success needs `consecutive` (3) positive frames in a row and the gripper commanded open (every task ends
+with the object released, and the robot knows its own command: the picture need not tell "held on the
+goal" from "just let go").
 `human` ends the episode with success when a person presses a key (default `s`; pynput, the
 `harc-marl[keyboard]` extra). Each gives r_task = 1 and ends the episode exactly as ground truth does.
 """
@@ -14,14 +17,18 @@ REWARD_SOURCES = ("sim", "classifier", "human")
 
 
 class ClassifierSuccess:
-    """Success when the classifier's P(success) of its camera's newest frame exceeds its threshold."""
+    """Success when the classifier's P(success) exceeded its threshold on `consecutive` frames in a row
+    while the gripper is commanded open."""
 
-    def __init__(self, path: str):
+    def __init__(self, path: str, consecutive: int = 3):
         from harc_marl.classifier import SuccessClassifier  # torch only where a classifier is used
 
-        self.path = path
+        if consecutive < 1:
+            raise ValueError(f"consecutive must be >= 1, got {consecutive}")
+        self.path, self.consecutive = path, consecutive
         self.classifier = SuccessClassifier.load(path)
         self.last_probability = 0.0
+        self.streak = 0
 
     def check(self, env) -> None:
         """Refuse a classifier made for another task or for a camera the env does not have."""
@@ -32,13 +39,15 @@ class ClassifierSuccess:
             raise ValueError(f"{self.path}: classifier reads camera {clf.camera!r}; {name} has {env.scene_camera_keys}")
 
     def reset(self) -> None:
-        self.last_probability = 0.0
+        self.last_probability, self.streak = 0.0, 0
 
     def __call__(self, env) -> bool:
         clf = self.classifier
         frame, _ = env.world.camera(clf.camera, clf.frame_size).read()
         self.last_probability = float(clf.probability(clf.preprocess(frame)))
-        return self.last_probability > clf.threshold
+        positive = self.last_probability > clf.threshold and not env.gripper_closed
+        self.streak = self.streak + 1 if positive else 0
+        return self.streak >= self.consecutive
 
 
 class HumanSuccess:

@@ -74,9 +74,16 @@ def test_the_classifier_gives_r_task_and_ends_the_episode(tmp_path):
         "tennis_ball_pnp_v0", obs_mode="state", reward="classifier", classifier=rigged(tmp_path / "a.pt", 10)
     )
     always.reset(seed=0)
+    for _ in range(2):  # success needs 3 positive frames in a row
+        _, _, terms, _, _ = always.step({"arm": np.zeros(6, np.float32), **STAY})
+        assert not terms["arm"]
     _, rewards, terms, _, infos = always.step({"arm": np.zeros(6, np.float32), **STAY})
     assert terms["arm"] and infos["arm"]["reward_task"] == 1.0 and infos["arm"]["true_success"] == 0.0
     assert not always.agents
+    always.reset(seed=1)  # ... and the gripper commanded open: a closed gripper holds the object
+    for _ in range(5):
+        _, _, terms, _, _ = always.step({"arm": np.zeros(6, np.float32), "gripper": np.int64(2)})
+        assert not terms["arm"]
     never = envs.make(
         "tennis_ball_pnp_v0", obs_mode="state", reward="classifier", classifier=rigged(tmp_path / "n.pt", -10)
     )

@@ -13,6 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 
 
+class BackendError(RuntimeError):
+    """The robot or a camera failed or cannot be reached (the message names which, and why)."""
+
+
 @dataclass(frozen=True)
 class RobotState:
     """What a robot reports at one instant, in its base frame (metres, radians, seconds)."""

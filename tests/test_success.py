@@ -178,3 +178,20 @@ def test_real_backend_settings_are_checked_before_anything_starts(tmp_path, caps
         with pytest.raises(SystemExit) as stop:
             harc_cli.main(["--out", str(tmp_path / "x"), *SMALL_RUN_FLAGS, *flags])
         assert message in str(stop.value) + capsys.readouterr().err and not (tmp_path / "x").exists()
+
+
+def test_an_unreachable_robot_or_a_missing_key_listener_is_one_clear_error(tmp_path):
+    cases = (
+        (["--backend", "real", "--robot-url", "http://127.0.0.1:9"], "cannot reach the robot server"),
+        (["--reward", "human"], "--reward human: reward='human' needs a keyboard listener"),
+    )
+    for flags, message in cases:
+        try:
+            import pynput  # noqa: F401
+
+            if "human" in flags:
+                continue  # a machine with the keyboard extra can listen
+        except Exception:  # noqa: BLE001 - ImportError, or no display for its X backend
+            pass
+        with pytest.raises(SystemExit, match=message):
+            harc_cli.main(["--out", str(tmp_path / "x"), *SMALL_RUN_FLAGS, "--steps", "10", *flags])

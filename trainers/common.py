@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import envs
+from envs.interfaces import BackendError
 from harc_marl import checkpoint
 from harc_marl.agents.core import resolve_device
 from harc_marl.config import (
@@ -287,16 +288,15 @@ def train(
         cfg.train.out = str(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     demo_path = Path(cfg.train.demos) if cfg.train.demos else run_dir / "demos.npz"
-    if not resume:
-        if cfg.train.demos:
-            try:
-                read_header(demo_path)
-            except (OSError, ValueError) as err:
-                raise SystemExit(f"{prog}: error: --demos: {err}") from err
-        elif not demo_path.exists() and cfg.train.num_demos > 0:
-            record_demos(cfg.train.env, cfg.train.num_demos, demo_path, env_kwargs(cfg), seed=cfg.train.seed)
+    if not resume and cfg.train.demos:
+        try:
+            read_header(demo_path)
+        except (OSError, ValueError) as err:
+            raise SystemExit(f"{prog}: error: --demos: {err}") from err
     use_demos = None if resume or (not cfg.train.demos and cfg.train.num_demos == 0) else demo_path
     try:
+        if not resume and not cfg.train.demos and not demo_path.exists() and cfg.train.num_demos > 0:
+            record_demos(cfg.train.env, cfg.train.num_demos, demo_path, env_kwargs(cfg), seed=cfg.train.seed)
         trainer = Trainer(
             cfg,
             run_dir,
@@ -317,8 +317,11 @@ def train(
         raise
     except ValueError as err:
         raise SystemExit(f"{prog}: error: {err}") from err
-    except DeviceUnavailable as err:  # a teleop operator whose library or device is missing
-        raise SystemExit(f"{prog}: --operator {cfg.train.operator}: {err}") from err
+    except DeviceUnavailable as err:  # a teleop device or the success key's listener is missing
+        where = "--reward human" if str(err).startswith("reward='human'") else f"--operator {cfg.train.operator}"
+        raise SystemExit(f"{prog}: {where}: {err}") from err
+    except BackendError as err:  # the robot server or a camera failed or cannot be reached
+        raise SystemExit(f"{prog}: error: {err}") from err
     print(
         f"eval success {result['success_rate']:.2f} (deterministic arm {result['success_rate_deterministic_arm']:.2f})"
         f" after {result['env_steps']} env steps -> {run_dir}",

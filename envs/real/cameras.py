@@ -16,10 +16,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from envs.interfaces import Camera
+from envs.interfaces import BackendError, Camera
 
 
-class CameraError(RuntimeError):
+class CameraError(BackendError):
     """A camera cannot be opened, has no frame yet, or its newest frame is stale."""
 
 

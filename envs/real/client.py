@@ -14,12 +14,12 @@ import time
 import httpx
 import numpy as np
 
-from envs.interfaces import Robot, RobotState
+from envs.interfaces import BackendError, Robot, RobotState
 from envs.real.protocol import VERSION, ProtocolError, check_version, pose_body, state_from_json
 from envs.real.safety import SafetyLimits
 
 
-class RobotError(RuntimeError):
+class RobotError(BackendError):
     """The robot server refused a command, failed, or cannot be reached."""
 
 

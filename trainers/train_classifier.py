@@ -4,12 +4,14 @@
     python -m trainers.harc --env tennis_ball_pnp_v0 --reward classifier --classifier runs/classifier/tennis.pt
 
 Frames come from the scripted expert's episodes (sometimes with a stretch of random actions, so failures
-and odd states are seen too) and, after each success, from the arm backing away from the placed object
-(the frames a successful episode ends on). In the sim, ground truth labels every frame; on a real robot
-the same recorder is used with a person's key presses. The decision threshold is the one with the best
-accuracy on validation episodes (`--threshold auto`; a false success is worse than one found a step
-late, and the balanced loss leans toward saying success). Held-out episodes (other seeds again) measure
-accuracy, balanced accuracy and the rates on success and non-success frames; the figures go to `<out>.json`.
+and odd states are seen too; sometimes first taking the empty, open gripper to the goal, the cheapest
+state a learning policy finds that looks like success from the camera) and, after each success, from
+the arm backing away from the placed object (the frames a successful episode ends on). In the sim,
+ground truth labels every frame; on a real robot the same recorder is used with a person's key presses.
+The decision threshold is the one with the best accuracy on validation episodes (`--threshold auto`; a
+false success is worse than one found a step late, and the balanced loss leans toward saying success).
+Held-out episodes (other seeds again) measure accuracy, balanced accuracy and the rates on success and
+non-success frames; the figures go to `<out>.json`.
 """
 
 from __future__ import annotations
@@ -59,6 +61,7 @@ def record_frames(
     visual_randomization: bool,
     random_share: float = 0.3,
     after_success: int = 15,
+    decoy_share: float = 0.4,
     frame_size: int | None = None,
     crop: tuple[int, int, int, int] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, dict]:
@@ -76,10 +79,27 @@ def record_frames(
         frames.append(window(cam.read()[0], crop, image_size))
         labels.append(int(env.world.success()))
 
+    cfg = env.task.config
+
+    def to(target: np.ndarray, gripper: int) -> None:
+        """One step of the open gripper toward a TCP target (a P-controller in action units)."""
+        arm = np.clip((target - env.robot.state().tcp_pos) / cfg.action_pos_scale, -1, 1)
+        tilt = rng.normal(0, 0.3, 3) * [1, 1, 0.5]
+        env.step({"arm": np.concatenate([arm, tilt]).astype(np.float32), "gripper": np.int64(gripper)})
+        grab()
+
     for ep in range(episodes):
         env.reset(seed=seed + ep)
         expert.reset()
         grab()
+        if rng.random() < decoy_share:  # the empty gripper at the goal: never a success (a hard negative)
+            goal = env.world.target_pos()
+            for _ in range(int(rng.integers(15, 35))):
+                if not env.agents:
+                    break
+                aim = goal + np.array([*rng.uniform(-0.05, 0.05, 2), rng.uniform(0.0, 0.12)])  # down to the table
+                to(aim, int(rng.choice([0, 1])))
+            expert.reset()
         noisy_from = int(rng.integers(10, 80)) if rng.random() < random_share else -1
         t, info = 0, {}
         while env.agents:

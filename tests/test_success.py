@@ -195,3 +195,20 @@ def test_an_unreachable_robot_or_a_missing_key_listener_is_one_clear_error(tmp_p
             pass
         with pytest.raises(SystemExit, match=message):
             harc_cli.main(["--out", str(tmp_path / "x"), *SMALL_RUN_FLAGS, "--steps", "10", *flags])
+
+
+def test_train_classifier_learns_from_pixel_demo_files(tmp_path):
+    """The real robot's path: frames of recorded demos, labelled by their r_task (a human key there)."""
+    from trainers.common import record_demos
+
+    demos = tmp_path / "px.npz"
+    record_demos("tennis_ball_pnp_v0", 7, demos, {"obs_mode": "pixels", "image_size": 48}, seed=3, verbose=False)
+    out = tmp_path / "from_demos.pt"
+    flags = ["--demos", str(demos), "--crop", "8,4,32,32", "--image-size", "32", "--epochs", "1", "--out", str(out)]
+    assert clf_cli.main(flags) == 0
+    report = json.loads(out.with_suffix(".json").read_text())
+    assert report["train"]["success_frames"] >= 1 and report["held_out"]["frames"] > 10
+    clf = SuccessClassifier.load(out)
+    assert (clf.frame_size, clf.crop, clf.image_size) == (48, (8, 4, 32, 32), 32)
+    with pytest.raises(SystemExit):
+        clf_cli.main(["--demos", str(demos), "--out", str(out)])  # --crop auto needs the sim

@@ -2,6 +2,11 @@
 
     python -m trainers.train_classifier --env tennis_ball_pnp_v0 --out runs/classifier/tennis.pt
     python -m trainers.harc --env tennis_ball_pnp_v0 --reward classifier --classifier runs/classifier/tennis.pt
+    python -m trainers.train_classifier --env tennis_ball_pnp_v0 --demos a.npz,b.npz --crop 40,10,64,64
+
+With `--demos` (a real robot's path), the frames are the scene camera of pixel-mode demo files recorded with
+`--reward human` (or any reward), each labelled by the r_task of the step that led to it; the files' last
+episodes are the validation and held-out sets, and `--crop` is given by hand (no sim to project the goal).
 
 Frames come from the scripted expert's episodes (sometimes with a stretch of random actions, so failures
 and odd states are seen too; sometimes first taking the empty, open gripper to the goal, the cheapest
@@ -139,6 +144,26 @@ def scores(prob: np.ndarray, labels: np.ndarray, threshold: float) -> dict:
     }
 
 
+def frames_from_demos(paths: list[str], camera: str, image_size: int, crop) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per episode of the demo files: (frames after each step, windowed; labels = that step's r_task)."""
+    from harc_marl.demos import read_header
+    from harc_marl.safe_io import open_npz
+
+    episodes = []
+    for path in paths:
+        header = read_header(path)
+        if f"{camera}" not in header["obs_spec"]:
+            raise ValueError(f"{path}: no camera {camera!r} in its observations {sorted(header['obs_spec'])}")
+        with open_npz(path, "harc-demos file") as z:
+            frames, r_task, lengths = z[f"frame/{camera}"], z["field/r_task"], z["episode_lengths"]
+        f0 = t0 = 0
+        for n in lengths:
+            x = np.stack([window(f, crop, image_size) for f in frames[f0 + 1 : f0 + n + 1]])
+            episodes.append((x, (r_task[t0 : t0 + n] > 0.5).astype(np.int64)))
+            f0, t0 = f0 + n + 1, t0 + n
+    return episodes
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m trainers.train_classifier", description=__doc__.split("\n\n")[0], formatter_class=HelpFormatter
@@ -165,6 +190,7 @@ def main(argv: list[str] | None = None) -> int:
         choices=["off", "on", "mix"],
         help="frames with nominal visuals, randomized ones, or half of the episodes each",
     )
+    p.add_argument("--demos", default="", help="comma-separated pixel-mode demo files to learn from (no sim)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1)
     args = p.parse_args(argv)
@@ -179,6 +205,8 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     out = Path(args.out or f"runs/classifier/{args.env}.pt")
     camera = args.camera or envs.make(args.env, obs_mode="state").scene_camera_keys[0]
+    if args.demos and args.crop == "auto":
+        p.error("--crop auto projects the sim's goal; with --demos give --crop x,y,width,height or none")
     if args.crop == "auto":
         crop = goal_window(args.env, camera, args.frame_size, args.crop_size)
     elif args.crop == "none":
@@ -190,6 +218,8 @@ def main(argv: list[str] | None = None) -> int:
         except (ValueError, AssertionError):
             p.error(f"--crop must be auto, none or x,y,width,height, got {args.crop!r}")
     shape = {"frame_size": args.frame_size, "crop": crop}
+    if args.demos:
+        return train_from_demos(args, camera, crop)
     t0 = time.time()
 
     def frames(episodes: int, seed: int, visuals: str):
@@ -249,6 +279,52 @@ def main(argv: list[str] | None = None) -> int:
             f"{h['true_negative_rate']:.3f}; {h['success_frames']} of {h['frames']} frames are successes)"
         )
     print(f"-> {out}")
+    return 0
+
+
+def train_from_demos(args, camera: str, crop) -> int:
+    """The `--demos` path: split the files' episodes 70 / 15 / 15 into training, validation and held-out."""
+    from harc_marl.demos import read_header
+
+    paths = args.demos.split(",")
+    frame_size = read_header(paths[0])["obs_spec"][camera][0][0]
+    episodes = frames_from_demos(paths, camera, args.image_size, crop)
+    if len(episodes) < 3:
+        print(
+            f"--demos: {len(episodes)} episodes; at least 3 are needed (train, validation, held-out)", file=sys.stderr
+        )
+        return 2
+    n_val = n_test = max(1, len(episodes) * 15 // 100)
+    parts = episodes[: -n_val - n_test], episodes[-n_val - n_test : -n_test], episodes[-n_test:]
+    (x, y), (x_val, y_val), (x_eval, y_eval) = (
+        (np.concatenate([e[0] for e in part]), np.concatenate([e[1] for e in part])) for part in parts
+    )
+    if y.sum() == 0:
+        print("--demos: no frame is labelled success (r_task = 1) in the training episodes", file=sys.stderr)
+        return 1
+    net = train_classifier(x, y, epochs=args.epochs, seed=args.seed)
+    clf = SuccessClassifier(net, camera, args.image_size, 0.5, env_id=args.env, frame_size=frame_size, crop=crop)
+    grid = [round(float(t), 2) for t in np.arange(0.5, 0.991, 0.01)]
+    p_val = clf.probability(x_val)
+    clf.threshold = max(grid, key=lambda t: (scores(p_val, y_val, t)["accuracy"], -t))
+    report = {
+        "env": args.env,
+        "demos": paths,
+        "camera": camera,
+        "crop": None if crop is None else list(crop),
+        "threshold": clf.threshold,
+        "train": {"frames": len(y), "success_frames": int(y.sum()), **scores(clf.probability(x), y, clf.threshold)},
+        "held_out": {
+            "frames": len(y_eval),
+            "success_frames": int(y_eval.sum()),
+            **scores(clf.probability(x_eval), y_eval, clf.threshold),
+        },
+    }
+    out = Path(args.out or f"runs/classifier/{args.env}.pt")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    clf.save(out)
+    out.with_suffix(".json").write_text(json.dumps(report, indent=2))
+    print(f"threshold {clf.threshold:.2f}; held-out accuracy {report['held_out']['accuracy']:.4f} -> {out}")
     return 0
 
 

@@ -212,3 +212,17 @@ def test_train_classifier_learns_from_pixel_demo_files(tmp_path):
     assert (clf.frame_size, clf.crop, clf.image_size) == (48, (8, 4, 32, 32), 32)
     with pytest.raises(SystemExit):
         clf_cli.main(["--demos", str(demos), "--out", str(out)])  # --crop auto needs the sim
+
+
+def test_classifier_gaming_reports_what_ended_a_classifier_runs_episodes(tmp_path):
+    import importlib.util
+
+    clf = rigged(tmp_path / "always.pt", 10)  # says success on every frame: every ending is false
+    run = tmp_path / "run"
+    flags = ["--reward", "classifier", "--classifier", clf, "--steps", "60", "--num-demos", "0"]
+    harc_cli.main(["--out", str(run), *SMALL_RUN_FLAGS, *flags, "--eval-every", "0", "--eval-episodes", "1"])
+    spec = importlib.util.spec_from_file_location("classifier_gaming", "benchmarks/classifier_gaming.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    rows = module.main([str(run), "2"])
+    assert len(rows) == 2 and all(r[0] == 0 and r[1] > 0.05 for r in rows)  # ended at once, far from the goal

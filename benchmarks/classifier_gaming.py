@@ -1,0 +1,62 @@
+"""What fools the success classifier (DESIGN §6): a classifier-reward run's policy, without the operator, in the
+run's env; for every episode the classifier ended, what ground truth saw (ball to goal distance, height,
+speed, finger contacts), and the camera frame of the first three false ones (/tmp/fool<N>.png).
+
+    python benchmarks/classifier_gaming.py RUN_DIR [EPISODES]
+"""
+
+import argparse
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+from harc_marl.cli import HelpFormatter  # noqa: E402
+from harc_marl.trainer import load_run  # noqa: E402
+from trainers.common import make_env  # noqa: E402
+
+
+def main(argv=None) -> list:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    p.add_argument("run", help="run directory of a --reward classifier run (its checkpoint and config)")
+    p.add_argument("episodes", type=int, nargs="?", default=20, help="policy episodes (seeds 20000..)")
+    a = p.parse_args(argv)
+    args = [a.run, a.episodes]
+    run = load_run(args[0])
+    env = make_env(run.cfg)  # the run's env: its classifier reward
+    if env.success_detector is None or not hasattr(env.success_detector, "classifier"):
+        p.error(f"{args[0]} was not trained with --reward classifier")
+    task, clf = env.task, env.success_detector.classifier
+    rows = []
+    for ep in range(int(args[1])):
+        obs, _ = env.reset(seed=20000 + ep)
+        while env.agents:
+            a_c, a_d = run.policy.act(obs["arm"], obs["gripper"], greedy_gripper=True)
+            obs, _, terms, _, infos = env.step({"arm": a_c, "gripper": a_d})
+        info = infos["arm"]
+        if terms["arm"]:
+            p = task.object_pos(0)
+            d = float(np.linalg.norm(p[:2] - task.target_pos()[:2]))
+            contacts = env.robot.contacts_with_fingers(task.object_ids[0])
+            rows.append(
+                (
+                    int(info["true_success"]),
+                    round(d, 3),
+                    round(float(p[2]), 3),
+                    round(task.object_speed(0), 3),
+                    contacts,
+                )
+            )
+            if not info["true_success"] and sum(1 for r in rows if not r[0]) <= 3:
+                frame, _ = env.world.camera(clf.camera, clf.frame_size).read()
+                big = cv2.resize(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR), (256, 256), interpolation=cv2.INTER_NEAREST)
+                cv2.imwrite(f"/tmp/fool{len(rows)}.png", big)
+    print(f"episodes: {args[1]}; ended by the classifier: {len(rows)}; truly successful: {sum(r[0] for r in rows)}")
+    print("(true success, ball-goal xy m, ball z m, ball speed m/s, finger contacts):", rows)
+    return rows
+
+
+if __name__ == "__main__":
+    main()

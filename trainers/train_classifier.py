@@ -34,6 +34,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 import envs  # noqa: E402
+from envs.registry import task_class  # noqa: E402
 from harc_marl.classifier import SuccessClassifier, train_classifier, window  # noqa: E402
 from harc_marl.cli import HelpFormatter  # noqa: E402
 
@@ -144,6 +145,21 @@ def scores(prob: np.ndarray, labels: np.ndarray, threshold: float) -> dict:
     }
 
 
+def choose_threshold(p_val: np.ndarray, y_val: np.ndarray, fixed: float | None) -> float:
+    """`fixed`, or the threshold in 0.50..0.99 with the best validation accuracy (the lowest among ties)."""
+    if fixed is not None:
+        return fixed
+    grid = [round(float(t), 2) for t in np.arange(0.5, 0.991, 0.01)]
+    return max(grid, key=lambda t: (scores(p_val, y_val, t)["accuracy"], -t))
+
+
+def save_with_report(clf: SuccessClassifier, out: Path, report: dict) -> None:
+    """The checkpoint at `out` and its figures at `out` with the suffix .json."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    clf.save(out)
+    out.with_suffix(".json").write_text(json.dumps(report, indent=2))
+
+
 def frames_from_demos(paths: list[str], camera: str, image_size: int, crop) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per episode of the demo files: (frames after each step, windowed; labels = that step's r_task)."""
     from harc_marl.demos import read_header
@@ -152,7 +168,7 @@ def frames_from_demos(paths: list[str], camera: str, image_size: int, crop) -> l
     episodes = []
     for path in paths:
         header = read_header(path)
-        if f"{camera}" not in header["obs_spec"]:
+        if camera not in header["obs_spec"]:
             raise ValueError(f"{path}: no camera {camera!r} in its observations {sorted(header['obs_spec'])}")
         with open_npz(path, "harc-demos file") as z:
             frames, r_task, lengths = z[f"frame/{camera}"], z["field/r_task"], z["episode_lengths"]
@@ -204,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--threshold must be in (0, 1), got {fixed}")
     torch.set_num_threads(args.threads)
     out = Path(args.out or f"runs/classifier/{args.env}.pt")
-    camera = args.camera or envs.make(args.env, obs_mode="state").scene_camera_keys[0]
+    camera = args.camera or task_class(args.env).default_config().scene_cameras[0].split("/")[-1]
     if args.demos and args.crop == "auto":
         p.error("--crop auto projects the sim's goal; with --demos give --crop x,y,width,height or none")
     if args.crop == "auto":
@@ -219,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"--crop must be auto, none or x,y,width,height, got {args.crop!r}")
     shape = {"frame_size": args.frame_size, "crop": crop}
     if args.demos:
-        return train_from_demos(args, camera, crop)
+        return train_from_demos(args, camera, crop, fixed, out)
     t0 = time.time()
 
     def frames(episodes: int, seed: int, visuals: str):
@@ -248,9 +264,7 @@ def main(argv: list[str] | None = None) -> int:
     net = train_classifier(x, y, epochs=args.epochs, seed=args.seed)
     clf = SuccessClassifier(net, camera, args.image_size, 0.5, env_id=args.env, frame_size=args.frame_size, crop=crop)
     p_val = clf.probability(x_val)
-    grid = [round(float(t), 2) for t in np.arange(0.5, 0.991, 0.01)]
-    threshold = fixed if fixed is not None else max(grid, key=lambda t: (scores(p_val, y_val, t)["accuracy"], -t))
-    clf.threshold = threshold
+    threshold = clf.threshold = choose_threshold(p_val, y_val, fixed)
     report = {
         "env": args.env,
         "camera": camera,
@@ -269,9 +283,7 @@ def main(argv: list[str] | None = None) -> int:
         "seconds": round(time.time() - t0, 1),
         "command": "python -m trainers.train_classifier " + " ".join(argv if argv is not None else sys.argv[1:]),
     }
-    out.parent.mkdir(parents=True, exist_ok=True)
-    clf.save(out)
-    out.with_suffix(".json").write_text(json.dumps(report, indent=2))
+    save_with_report(clf, out, report)
     for name, h in report["held_out"].items():
         print(
             f"threshold {threshold:.2f}; held-out, {name}: accuracy {h['accuracy']:.4f}, balanced "
@@ -282,7 +294,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def train_from_demos(args, camera: str, crop) -> int:
+def train_from_demos(args, camera: str, crop, fixed: float | None, out: Path) -> int:
     """The `--demos` path: split the files' episodes 70 / 15 / 15 into training, validation and held-out."""
     from harc_marl.demos import read_header
 
@@ -304,9 +316,7 @@ def train_from_demos(args, camera: str, crop) -> int:
         return 1
     net = train_classifier(x, y, epochs=args.epochs, seed=args.seed)
     clf = SuccessClassifier(net, camera, args.image_size, 0.5, env_id=args.env, frame_size=frame_size, crop=crop)
-    grid = [round(float(t), 2) for t in np.arange(0.5, 0.991, 0.01)]
-    p_val = clf.probability(x_val)
-    clf.threshold = max(grid, key=lambda t: (scores(p_val, y_val, t)["accuracy"], -t))
+    clf.threshold = choose_threshold(clf.probability(x_val), y_val, fixed)
     report = {
         "env": args.env,
         "demos": paths,
@@ -320,10 +330,7 @@ def train_from_demos(args, camera: str, crop) -> int:
             **scores(clf.probability(x_eval), y_eval, clf.threshold),
         },
     }
-    out = Path(args.out or f"runs/classifier/{args.env}.pt")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    clf.save(out)
-    out.with_suffix(".json").write_text(json.dumps(report, indent=2))
+    save_with_report(clf, out, report)
     print(f"threshold {clf.threshold:.2f}; held-out accuracy {report['held_out']['accuracy']:.4f} -> {out}")
     return 0
 

@@ -12,6 +12,9 @@ rule (`--takeover`, `--patience`) or `--no-gripper-command-in-proprio`; the demo
 interrupted ones continue from their checkpoint; <out>/settings.json records the budget and the trainer
 arguments, and a rerun into the same <out> with other settings is refused, so one table never mixes runs
 made differently.
+`--report` (same arguments) trains nothing and writes <out>/report.md and report.json from the runs finished so
+far, marking cells with fewer seeds and listing the unfinished runs: the interim table of a comparison that
+spans sessions.
 Writes <out>/results.json, <out>/results.md (success over the evaluation episodes per method and
 HARC's relative improvement over HIL-SERL), <out>/<task>_curves.png (20-episode running averages of
 success, intervention rate and episode steps, mean and spread over seeds, against env steps) and
@@ -55,21 +58,28 @@ QUICK = {
 LABELS = {name: info.label for name, info in METHOD_TABLE.items()}
 
 
-def summarize(results: dict, methods: list[str]) -> str:
-    """Markdown in the paper's format: success per method, HARC's change relative to HIL-SERL."""
+def summarize(results: dict, methods: list[str], planned: int | None = None) -> str:
+    """Markdown in the paper's format: success per method, HARC's change relative to HIL-SERL.
+
+    With `planned` (seeds per cell), a cell with fewer finished seeds says so, and a missing one is "-"."""
     head = "| task | " + " | ".join(LABELS[m] for m in methods) + " |"
     lines = [head, "|" + "---|" * (len(methods) + 1)]
     for task, per_method in results.items():
         base = per_method.get("hilserl", {}).get("mean")
         cells = []
         for m in methods:
-            r = per_method[m]
+            r = per_method.get(m)
+            if r is None:
+                cells.append("-")
+                continue
             cell = f"{100 * r['mean']:.0f} +- {100 * r['std']:.0f}"
             if m != "hilserl" and base is not None:
                 if base > 0:
                     cell += f" ({(r['mean'] - base) / base * 100:+.0f}%)"
                 else:  # no relative change from a baseline at 0
                     cell += " (+inf%)" if r["mean"] > 0 else " (n/a)"
+            if planned is not None and len(r["seeds"]) < planned:
+                cell += f" [{len(r['seeds'])} of {planned} seeds]"
             cells.append(cell)
         lines.append(f"| `{task}` | " + " | ".join(cells) + " |")
     lines += ["", "Wall clock to 90 % eval success (minutes per seed; - never within the budget):", "", head]
@@ -77,7 +87,7 @@ def summarize(results: dict, methods: list[str]) -> str:
     for task, per_method in results.items():
         cells = []
         for m in methods:
-            times = per_method[m].get("time_to_90", [])
+            times = per_method.get(m, {}).get("time_to_90", [])
             cells.append(", ".join("-" if t is None else f"{t['elapsed_s'] / 60:.0f}" for t in times) or "-")
         lines.append(f"| `{task}` | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
@@ -139,6 +149,11 @@ def main(argv=None) -> dict:
     p.add_argument("--jobs", type=int, default=1, help="runs at once, each in its own process (e.g. one per core)")
     p.add_argument("--out", default="runs/compare", help="folder of the runs, tables and plots")
     p.add_argument("--quick", action="store_true", help="tiny budget and networks, one seed (a smoke test)")
+    p.add_argument(
+        "--report",
+        action="store_true",
+        help="train nothing: the tables and plots of the runs finished so far (same arguments as the runs)",
+    )
     argv = list(sys.argv[1:] if argv is None else argv)
     cut = argv.index("--") if "--" in argv else len(argv)
     args, trainer_args = p.parse_args(argv[:cut]), argv[cut + 1 :]
@@ -156,9 +171,11 @@ def main(argv=None) -> dict:
         p.error("--jobs must be >= 1")
     if args.jobs > 1 and args.threads != 1:
         p.error("--jobs > 1 runs one torch thread per run: leave --threads at 1")
-    ignored = ("tasks", "methods", "seeds", "first_seed", "out", "threads", "jobs")
+    ignored = ("tasks", "methods", "seeds", "first_seed", "out", "threads", "jobs", "report")
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     same_for_all = {k: v for k, v in vars(args).items() if k not in ignored}
+    if args.report and not (out / "settings.json").exists():
+        p.error(f"--report: {out} holds no runs (no settings.json)")
     try:
         check_settings(out, {**same_for_all, "trainer_args": trainer_args})
     except ValueError as err:
@@ -171,23 +188,44 @@ def main(argv=None) -> dict:
         p.error(f"{'; '.join(conflicts)}: leave these trainer arguments out")
     base.env.obs_mode, base.env.image_size = args.obs, args.image_size
     env_options = env_kwargs(base)
-    jobs = []
-    for task in tasks:
-        for seed in seeds:
-            demos = out / task / f"demos_s{seed}.npz"
-            if not demos.exists():  # one demo set per (task, seed), shared by every method
-                record_demos(task, args.num_demos, demos, env_options, seed=seed)
-        for method in methods:
-            for s in seeds:
-                run_dir = out / task / method / f"s{s}"
-                if not (run_dir / "eval.json").exists():  # finished runs are skipped
-                    jobs.append(run_config(base, task, method, s, run_dir, out / task / f"demos_s{s}.npz", vars(args)))
-    train_all(jobs, args.jobs)
+    if not args.report:
+        jobs = []
+        for task in tasks:
+            for seed in seeds:
+                demos = out / task / f"demos_s{seed}.npz"
+                if not demos.exists():  # one demo set per (task, seed), shared by every method
+                    record_demos(task, args.num_demos, demos, env_options, seed=seed)
+            for method in methods:
+                for s in seeds:
+                    run_dir = out / task / method / f"s{s}"
+                    if not (run_dir / "eval.json").exists():  # finished runs are skipped
+                        demos = out / task / f"demos_s{s}.npz"
+                        jobs.append(run_config(base, task, method, s, run_dir, demos, vars(args)))
+        train_all(jobs, args.jobs)
+    results = collect(out, tasks, methods, seeds, vars(args), trainer_args)
+    if args.report:  # an interim table: its own files, never taken for the finished results.md
+        running = unfinished(out, tasks, methods, seeds)
+        table = summarize(results, methods, planned=len(seeds))
+        table += "\nUnfinished runs: " + (", ".join(running) if running else "none") + "\n"
+        name = "report"
+    else:
+        table, name = summarize(results, methods), "results"
+    (out / f"{name}.json").write_text(json.dumps(results, indent=2))
+    (out / f"{name}.md").write_text(table)
+    print(table)
+    return results
+
+
+def collect(out: Path, tasks: list[str], methods: list[str], seeds: list[int], args: dict, trainer_args: list) -> dict:
+    """Success per (task, method) over the finished seeds (eval.json present), with curves and expert-data plots."""
     results: dict = {}
     for task in tasks:
         results[task] = {}
         for method in methods:
-            evals = [json.loads((out / task / method / f"s{s}" / "eval.json").read_text()) for s in seeds]
+            done = [s for s in seeds if (out / task / method / f"s{s}" / "eval.json").exists()]
+            if not done:
+                continue
+            evals = [json.loads((out / task / method / f"s{s}" / "eval.json").read_text()) for s in done]
             rates = [e["success_rate"] for e in evals]
             results[task][method] = {
                 "success_rates": rates,
@@ -197,20 +235,34 @@ def main(argv=None) -> dict:
                 "demo_transitions": [e["demo_transitions"] for e in evals],
                 "intervened_transitions": [e["intervened_transitions"] for e in evals],
                 "expert_episodes": [e["expert_episodes"] for e in evals],
-                "seeds": seeds,
-                "time_to_90": [time_to(out / task / method / f"s{s}", 0.9) for s in seeds],
-                "env_steps": args.steps,
-                "eval_episodes": args.eval_episodes,
+                "seeds": done,
+                "time_to_90": [time_to(out / task / method / f"s{s}", 0.9) for s in done],
+                "env_steps": args["steps"],
+                "eval_episodes": args["eval_episodes"],
                 "trainer_args": trainer_args,
             }
-        groups = {LABELS[m]: [out / task / m / f"s{s}" for s in seeds] for m in methods}
-        plot_runs(groups, out / f"{task}_curves.png", title=f"{task}, {args.obs} obs, {args.seeds} seeds")
+        if not results[task]:
+            continue
+        groups = {LABELS[m]: [out / task / m / f"s{s}" for s in results[task][m]["seeds"]] for m in results[task]}
+        n = max(len(v) for v in groups.values())
+        plot_runs(groups, out / f"{task}_curves.png", title=f"{task}, {args['obs']} obs, {n} seeds")
         plot_expert_data(task, results[task], out / f"{task}_expert_data.png")
-    (out / "results.json").write_text(json.dumps(results, indent=2))
-    table = summarize(results, methods)
-    (out / "results.md").write_text(table)
-    print(table)
     return results
+
+
+def unfinished(out: Path, tasks: list[str], methods: list[str], seeds: list[int]) -> list[str]:
+    """`task/method/sN (step K)` for every run without eval.json (`not started` when it has no metrics)."""
+    rows = []
+    for task in tasks:
+        for method in methods:
+            for s in seeds:
+                run = out / task / method / f"s{s}"
+                if (run / "eval.json").exists():
+                    continue
+                metrics = run / "metrics.jsonl"
+                steps = [r["step"] for r in read_jsonl(metrics)] if metrics.exists() else []
+                rows.append(f"{task}/{method}/s{s} ({f'step {max(steps)}' if steps else 'not started'})")
+    return rows
 
 
 if __name__ == "__main__":

@@ -423,6 +423,28 @@ def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path, capsys):
     assert {"Q_task", "Q_grasp", "p_gripper"} <= set(own["grasp"]) and "Q_task_expert_arm" not in own["grasp"]
 
 
+def test_compare_hilserl_report_tables_the_finished_runs_and_trains_nothing(tmp_path, capsys):
+    compare = _benchmark("compare_hilserl")
+    out = tmp_path / "cmp"
+    with pytest.raises(SystemExit):
+        compare.main(["--quick", "--out", str(out), "--report"])
+    assert "holds no runs" in capsys.readouterr().err and not out.exists()
+    finished = compare.main(["--quick", "--out", str(out), "--methods", "harc"])
+    report = compare.main(["--quick", "--out", str(out), "--methods", "harc,hilserl", "--report"])
+    assert report == finished  # HIL-SERL has no finished run: left out, not trained
+    assert not (out / "tennis_ball_pnp_v0" / "hilserl").exists()
+    text = (out / "report.md").read_text()
+    assert "| `tennis_ball_pnp_v0` | " in text and text.splitlines()[2].endswith("| - |")
+    assert "Unfinished runs: tennis_ball_pnp_v0/hilserl/s0 (not started)" in text
+    assert json.loads((out / "results.json").read_text()) == finished  # the finished table is left alone
+    (out / "tennis_ball_pnp_v0" / "harc" / "s0" / "eval.json").unlink()  # as if it were still running
+    assert compare.main(["--quick", "--out", str(out), "--report"]) == {"tennis_ball_pnp_v0": {}}
+    assert "Unfinished runs: tennis_ball_pnp_v0/harc/s0 (step 60), " in (out / "report.md").read_text()
+    row = compare.summarize({"t": {"harc": {"mean": 0.5, "std": 0.1, "seeds": [100, 101]}}}, ["harc"], planned=3)
+    assert row.splitlines()[2] == "| `t` | 50 +- 10 [2 of 3 seeds] |"
+    capsys.readouterr()
+
+
 def test_compare_hilserl_jobs_give_the_serial_results(tmp_path, capsys):
     """--jobs 2 runs the (task, method, seed) runs in two processes at once; every figure matches --jobs 1."""
     compare = _benchmark("compare_hilserl")

@@ -10,11 +10,17 @@ pixel inputs, bfloat16 autocast with channels-last convolutions, and optionally 
 
 A third column runs the optimized side with the plain (for-each) Adam, so the fused-Adam gain is
 measured side by side. Set the thread count with --threads (default 1, the trainer's default).
+
+`--methods harc,hilserl,...` adds a table of full learner iterations/s per method (its presets applied,
+measured alternately in one process, best of --repeats), relative to the first method: what one env step
+costs each method at the trainer's update-to-data ratio, free of the machine's load (the comparison's wall
+clocks are not).
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import time
 
 import numpy as np
@@ -24,7 +30,7 @@ from torch import nn
 from harc_marl.agents import AgentCore, AgentSpec
 from harc_marl.agents.core import resolve_device
 from harc_marl.cli import HelpFormatter
-from harc_marl.config import AgentConfig
+from harc_marl.config import METHODS, AgentConfig, apply_presets
 from harc_marl.nets import mlp
 
 MODES = {
@@ -49,12 +55,10 @@ MODES = {
 class LoopCritic(nn.Module):
     """Reference critic: one plain MLP per (head, member), evaluated in a Python loop."""
 
-    def __init__(self, feature_dim, action_dim, heads, ensemble, hidden, num_outputs, norm):
+    def __init__(self, in_dim, heads, ensemble, hidden, num_outputs, norm):
         super().__init__()
         self.heads, self.ensemble, self.num_outputs = heads, ensemble, num_outputs
-        self.members = nn.ModuleList(
-            mlp(feature_dim + action_dim, hidden, num_outputs, norm) for _ in range(len(heads) * ensemble)
-        )
+        self.members = nn.ModuleList(mlp(in_dim, hidden, num_outputs, norm) for _ in range(len(heads) * ensemble))
 
     def forward(self, z, a_c):
         x = torch.cat([z, a_c], dim=-1)
@@ -89,20 +93,18 @@ def make_batch(spec: AgentSpec, n: int, rng: np.random.Generator) -> dict:
 
 
 def reference_core(spec: AgentSpec, device) -> AgentCore:
-    """The default agent with its vectorized critic and target swapped for `LoopCritic`s."""
+    """The default agent with each of its vectorized critics (and targets) swapped for a `LoopCritic`."""
     core = AgentCore(spec, AgentConfig(), device)
-    c, cfg = core.critics["critic"], core.cfg
-
-    def loop_critic() -> LoopCritic:
-        dims = (core.encoder.dim(spec.all_keys), spec.action_dim)
-        return LoopCritic(*dims, c.heads, c.ensemble, cfg.hidden_dim, c.num_outputs, cfg.norm).to(device)
-
-    core.critics["critic"] = loop_critic()
-    core.target_critics["critic"] = loop_critic().requires_grad_(False)
-    core.target_critics["critic"].load_state_dict(core.critics["critic"].state_dict())
+    cfg = core.cfg
+    for name, c in list(core.critics.items()):
+        in_dim = c.net.l1.weight.shape[1]
+        loop = LoopCritic(in_dim, c.heads, c.ensemble, cfg.hidden_dim, c.num_outputs, cfg.norm).to(device)
+        core.critics[name] = loop
+        core.target_critics[name] = copy.deepcopy(loop).requires_grad_(False)
     core._online = list(core.encoder.parameters()) + list(core.critics.parameters())
     core._target = list(core.target_encoder.parameters()) + list(core.target_critics.parameters())
-    core.opt_critic = torch.optim.Adam([*core.encoder.parameters(), *core.critics.parameters()], lr=cfg.critic_lr)
+    params = [*core.encoder.parameters(), *core.critics.parameters(), *core.method.extra_critic_params(core)]
+    core.opt_critic = torch.optim.Adam(params, lr=cfg.critic_lr)
     return core
 
 
@@ -150,14 +152,19 @@ def main(argv=None) -> None:
     p.add_argument("--steps", type=int, default=0, help="critic steps per measurement (0: by mode)")
     p.add_argument("--repeats", type=int, default=2, help="alternating reference/optimized rounds (best of)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (0: torch's default)")
+    p.add_argument("--methods", default="", help=f"comma-separated, from {', '.join(METHODS)}: iterations/s per method")
     args = p.parse_args(argv)
+    methods = [m for m in args.methods.split(",") if m]
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        p.error(f"unknown methods {unknown}; known: {', '.join(METHODS)}")
     if args.threads:
         torch.set_num_threads(args.threads)
     device = resolve_device(args.device)
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
     name = torch.cuda.get_device_name(0) if device.type == "cuda" else f"cpu, {torch.get_num_threads()} threads"
-    print(f"device: {name}; batch 256; critic = 2 heads x 2 members, 256 x 256")
+    print(f"device: {name}; batch 256; HARC's default critics (2 heads x 2 members each), 256 x 256")
     print(f"{'mode':10s} {'':10s} {'ref /s':>8s} {'unfused':>8s} {'ours /s':>8s} {'ours/ref':>9s} {'fused gain':>10s}")
     for mode in args.modes:
         spec = MODES[mode]
@@ -178,6 +185,32 @@ def main(argv=None) -> None:
         for j, what in enumerate(("critic step", "iteration")):
             r, u, o = best["ref"][j], best["unfused"][j], best["ours"][j]
             print(f"{mode:10s} {what:10s} {r:8.2f} {u:8.2f} {o:8.2f} {o / r:9.2f} {o / u:10.2f}")
+    if methods:
+        method_table(methods, args, device, rng)
+
+
+def method_table(methods: list[str], args, device, rng) -> dict[str, dict[str, float]]:
+    """Full learner iterations/s of each method's default agent, alternating methods, best of `repeats`."""
+    print(f"\n{'mode':10s} {'method':18s} {'iter /s':>8s} {'vs ' + methods[0]:>12s}")
+    table: dict[str, dict[str, float]] = {}
+    for mode in args.modes:
+        spec = MODES[mode]
+        n = args.steps or {"state": 40, "pixels64": 6, "pixels128": 2}[mode] * (10 if device.type == "cuda" else 1)
+        batches = [make_batch(spec, 256, rng) for _ in range(3)]
+        cores = {
+            m: AgentCore(spec, apply_presets(AgentConfig(method=m, bf16_autocast=bool(spec.image_keys))), device)
+            for m in methods
+        }
+        for core in cores.values():
+            measure(core, batches, 2, device)  # warm-up
+        best = dict.fromkeys(methods, 0.0)
+        for _ in range(args.repeats):
+            for m, core in cores.items():
+                best[m] = max(best[m], measure(core, batches, n, device)[1])
+        for m in methods:
+            print(f"{mode:10s} {m:18s} {best[m]:8.2f} {best[m] / best[methods[0]]:12.2f}")
+        table[mode] = best
+    return table
 
 
 if __name__ == "__main__":

@@ -644,3 +644,14 @@ def test_screen_harc_runs_variants_in_one_pool_and_writes_one_table(tmp_path, ca
         cut = argv.index("--")
         screen.main([*argv[:cut], "--steps", "80", *argv[cut:]])
     assert "other settings (steps)" in capsys.readouterr().err
+
+
+def test_learner_throughput_times_every_method_side_by_side(capsys):
+    bench = _benchmark("learner_throughput")
+    bench.main(["--modes", "state", "--steps", "2", "--repeats", "1", "--methods", "harc,hilserl"])
+    rows = [line.split() for line in capsys.readouterr().out.splitlines() if line.startswith("state ")]
+    per_method = {r[1]: (float(r[2]), float(r[3])) for r in rows if r[1] in ("harc", "hilserl")}
+    assert per_method["harc"][1] == 1.0 and per_method["harc"][0] > 0 and per_method["hilserl"][0] > 0
+    assert per_method["hilserl"][1] == pytest.approx(per_method["hilserl"][0] / per_method["harc"][0], rel=0.02)
+    with pytest.raises(SystemExit):
+        bench.main(["--modes", "state", "--methods", "harc,dqn"])

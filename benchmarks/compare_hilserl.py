@@ -82,15 +82,19 @@ def summarize(results: dict, methods: list[str], planned: int | None = None) -> 
                 cell += f" [{len(r['seeds'])} of {planned} seeds]"
             cells.append(cell)
         lines.append(f"| `{task}` | " + " | ".join(cells) + " |")
-    lines += ["", "Wall clock to 90 % eval success (minutes per seed; - never within the budget):", "", head]
+    lines += ["", "Wall clock to 90 % eval success, minutes (env steps) per seed; - never within the budget:", "", head]
     lines.append("|" + "---|" * (len(methods) + 1))
     for task, per_method in results.items():
         cells = []
         for m in methods:
             times = per_method.get(m, {}).get("time_to_90", [])
-            cells.append(", ".join("-" if t is None else f"{t['elapsed_s'] / 60:.0f}" for t in times) or "-")
+            cells.append(", ".join(_minutes(t) for t in times) or "-")
         lines.append(f"| `{task}` | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _minutes(t: dict | None) -> str:
+    return "-" if t is None else f"{t['elapsed_s'] / 60:.0f} ({t['step'] / 1000:g}k)"
 
 
 def plot_expert_data(task: str, per_method: dict, out: Path) -> Path:
@@ -210,6 +214,7 @@ def main(argv=None) -> dict:
         name = "report"
     else:
         table, name = summarize(results, methods), "results"
+    table += "\n" + per_run(out, tasks, methods, seeds)
     (out / f"{name}.json").write_text(json.dumps(results, indent=2))
     (out / f"{name}.md").write_text(table)
     print(table)
@@ -248,6 +253,30 @@ def collect(out: Path, tasks: list[str], methods: list[str], seeds: list[int], a
         plot_runs(groups, out / f"{task}_curves.png", title=f"{task}, {args['obs']} obs, {n} seeds")
         plot_expert_data(task, results[task], out / f"{task}_expert_data.png")
     return results
+
+
+def per_run(out: Path, tasks: list[str], methods: list[str], seeds: list[int]) -> str:
+    """Markdown: every run's evaluations so far (success at each eval step), its final sampled / mean-arm
+    success and the env step and minutes at which it first reached 90 %."""
+    lines = ["Per run (eval success at each evaluation; a run without eval.json is still running):", ""]
+    lines += ["| task | method | seed | eval success (step k: rate) | final (sampled / mean arm) | 90 % first at |"]
+    lines.append("|---|---|---|---|---|---|")
+    for task in tasks:
+        for method in methods:
+            for s in seeds:
+                run = out / task / method / f"s{s}"
+                if not (run / "metrics.jsonl").exists():
+                    continue
+                evals = [r for r in read_jsonl(run / "metrics.jsonl") if r["kind"] == "eval"]
+                seq = " ".join(f"{r['step'] / 1000:g}k: {r['success_rate']:.2f}" for r in evals) or "-"
+                final = "running"
+                if (run / "eval.json").exists():
+                    e = json.loads((run / "eval.json").read_text())
+                    final = f"{e['success_rate']:.2f} / {e['success_rate_deterministic_arm']:.2f}"
+                t = time_to(run, 0.9)
+                first = "-" if t is None else f"{t['step'] / 1000:g}k steps, {t['elapsed_s'] / 60:.0f} min"
+                lines.append(f"| `{task}` | {LABELS[method]} | {s} | {seq} | {final} | {first} |")
+    return "\n".join(lines) + "\n"
 
 
 def unfinished(out: Path, tasks: list[str], methods: list[str], seeds: list[int]) -> list[str]:

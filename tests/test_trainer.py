@@ -439,7 +439,9 @@ def test_compare_hilserl_report_tables_the_finished_runs_and_trains_nothing(tmp_
     assert json.loads((out / "results.json").read_text()) == finished  # the finished table is left alone
     (out / "tennis_ball_pnp_v0" / "harc" / "s0" / "eval.json").unlink()  # as if it were still running
     assert compare.main(["--quick", "--out", str(out), "--report"]) == {"tennis_ball_pnp_v0": {}}
-    assert "Unfinished runs: tennis_ball_pnp_v0/harc/s0 (step 60), " in (out / "report.md").read_text()
+    text = (out / "report.md").read_text()
+    assert "Unfinished runs: tennis_ball_pnp_v0/harc/s0 (step 60), " in text
+    assert "| `tennis_ball_pnp_v0` | HARC | 0 | 0.06k: " in text and "| running | " in text  # its evals so far
     row = compare.summarize({"t": {"harc": {"mean": 0.5, "std": 0.1, "seeds": [100, 101]}}}, ["harc"], planned=3)
     assert row.splitlines()[2] == "| `t` | 50 +- 10 [2 of 3 seeds] |"
     capsys.readouterr()
@@ -553,6 +555,9 @@ def test_compare_summary_gives_the_change_relative_to_hilserl():
     assert table({"mean": 0.95, "std": 0.05}, {"mean": 0.25, "std": 0.1}) == "| `t` | 95 +- 5 (+280%) | 25 +- 10 |"
     assert table({"mean": 0.0, "std": 0.0}, {"mean": 0.0, "std": 0.0}) == "| `t` | 0 +- 0 (n/a) | 0 +- 0 |"
     assert table({"mean": 0.1, "std": 0.0}, {"mean": 0.0, "std": 0.0}) == "| `t` | 10 +- 0 (+inf%) | 0 +- 0 |"
+    times = {"mean": 0.9, "std": 0.0, "time_to_90": [{"step": 18000, "elapsed_s": 4620.0}, None]}
+    text = compare.summarize({"t": {"harc": times, "hilserl": {"mean": 0.5, "std": 0.0}}}, ["harc", "hilserl"])
+    assert text.splitlines()[-1] == "| `t` | 77 (18k), - | - |"
 
 
 def test_episode_outcomes_follow_the_stage_milestones():

@@ -47,6 +47,8 @@ def plot_runs(groups: dict[str, list[Path]], out: Path, title: str = "", points:
 
 
 def _plot(plt, groups: dict[str, list[Path]], out: Path, title: str, points: int) -> Path:
+    from matplotlib.ticker import MaxNLocator
+
     fig, axes = plt.subplots(1, len(CURVES) + 1, figsize=(4.2 * (len(CURVES) + 1), 3.4))
     for gi, (label, runs) in enumerate(groups.items()):
         color = f"C{gi}"
@@ -68,6 +70,8 @@ def _plot(plt, groups: dict[str, list[Path]], out: Path, title: str, points: int
         axes[-1].set_title("eval success (20 ep, no interventions)")
         axes[-1].set_xlabel("env steps")
         axes[-1].set_ylim(-0.05, 1.05)
+    for ax in axes:
+        ax.xaxis.set_major_locator(MaxNLocator(5))  # step labels of 5 digits would overlap
     axes[0].legend(fontsize=8)
     if title:
         fig.suptitle(title)

@@ -129,9 +129,10 @@ def plot_expert_data(task: str, per_method: dict, out: Path) -> Path:
     return out
 
 
-def time_to(run: Path, rate: float) -> dict | None:
-    """The first evaluation at or above `rate` success: its env step and wall-clock seconds (None: never)."""
-    for r in read_jsonl(run / "metrics.jsonl"):
+def time_to(run: Path, rate: float, records: list[dict] | None = None) -> dict | None:
+    """The first evaluation at or above `rate` success: its env step and wall-clock seconds (None: never).
+    `records`: the run's metrics when already read."""
+    for r in read_jsonl(run / "metrics.jsonl") if records is None else records:
         if r["kind"] == "eval" and r["success_rate"] >= rate:
             return {"step": r["step"], "elapsed_s": r.get("elapsed_s")}
     return None
@@ -267,13 +268,13 @@ def per_run(out: Path, tasks: list[str], methods: list[str], seeds: list[int]) -
                 run = out / task / method / f"s{s}"
                 if not (run / "metrics.jsonl").exists():
                     continue
-                evals = [r for r in read_jsonl(run / "metrics.jsonl") if r["kind"] == "eval"]
+                evals = [r for r in read_jsonl(run / "metrics.jsonl") if r["kind"] == "eval"]  # in step order
                 seq = " ".join(f"{r['step'] / 1000:g}k: {r['success_rate']:.2f}" for r in evals) or "-"
                 final = "running"
                 if (run / "eval.json").exists():
                     e = json.loads((run / "eval.json").read_text())
                     final = f"{e['success_rate']:.2f} / {e['success_rate_deterministic_arm']:.2f}"
-                t = time_to(run, 0.9)
+                t = time_to(run, 0.9, evals)
                 first = "-" if t is None else f"{t['step'] / 1000:g}k steps, {t['elapsed_s'] / 60:.0f} min"
                 lines.append(f"| `{task}` | {LABELS[method]} | {s} | {seq} | {final} | {first} |")
     return "\n".join(lines) + "\n"

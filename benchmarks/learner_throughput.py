@@ -113,6 +113,12 @@ def optimized_core(spec: AgentSpec, device, compile_: bool, fused_adam: bool = T
     return AgentCore(spec, cfg, device)
 
 
+def workload(mode: str, steps: int, device, rng: np.random.Generator) -> tuple[int, list]:
+    """Critic steps per measurement (`steps`, or the mode's default, 10x on CUDA) and three batches of 256."""
+    n = steps or {"state": 40, "pixels64": 6, "pixels128": 2}[mode] * (10 if device.type == "cuda" else 1)
+    return n, [make_batch(MODES[mode], 256, rng) for _ in range(3)]
+
+
 def _sync(device):
     if device.type == "cuda":
         torch.cuda.synchronize()
@@ -168,8 +174,7 @@ def main(argv=None) -> None:
     print(f"{'mode':10s} {'':10s} {'ref /s':>8s} {'unfused':>8s} {'ours /s':>8s} {'ours/ref':>9s} {'fused gain':>10s}")
     for mode in args.modes:
         spec = MODES[mode]
-        n = args.steps or {"state": 40, "pixels64": 6, "pixels128": 2}[mode] * (10 if device.type == "cuda" else 1)
-        batches = [make_batch(spec, 256, rng) for _ in range(3)]
+        n, batches = workload(mode, args.steps, device, rng)
         cores = {
             "ref": reference_core(spec, device),
             "unfused": optimized_core(spec, device, args.compile, fused_adam=False),
@@ -195,8 +200,7 @@ def method_table(methods: list[str], args, device, rng) -> dict[str, dict[str, f
     table: dict[str, dict[str, float]] = {}
     for mode in args.modes:
         spec = MODES[mode]
-        n = args.steps or {"state": 40, "pixels64": 6, "pixels128": 2}[mode] * (10 if device.type == "cuda" else 1)
-        batches = [make_batch(spec, 256, rng) for _ in range(3)]
+        n, batches = workload(mode, args.steps, device, rng)
         cores = {
             m: AgentCore(spec, apply_presets(AgentConfig(method=m, bf16_autocast=bool(spec.image_keys))), device)
             for m in methods

@@ -45,8 +45,9 @@ def load_core(run_dir: Path) -> tuple[AgentCore, RunConfig]:
 
 
 @torch.no_grad()
-def query(core: AgentCore, obs: dict, a_c: np.ndarray) -> dict:
-    """Per-head critic values for the three gripper actions, and the gripper's own preference."""
+def query(core: AgentCore, obs: dict, a_c: np.ndarray, phi: float) -> dict:
+    """Per-head critic values for the three gripper actions, and the gripper's own preference; `phi` is
+    the grasp potential Phi(s) of `obs` (a residual grasp head's values include its -Phi(s) term)."""
     spec, method = core.spec, core.method
     joint = {**obs["arm"], **obs["gripper"]}
     batch = {k: torch.as_tensor(np.asarray(joint[k])[None]) for k in spec.all_keys}
@@ -60,7 +61,7 @@ def query(core: AgentCore, obs: dict, a_c: np.ndarray) -> dict:
     if "critic" in critics:  # HARC, harc_no_hra, harc_layernorm: one critic on (s, a_c), 3 outputs
         own, _ = core.arm_actor.sample(core.cat(feats, spec.arm_keys), deterministic=True)
         for suffix, arm in (("", own), ("_expert_arm", torch.as_tensor(a_c[None]))):
-            q = method.q_values(core, critics["critic"], z, arm, torch.zeros(1)).mean(dim=1)[:, 0]  # (H, 3)
+            q = method.q_values(core, critics["critic"], z, arm, torch.tensor([phi])).mean(dim=1)[:, 0]  # (H, 3)
             for i, head in enumerate(method.heads):
                 out[f"Q_{head}{suffix}"] = q[i].numpy()
     else:  # HARC's default per-agent critics: the gripper's own critic Q_d(s, d), blind to the arm's action
@@ -73,8 +74,8 @@ def query(core: AgentCore, obs: dict, a_c: np.ndarray) -> dict:
 
 
 def moments(env, expert, seed: int):
-    """Yield (name, obs, expert action) at the expert's first close and at its release over the target."""
-    obs, _ = env.reset(seed=seed)
+    """Yield (name, obs, expert action, Phi(s)) at the expert's first close and at its release over the target."""
+    obs, infos = env.reset(seed=seed)
     expert.reset()
     seen = set()
     while env.agents:
@@ -82,11 +83,11 @@ def moments(env, expert, seed: int):
         d = int(action["gripper"])
         if d == CLOSE and "grasp" not in seen and not env.gripper_closed:
             seen.add("grasp")
-            yield "grasp", obs, action
+            yield "grasp", obs, action, float(infos["arm"]["next_potential"])  # Phi of obs
         if d == OPEN and "release" not in seen and env.gripper_closed and env.task.is_grasped():
             seen.add("release")
-            yield "release", obs, action
-        obs, *_ = env.step(action)
+            yield "release", obs, action, float(infos["arm"]["next_potential"])
+        obs, _, _, _, infos = env.step(action)
 
 
 def outcomes(run_dir: Path, cfg: RunConfig, episodes: int, seed: int) -> tuple[dict, dict]:
@@ -143,8 +144,9 @@ def main(argv=None) -> dict:
     expert = envs.make_expert(env)
     rows: dict[str, list[dict]] = {"grasp": [], "release": []}
     for ep in range(args.episodes):
-        for name, obs, action in moments(env, expert, args.seed + ep):
-            rows[name].append({**query(core, obs, np.asarray(action["arm"], np.float32)), "d": int(action["gripper"])})
+        for name, obs, action, phi in moments(env, expert, args.seed + ep):
+            values = query(core, obs, np.asarray(action["arm"], np.float32), phi)
+            rows[name].append({**values, "d": int(action["gripper"])})
     env.close()
     result = {"run": str(args.run), "method": cfg.agent.method}
     for name, items in rows.items():

@@ -60,10 +60,11 @@ class LoopCritic(nn.Module):
         self.heads, self.ensemble, self.num_outputs = heads, ensemble, num_outputs
         self.members = nn.ModuleList(mlp(in_dim, hidden, num_outputs, norm) for _ in range(len(heads) * ensemble))
 
-    def forward(self, z, a_c):
+    def forward(self, z, a_c, num_heads=None):
+        heads = len(self.heads) if num_heads is None else num_heads
         x = torch.cat([z, a_c], dim=-1)
-        q = torch.stack([m(x) for m in self.members])
-        return q.reshape(len(self.heads), self.ensemble, z.shape[0], self.num_outputs)
+        q = torch.stack([m(x) for m in self.members[: heads * self.ensemble]])
+        return q.reshape(heads, self.ensemble, z.shape[0], self.num_outputs)
 
 
 def make_batch(spec: AgentSpec, n: int, rng: np.random.Generator) -> dict:

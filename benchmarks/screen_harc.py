@@ -46,6 +46,7 @@ class Variant(NamedTuple):
     methods: tuple[str, ...]
     flags: tuple[str, ...]
     label: str
+    shared: bool = False  # the flags are the shared pipeline's: every method of the variant runs with them
 
 
 NO_GRASP_VALUE = ("--grasp-value-coef", "0", "--arm-grasp-value-coef", "0")
@@ -102,6 +103,20 @@ VARIANTS: dict[str, Variant] = {
         (*JOINT, *NO_GRASP_VALUE, "--next-gripper-value", "critic_greedy"),
         "harc_g0 with V(s') at the greedy a_d",
     ),
+    # the shared pipeline's open choices (issue 22, DESIGN §3.6), one change at a time from today's default
+    "p_default": Variant(("harc", "hilserl"), (), "today's pipeline", shared=True),
+    "p_ens10": Variant(
+        ("harc",), ("--ensemble-size", "10", "--target-subset", "2"), "10 critics, min of 2 (REDQ)", True
+    ),
+    "p_ens4": Variant(("harc",), ("--ensemble-size", "4", "--target-subset", "2"), "4 critics, min of 2 (REDQ)", True),
+    "p_utd4": Variant(
+        ("harc",), ("--utd", "4", "--actor-update-every", "8"), "UTD 4, actors as often as at UTD 2", True
+    ),
+    "p_layernorm": Variant(("harc",), ("--critic-norm", "layer"), "LayerNorm in the critics", True),
+    "p_floor": Variant(
+        ("harc",), ("--success-floor", "0.5", "--floor-patience", "5"), "operator: patience 5 below 50 % success", True
+    ),
+    "p_deadline": Variant(("harc",), ("--deadline", "100"), "operator: finishes the last 100 steps", True),
 }
 
 
@@ -116,6 +131,8 @@ def run_summary(run: Path) -> dict | None:
     final = evals[-1] if evals else {}
     return {
         "step": final.get("step", 0),
+        "minutes": final["elapsed_s"] / 60 if "elapsed_s" in final else None,
+        "updates_per_s": learner.get("updates_per_s"),
         "eval": final.get("success_rate"),
         "finished": (run / "eval.json").exists(),
         "train_success": float(np.mean([e["success"] for e in last])) if last else None,
@@ -132,7 +149,8 @@ def _fmt(values: list, spec: str = ".2f") -> str:
 
 def table(out: Path, variants: list[str], tasks: list[str], seeds: list[int]) -> tuple[str, dict]:
     """The markdown table of every (variant, method, task) and the numbers behind it."""
-    head = ["variant", "method", "task", "eval per seed", "eval mean +- std", "train success (last 20)"]
+    head = ["variant", "method", "task", "eval per seed", "eval mean +- std", "env steps", "minutes"]
+    head += ["learner it/s", "train success (last 20)"]
     head += ["operator share", "Q_grasp+Phi", "V_task(demo s0)", "outcomes (last eval, summed)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     results: dict = {}
@@ -152,16 +170,19 @@ def table(out: Path, variants: list[str], tasks: list[str], seeds: list[int]) ->
                 done = [r["eval"] for r in rows if r["finished"]]
                 mean = f"{100 * np.mean(done):.0f} +- {100 * np.std(done):.0f} ({len(done)} seeds)" if done else "-"
                 outcomes: dict = {}
-                harc_family = METHOD_TABLE[method].cli == "harc"
+                flagged = METHOD_TABLE[method].cli == "harc" or v.shared  # the method ran with the flags
                 for r in rows:
                     for k, n in r["outcomes"].items():
                         outcomes[k] = outcomes.get(k, 0) + n
                 cells = [
-                    f"{name}: {v.label}" + (f" (`{' '.join(v.flags)}`)" if v.flags and harc_family else ""),
+                    f"{name}: {v.label}" + (f" (`{' '.join(v.flags)}`)" if v.flags and flagged else ""),
                     method,
                     f"`{task}`",
                     ", ".join(evals),
                     mean,
+                    ", ".join(str(r["step"]) for r in rows),
+                    _fmt([r["minutes"] for r in rows], ".0f"),
+                    _fmt([r["updates_per_s"] for r in rows], ".1f"),
                     _fmt([r["train_success"] for r in rows]),
                     _fmt([r["operator_share"] for r in rows]),
                     _fmt([r["q_grasp_plus_phi"] for r in rows], "+.2f"),
@@ -219,8 +240,8 @@ def main(argv=None) -> dict:
                     for method in v.methods:
                         run_dir = out / name / task / method / f"s{s}"
                         if not (run_dir / "eval.json").exists():
-                            # a variant's flags are HARC's choices: HIL-SERL runs as it is beside them
-                            cfg = base if METHOD_TABLE[method].cli == "harc" else plain
+                            # HARC's choices leave HIL-SERL as it is; the shared pipeline's apply to both
+                            cfg = base if METHOD_TABLE[method].cli == "harc" or v.shared else plain
                             jobs.append(run_config(cfg, task, method, s, run_dir, demos, budget))
         train_all(jobs, args.jobs)
     text, results = table(out, variants, tasks, seeds)

@@ -64,6 +64,49 @@ METHOD_TABLE: dict[str, MethodInfo] = {
 METHODS = tuple(METHOD_TABLE)
 
 
+# Fields a loss set has no place for (a non-default value is an error, never silently ignored):
+# the joint critic's own choices under per-agent critics, the grasp head's under one head, and HARC's
+# actor and grasp-head choices under HIL-SERL's DQN gripper (DESIGN §3.3, §4).
+JOINT_CRITIC_ONLY = (
+    "grasp_head",
+    "critic_gripper_input",
+    "next_gripper_value",
+    "arm_objective",
+    "entropy_backup",
+    "grasp_head_input",
+)
+ONE_HEAD_IGNORES = ("grasp_head", "grasp_value_coef", "arm_grasp_value_coef", "grasp_head_input")
+HILSERL_IGNORES = (
+    "critic",
+    *JOINT_CRITIC_ONLY,
+    "arm_grasp_value_coef",
+    "grasp_value_coef",
+    "gripper_update_every",
+    "gripper_collect",
+    "gripper_joint_obs",
+    "actor_ensemble_agg",
+    "terminal_potential_zero",
+    "grasp_reward_coef",
+    "target_entropy_d",
+)
+
+
+def ignored_fields(agent: AgentConfig) -> tuple[str, ...]:
+    """The AgentConfig fields `agent`'s losses never read (they must keep their defaults)."""
+    info = METHOD_TABLE[agent.method]
+    if info.losses != "harc":
+        return HILSERL_IGNORES
+    out = JOINT_CRITIC_ONLY if agent.critic == "agents" else ()
+    if not dict(info.kwargs).get("decomposed", True):
+        out = (*out, *ONE_HEAD_IGNORES)
+    return tuple(dict.fromkeys(out))
+
+
+def critic_norm(agent: AgentConfig) -> str:
+    """The normalization of the critics' MLPs: `critic_norm`, or `norm` where it says `same`."""
+    return agent.norm if agent.critic_norm == "same" else agent.critic_norm
+
+
 def apply_presets(agent: AgentConfig) -> AgentConfig:
     """`agent` with the fields its method is defined with set to their presets."""
     return dataclasses.replace(agent, **dict(METHOD_TABLE[agent.method].presets))
@@ -96,11 +139,17 @@ class AgentConfig:
     )
     gamma: float = _f(0.97, "discount")
     ensemble_size: int = _f(2, "critic ensemble members E per head")
+    target_subset: int = _f(
+        0, "the critic target's min over this many members drawn at random each critic step (REDQ; 0: all E)"
+    )
     hidden_dim: int = _f(256, "width of the two hidden layers of critic, heads and actors")
     image_encoder: str = _f("small_cnn", "image encoder", ("small_cnn", "resnet10"))
     image_features: int = _f(256, "image encoder output size")
     vector_features: int = _f(64, "proprio / privileged-state encoder output size")
     norm: str = _f("rms", "normalization in encoders and MLPs", ("rms", "layer"))
+    critic_norm: str = _f(
+        "same", "normalization in the critics' MLPs (same: as norm)", ("same", "rms", "layer", "none")
+    )
     batch_size: int = _f(256, "transitions per critic step")
     demo_fraction: float = _f(0.5, "share of each batch drawn from the demo buffer (RLPD 50/50)")
     utd: int = _f(2, "critic steps per learner iteration (update-to-data ratio)")
@@ -159,6 +208,11 @@ class OperatorConfig:
     min_improvement: float = _f(0.01, "progress must rise by this much to count as an improvement")
     loss_patience: int = _f(3, "release=stage: take over once the stage has stayed below its best for this many steps")
     budget: int = _f(-1, "max intervened steps per episode (-1: unlimited)")
+    deadline: int = _f(0, "take over for the rest of an episode once at most this many steps remain (0: never)")
+    success_floor: float = _f(
+        0.0, "while fewer of the last 20 episodes succeeded than this share, wait only floor_patience steps"
+    )
+    floor_patience: int = _f(0, "the stuck patience below success_floor (0: the task's patience)")
 
 
 @dataclass
@@ -219,12 +273,33 @@ class EnvConfig:
     classifier: str = _f("", "success classifier checkpoint (reward classifier; python -m trainers.train_classifier)")
 
 
-# HARC's defaults before issue #11 chose new ones (configs written before lack the newer fields)
-_OLD_AGENT_DEFAULTS = {"critic": "joint", "grasp_value_coef": 1.0, "arm_grasp_value_coef": 1.0}
+# What config.json's `version` means: 1 (no field) the first layout; 2 adds `version` itself.
+CONFIG_VERSION = 2
 
-# the first version's run configs kept env options in `train` under other names
-_OLD_ENV_FIELDS = {"obs": "obs_mode", "image_size": "image_size", "gripper_command_obs": "gripper_command_in_proprio"}
-_OLD_ENV_FIELDS.update({k: k for k in ("proprio_noise_std", "state_noise_std")})
+# Version 1 kept env options in `train` under other names (before EnvConfig existed).
+_V1_ENV_FIELDS = {"obs": "obs_mode", "image_size": "image_size", "gripper_command_obs": "gripper_command_in_proprio"}
+_V1_ENV_FIELDS.update({k: k for k in ("proprio_noise_std", "state_noise_std")})
+
+
+def _migrate_v1_agent(agent: dict) -> dict:
+    """A version-1 agent section as the current fields: a field it lacks gets the value it had then.
+
+    `grasp_value_coef` was 1.0 by default and weighed both actors (no `arm_grasp_value_coef` yet); HARC's
+    losses used the joint critic unless the method was the per-agent one; fields the method never read
+    (e.g. HIL-SERL's lambda_g) return to their defaults, which is what they meant for that method."""
+    agent = dict(agent)
+    agent.setdefault("grasp_value_coef", 1.0)
+    agent.setdefault("arm_grasp_value_coef", agent["grasp_value_coef"])
+    info = METHOD_TABLE.get(agent.get("method", "harc"))
+    if "critic" not in agent:
+        if info is not None and info.losses == "harc":
+            agent["critic"] = dict(info.presets).get("critic", "joint")
+    defaults = AgentConfig()
+    if info is not None:
+        probe = AgentConfig(**{**dataclasses.asdict(defaults), **agent})
+        for name in ignored_fields(probe):
+            agent[name] = getattr(defaults, name)
+    return agent
 
 
 @dataclass
@@ -235,16 +310,20 @@ class RunConfig:
     env: EnvConfig = field(default_factory=EnvConfig)
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        return {"version": CONFIG_VERSION, **dataclasses.asdict(self)}
 
     @classmethod
     def from_dict(cls, d: dict) -> RunConfig:
-        train = dict(d["train"])
-        env = dict(d.get("env", {}))
-        if "env" not in d:  # a config written before EnvConfig existed
-            env = {new: train.pop(old) for old, new in _OLD_ENV_FIELDS.items() if old in train}
+        """A config.json of any version (a run folder or checkpoint written by an older release)."""
+        version = int(d.get("version", 1))
+        if version > CONFIG_VERSION:
+            raise ValueError(f"config version {version} is newer than this release's ({CONFIG_VERSION}): upgrade")
+        train, env, agent = dict(d["train"]), dict(d.get("env", {})), dict(d["agent"])
+        if "env" not in d:  # a version-1 config written before EnvConfig existed
+            env = {new: train.pop(old) for old, new in _V1_ENV_FIELDS.items() if old in train}
             env.setdefault("gripper_command_in_proprio", False)  # the first version's default
-        agent = {**_OLD_AGENT_DEFAULTS, **d["agent"]}  # a field a config lacks had its old default then
+        if version == 1:
+            agent = _migrate_v1_agent(agent)
         return cls(
             train=TrainConfig(**train),
             agent=AgentConfig(**agent),
@@ -298,6 +377,8 @@ def validate(cfg: RunConfig) -> None:
         "gripper_update_every",
         "patience",
         "takeover",
+        "deadline",
+        "floor_patience",
     ):
         section = next(x for x in (a, t, o) if hasattr(x, name))
         if getattr(section, name) < 0:
@@ -331,6 +412,10 @@ def validate(cfg: RunConfig) -> None:
         )
     if not 16 <= e.image_size <= 480:
         raise ValueError(f"image_size must be in [16, 480], got {e.image_size}")
+    if not 0.0 <= o.success_floor <= 1.0:
+        raise ValueError(f"success_floor must be in [0, 1], got {o.success_floor}")
+    if not 0 <= a.target_subset <= a.ensemble_size:
+        raise ValueError(f"target_subset must be in [0, ensemble_size={a.ensemble_size}], got {a.target_subset}")
     if not 0.0 <= a.demo_fraction <= 1.0:
         raise ValueError(f"demo_fraction must be in [0, 1], got {a.demo_fraction}")
     if not 0.0 < a.gamma < 1.0:

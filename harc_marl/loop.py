@@ -125,6 +125,9 @@ class ActorWorker:
         if self.env.agents:
             return None
         self.episodes += 1
+        end_episode = getattr(self.operator, "end_episode", None)  # optional in the Operator protocol
+        if end_episode is not None:
+            end_episode(bool(info["is_success"] > 0.5))
         record = {
             "success": float(info["is_success"]),
             "intervention_rate": self.episode_intervened / self.episode_steps,

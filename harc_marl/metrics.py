@@ -29,6 +29,28 @@ class RunningAverage:
         self.values.extend(float(v) for v in values)
 
 
+class MetricMeans:
+    """Means of the learner's metrics between two log lines, each over the iterations that produced it:
+    the actors' metrics exist only on the iterations that update the actors (DESIGN §3.4, §5)."""
+
+    def __init__(self):
+        self.reset()
+
+    def reset(self) -> None:
+        self.sums: dict[str, float] = {}
+        self.counts: dict[str, int] = {}
+        self.iterations = 0
+
+    def add(self, metrics: dict) -> None:
+        for k, v in metrics.items():
+            self.sums[k] = self.sums.get(k, 0.0) + float(v)
+            self.counts[k] = self.counts.get(k, 0) + 1
+        self.iterations += 1
+
+    def means(self) -> dict[str, float]:
+        return {k: v / self.counts[k] for k, v in self.sums.items()}
+
+
 def expert_episodes(demo_transitions: int, intervened_transitions: int, num_demos: int = 20) -> float:
     """num_demos * (demo + intervened transitions) / demo transitions (DESIGN §5, with num_demos = 20)."""
     if demo_transitions <= 0:

@@ -19,7 +19,9 @@ def make_norm(kind: str, dim: int) -> nn.Module:
         return nn.RMSNorm(dim, eps=1e-6)
     if kind == "layer":
         return nn.LayerNorm(dim)
-    raise ValueError(f"norm must be 'rms' or 'layer', got {kind!r}")
+    if kind == "none":
+        return nn.Identity()
+    raise ValueError(f"norm must be 'rms', 'layer' or 'none', got {kind!r}")
 
 
 def mlp(in_dim: int, hidden: int, out_dim: int, norm: str, layers: int = 2) -> nn.Sequential:
@@ -192,10 +194,12 @@ class EnsembleLinear(nn.Module):
         self.weight = nn.Parameter(torch.empty(members, in_dim, out_dim).uniform_(-bound, bound))
         self.bias = nn.Parameter(torch.empty(members, 1, out_dim).uniform_(-bound, bound))
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, members: int | None = None) -> torch.Tensor:
+        """`members`: only the first that many members (their outputs are the same as in a full call)."""
+        w, b = (self.weight, self.bias) if members is None else (self.weight[:members], self.bias[:members])
         if x.dim() == 2:
-            x = x.unsqueeze(0).expand(self.weight.shape[0], -1, -1)
-        return torch.baddbmm(self.bias, x, self.weight)
+            x = x.unsqueeze(0).expand(w.shape[0], -1, -1)
+        return torch.baddbmm(b, x, w)
 
 
 class EnsembleNorm(nn.Module):
@@ -203,16 +207,19 @@ class EnsembleNorm(nn.Module):
 
     def __init__(self, members: int, dim: int, kind: str):
         super().__init__()
-        if kind not in ("rms", "layer"):
-            raise ValueError(f"norm must be 'rms' or 'layer', got {kind!r}")
+        if kind not in ("rms", "layer", "none"):
+            raise ValueError(f"norm must be 'rms', 'layer' or 'none', got {kind!r}")
         self.kind = kind
-        self.weight = nn.Parameter(torch.ones(members, 1, dim))
+        self.weight = nn.Parameter(torch.ones(members, 1, dim)) if kind != "none" else None
         self.bias = nn.Parameter(torch.zeros(members, 1, dim)) if kind == "layer" else None
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.kind == "none":
+            return x
+        m = x.shape[0]  # the first m members (all, unless the MLP was asked for fewer)
         if self.kind == "rms":  # x * rsqrt(mean(x^2) + eps) * weight, the normalization in one fused kernel
-            return F.rms_norm(x, x.shape[-1:], eps=1e-6) * self.weight
-        return F.layer_norm(x, x.shape[-1:], eps=1e-5) * self.weight + self.bias
+            return F.rms_norm(x, x.shape[-1:], eps=1e-6) * self.weight[:m]
+        return F.layer_norm(x, x.shape[-1:], eps=1e-5) * self.weight[:m] + self.bias[:m]
 
 
 class EnsembleMLP(nn.Module):
@@ -230,12 +237,13 @@ class EnsembleMLP(nn.Module):
         self.register_buffer("input_mask", input_mask if input_mask is not None else torch.ones(members, 1, in_dim))
         self.masked = input_mask is not None  # an all-ones mask is skipped (x * 1 == x)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if self.masked:
-            x = x.unsqueeze(0) * self.input_mask  # (M, B, in); else l1 broadcasts x (B, in) to every member
-        x = torch.tanh(self.n1(self.l1(x)))
-        x = torch.tanh(self.n2(self.l2(x)))
-        return self.out(x)
+    def forward(self, x: torch.Tensor, members: int | None = None) -> torch.Tensor:
+        """(M, B, out), or (members, B, out) for the first `members` members only."""
+        if self.masked:  # (M, B, in); else l1 broadcasts x (B, in) to every member
+            x = x.unsqueeze(0) * self.input_mask[:members]
+        x = torch.tanh(self.n1(self.l1(x, members)))
+        x = torch.tanh(self.n2(self.l2(x, members)))
+        return self.out(x, members)
 
 
 class Critic(nn.Module):
@@ -267,9 +275,12 @@ class Critic(nn.Module):
                     mask[h * ensemble : (h + 1) * ensemble, 0, :feature_dim] = head_feature_masks[name]
         self.net = EnsembleMLP(len(heads) * ensemble, in_dim, hidden, num_outputs, norm, mask)
 
-    def forward(self, z: torch.Tensor, a_c: torch.Tensor) -> torch.Tensor:
-        q = self.net(torch.cat([z, a_c], dim=-1))
-        return q.reshape(len(self.heads), self.ensemble, z.shape[0], self.num_outputs)
+    def forward(self, z: torch.Tensor, a_c: torch.Tensor, num_heads: int | None = None) -> torch.Tensor:
+        """`num_heads`: evaluate only the first that many heads (e.g. the task head alone, when the others
+        carry a weight of 0 in an objective: the same values, without their cost)."""
+        heads = len(self.heads) if num_heads is None else num_heads
+        q = self.net(torch.cat([z, a_c], dim=-1), None if num_heads is None else heads * self.ensemble)
+        return q.reshape(heads, self.ensemble, z.shape[0], self.num_outputs)
 
 
 # ----------------------------------------------------------------------------- actors

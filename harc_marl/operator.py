@@ -19,6 +19,9 @@ class Operator(Protocol):
         """`info`: the env's latest info of one agent (numeric `progress`, `object_in_workspace`)."""
         ...
 
+    # optional: `end_episode(success: bool)`, called after an episode's last step (the scripted
+    # operator's success floor counts the outcomes)
+
 
 class NoOperator:
     """Never intervenes."""
@@ -28,6 +31,9 @@ class NoOperator:
 
     def act(self, info: dict) -> dict | None:
         return None
+
+    def end_episode(self, success: bool) -> None:
+        pass
 
     def state_dict(self) -> dict:
         return {}
@@ -41,6 +47,7 @@ class StuckRule:
 
     def __init__(self, cfg: OperatorConfig):
         self.cfg = cfg
+        self.patience = cfg.patience  # the scripted operator lowers it below its success floor
         self.reset()
 
     def reset(self) -> None:
@@ -53,7 +60,7 @@ class StuckRule:
             self.best, self.since_improvement = progress, 0
         else:
             self.since_improvement += 1
-        return self.since_improvement >= self.cfg.patience or float(info["object_in_workspace"]) < 0.5
+        return self.since_improvement >= self.patience or float(info["object_in_workspace"]) < 0.5
 
     def state_dict(self) -> dict:
         return {"best": self.best, "since": self.since_improvement}
@@ -72,21 +79,45 @@ class ScriptedOperator:
       reaches a stage it has not reached before, or for at most `takeover` steps. Every takeover so adds
       a milestone, so the expert can finish against an unhelpful policy, and a policy that makes
       progress is never interrupted.
-    - `release="steps"`: keep control for exactly `takeover` steps (the first version's rule).
+    - `release="steps"`: keep control for exactly `takeover` steps.
+
+    The schedule (DESIGN §3.6, HIL-SERL's guide: help early, then back off), both off by default:
+    - `deadline`: once at most `deadline` steps of the episode remain (`max_steps` known) and it has not
+      ended, take over and hold control to the end, so an assisted episode still finishes in time;
+    - `success_floor`: while fewer than this share of the last `FLOOR_WINDOW` episodes succeeded (from
+      the first episode on), the stuck rule's patience is `floor_patience`; above it, the task's.
     """
 
-    def __init__(self, expert, cfg: OperatorConfig):
+    FLOOR_WINDOW = 20
+
+    def __init__(self, expert, cfg: OperatorConfig, max_steps: int | None = None):
         if cfg.patience < 1 or cfg.takeover < 1:
             raise ValueError(
                 f"the operator needs patience and takeover >= 1 (got {cfg.patience}, {cfg.takeover}): "
                 "resolve the task's defaults first (with_task_defaults)"
             )
-        self.expert, self.cfg = expert, cfg
+        if cfg.deadline and not max_steps:
+            raise ValueError("operator deadline needs the env's episode length (max_steps)")
+        self.expert, self.cfg, self.max_steps = expert, cfg, max_steps
         self.rule = StuckRule(cfg)
+        self.outcomes: list[bool] = []  # success of the last FLOOR_WINDOW episodes
         self.reset()
+
+    def end_episode(self, success: bool) -> None:
+        self.outcomes = [*self.outcomes, bool(success)][-self.FLOOR_WINDOW :]
+
+    def below_floor(self) -> bool:
+        """Fewer of the recent episodes succeeded than `success_floor` (no episode yet counts as below)."""
+        if self.cfg.success_floor <= 0:
+            return False
+        return not self.outcomes or sum(self.outcomes) / len(self.outcomes) < self.cfg.success_floor
 
     def reset(self) -> None:
         self.rule.reset()
+        floor = self.below_floor() and self.cfg.floor_patience > 0
+        self.rule.patience = self.cfg.floor_patience if floor else self.cfg.patience
+        self.steps = 0  # steps of this episode so far
+        self.to_the_end = False
         self.remaining = 0
         self.used = 0
         self.best_stage = -1  # highest stage of the episode so far
@@ -109,6 +140,14 @@ class ScriptedOperator:
         self.held, self.below = -1, 0
 
     def act(self, info: dict) -> dict | None:
+        self.steps += 1
+        if self.cfg.deadline and not self.to_the_end and self.max_steps - self.steps < self.cfg.deadline:
+            self.to_the_end = True  # this step and every later one: the operator finishes the episode
+            if self.remaining == 0:
+                self.expert.reset()
+        if self.to_the_end:
+            self.used += 1
+            return self.expert.act()
         stage = int(info.get("stage", 0))
         reached_new = stage > self.best_stage
         self.best_stage = max(self.best_stage, stage)
@@ -137,6 +176,10 @@ class ScriptedOperator:
             "held": self.held,
             "below": self.below,
             "expert": expert,
+            "patience": self.rule.patience,
+            "steps": self.steps,
+            "to_the_end": self.to_the_end,
+            "outcomes": [int(x) for x in self.outcomes],
         }
 
     def load_state_dict(self, s: dict) -> None:
@@ -144,6 +187,9 @@ class ScriptedOperator:
         self.remaining, self.used = int(s["remaining"]), int(s["used"])
         self.best_stage, self.held = int(s.get("best_stage", -1)), int(s.get("held", -1))
         self.below = int(s.get("below", 0))
+        self.rule.patience = int(s.get("patience", self.cfg.patience))
+        self.steps, self.to_the_end = int(s.get("steps", 0)), bool(s.get("to_the_end", False))
+        self.outcomes = [bool(x) for x in s.get("outcomes", [])]
         if hasattr(self.expert, "load_state_dict"):
             self.expert.load_state_dict(s["expert"])
 
@@ -151,7 +197,7 @@ class ScriptedOperator:
 def with_task_defaults(cfg: OperatorConfig, defaults: dict) -> OperatorConfig:
     """`cfg` with its 0 (= task default) fields taken from the task's `defaults` (`patience`, `takeover`)."""
     values = dataclasses.asdict(cfg)
-    for name in ("patience", "takeover"):
+    for name in ("patience", "takeover"):  # floor_patience 0 means the patience the task's default gives
         if values[name] == 0:
             if name not in defaults:
                 raise ValueError(f"operator {name} is 0 (the task's default) but the env names no default")
@@ -163,7 +209,7 @@ def make_operator(kind: str, cfg: OperatorConfig, make_expert, env):
     """The run's operator for `env`: `scripted` (the task's expert behind `ScriptedOperator`), `none`, or a
     teleop device (`keyboard`, `gamepad`, `spacemouse`: `harc_marl.teleop`, DESIGN §6)."""
     if kind == "scripted":
-        return ScriptedOperator(make_expert(env), cfg)
+        return ScriptedOperator(make_expert(env), cfg, max_steps=getattr(env, "max_cycles", None))
     if kind == "none":
         return NoOperator()
     from harc_marl.teleop import TeleopOperator, open_device

@@ -60,6 +60,9 @@ class TeleopOperator:
         self.buttons = dict.fromkeys(BUTTONS, 0.0)
         self.active = False
 
+    def end_episode(self, success: bool) -> None:
+        pass
+
     def _apply(self, e: TeleopEvent) -> None:
         if e.code in AXES:
             self.axes[e.code] = e.value

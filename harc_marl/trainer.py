@@ -25,7 +25,7 @@ from harc_marl.agents.core import AgentCore, AgentSpec, NonFiniteLossError, Poli
 from harc_marl.config import RunConfig, validate
 from harc_marl.demos import load_demos
 from harc_marl.loop import ActorWorker, InProcessTransport, Learner
-from harc_marl.metrics import MetricsLogger, RunningAverage, expert_episodes, truncate_jsonl
+from harc_marl.metrics import MetricMeans, MetricsLogger, RunningAverage, expert_episodes, truncate_jsonl
 from harc_marl.operator import make_operator, with_task_defaults
 from harc_marl.replay import MixedSampler, ReplayBuffer
 from harc_marl.rollout import run_episode
@@ -318,7 +318,7 @@ class Trainer:
                 unit="step",
                 dynamic_ncols=True,
             )
-        self._sums, self._n_metrics = {}, 0
+        self._means = MetricMeans()
         self._t0 = time.perf_counter()
         self._t_log, self._it_log = time.perf_counter(), self.core.iterations
         try:
@@ -421,9 +421,7 @@ class Trainer:
                 self._interrupt(logger, stop)
 
     def _add_learner_metrics(self, m: dict) -> None:
-        for k, v in m.items():
-            self._sums[k] = self._sums.get(k, 0.0) + v
-        self._n_metrics += 1
+        self._means.add(m)
 
     def _log_episode(self, logger: MetricsLogger, summary: dict, bar) -> None:
         self.episodes_done += 1
@@ -451,9 +449,9 @@ class Trainer:
         def crossed(every: int) -> bool:
             return bool(every) and step // every > before // every
 
-        if crossed(t.log_every) and self._n_metrics:
+        if crossed(t.log_every) and self._means.iterations:
             now = time.perf_counter()
-            values = {k: float(v / self._n_metrics) for k, v in self._sums.items()}
+            values = self._means.means()
             values["updates_per_s"] = (self.core.iterations - self._it_log) / max(now - self._t_log, 1e-9)
             values["critic_steps"] = self.core.critic_steps
             values["elapsed_s"], values["iterations"] = self.elapsed(), self.core.iterations
@@ -464,7 +462,8 @@ class Trainer:
                 values.update({f"actors/{k}": v for k, v in self.pool.counts.items()})
                 values["actors/updates_per_env_step"] = self.core.iterations / max(step - t.training_starts, 1)
             logger.log("learner", step, values)
-            self._sums, self._n_metrics, self._t_log, self._it_log = {}, 0, now, self.core.iterations
+            self._means.reset()
+            self._t_log, self._it_log = now, self.core.iterations
         if crossed(t.checkpoint_every):
             self.save_checkpoint()
         if crossed(t.eval_every) and step < t.steps:

@@ -121,6 +121,14 @@ class AgentCore(nn.Module):
         done = b["terminated"] if self.cfg.bootstrap_truncation else torch.clamp(b["terminated"] + b["truncated"], 0, 1)
         return 1.0 - done
 
+    def target_min(self, q: torch.Tensor) -> torch.Tensor:
+        """min over the ensemble axis (1) of target values (H, E, B, ...): over all E members, or over
+        `target_subset` of them drawn at random for this critic step (REDQ, as RLPD; DESIGN §3.6)."""
+        k, members = self.cfg.target_subset, q.shape[1]
+        if 0 < k < members:
+            q = q.index_select(1, torch.randperm(members, device=q.device)[:k])
+        return q.min(dim=1).values
+
     # ---------------------------------------------------------------- updates
     @torch.no_grad()
     def polyak(self) -> None:

@@ -16,7 +16,7 @@ import torch.nn.functional as F  # noqa: N812
 from torch import nn
 
 from harc_marl.agents.base import AgentSpec, frozen
-from harc_marl.config import AgentConfig
+from harc_marl.config import AgentConfig, critic_norm
 from harc_marl.nets import Critic, GripperActor, ObservationEncoder
 
 
@@ -26,8 +26,6 @@ class HARC:
     def __init__(self, decomposed: bool = True):
         self.decomposed = decomposed
         self.heads = ("task", "grasp") if decomposed else ("total",)
-        # one head (harc_no_hra): no grasp head to weigh or to write as a residual
-        self.unsupported_flags = () if decomposed else ("grasp_head", "grasp_value_coef", "arm_grasp_value_coef")
         self.gripper_joint_obs = False
 
     def configure(self, cfg: AgentConfig) -> None:
@@ -56,7 +54,7 @@ class HARC:
             cfg.ensemble_size,
             cfg.hidden_dim,
             1 if as_input else n_d,
-            cfg.norm,
+            critic_norm(cfg),
             masks,
         )
         return nn.ModuleDict({"critic": critic})
@@ -114,7 +112,7 @@ class HARC:
         with torch.no_grad():
             a_next, logp_next, p_next, logp_d_next, z_next = self._next_state(core, b)
             q_next = self.q_values(core, core.target_critics["critic"], z_next, a_next, b["next_potential"])
-            q_next = q_next.min(dim=1).values  # m^k(d): (H, B, 3)
+            q_next = core.target_min(q_next)  # m^k(d): (H, B, 3)
             alpha_c, alpha_d = core.alpha_c(), core.alpha_d()
             mask = core.bootstrap_mask(b)
             weights, entropy = self.next_gripper_weights(core, p_next, logp_d_next, q_next)
@@ -170,7 +168,9 @@ class HARC:
         `grasp_coef` defaults to the gripper's lambda_g (`grasp_value_coef`)."""
         agg = q.mean(dim=1) if core.cfg.actor_ensemble_agg == "mean" else q.min(dim=1).values
         coef = core.cfg.grasp_value_coef if grasp_coef is None else grasp_coef
-        return agg[0] + coef * agg[1] if self.decomposed else agg[0]
+        if not self.decomposed or q.shape[0] == 1:  # one head, or the grasp head left out (its weight is 0)
+            return agg[0]
+        return agg[0] + coef * agg[1]
 
     def actor_losses(self, core, b: dict):
         with torch.no_grad():

@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 from harc_marl.agents.base import AgentSpec, frozen
-from harc_marl.config import AgentConfig
+from harc_marl.config import AgentConfig, critic_norm
 from harc_marl.nets import Critic, GripperActor, ObservationEncoder
 
 
@@ -21,30 +21,17 @@ class GraspCritic(GripperActor):
 
 
 class HILSERL:
-    # a DQN gripper that acts greedily on its own critic: none of HARC's actor or critic choices apply
-    unsupported_flags = (
-        "critic",
-        "grasp_head",
-        "critic_gripper_input",
-        "next_gripper_value",
-        "arm_objective",
-        "arm_grasp_value_coef",
-        "grasp_value_coef",
-        "gripper_update_every",
-        "gripper_collect",
-        "gripper_joint_obs",
-    )
     gripper_is_critic = True  # trained by the critic optimizer, Polyak target, acts greedily
 
     def gripper_input_keys(self, spec: AgentSpec) -> tuple[str, ...]:
         return spec.all_keys  # not decentralized: the grasp critic reads both agents' keys
 
     def build_gripper(self, spec: AgentSpec, cfg: AgentConfig, enc: ObservationEncoder) -> nn.Module:
-        return GraspCritic(enc.dim(spec.all_keys), cfg.hidden_dim, cfg.norm, spec.num_gripper_actions)
+        return GraspCritic(enc.dim(spec.all_keys), cfg.hidden_dim, critic_norm(cfg), spec.num_gripper_actions)
 
     def build_critics(self, spec: AgentSpec, cfg: AgentConfig, enc: ObservationEncoder) -> nn.ModuleDict:
         critic = Critic(
-            enc.dim(spec.all_keys), spec.action_dim, ("task",), cfg.ensemble_size, cfg.hidden_dim, 1, cfg.norm
+            enc.dim(spec.all_keys), spec.action_dim, ("task",), cfg.ensemble_size, cfg.hidden_dim, 1, critic_norm(cfg)
         )
         return nn.ModuleDict({"critic": critic})
 
@@ -67,7 +54,7 @@ class HILSERL:
             a_next, _ = core.arm_actor.sample(core.cat(next_feats, spec.arm_keys))
             z_next_target = core.cat(core.encode(b["next_obs"], target=True), spec.all_keys)
             mask = core.bootstrap_mask(b)
-            q_next = core.target_critics["critic"](z_next_target, a_next)[0, :, :, 0].min(dim=0).values
+            q_next = core.target_min(core.target_critics["critic"](z_next_target, a_next)[:, :, :, 0])[0]
             y = b["r_task"] + cfg.gamma * mask * q_next
             best = core.gripper(core.cat(next_feats, spec.all_keys)).argmax(-1, keepdim=True)
             qg_next = core.target_gripper(z_next_target).gather(-1, best).squeeze(-1)

@@ -17,24 +17,20 @@ from torch import nn
 
 from harc_marl.agents.base import AgentSpec, frozen
 from harc_marl.agents.harc import HARC
-from harc_marl.config import AgentConfig
+from harc_marl.config import AgentConfig, critic_norm
 from harc_marl.nets import Critic, ObservationEncoder
 
 
 class IndependentHARC(HARC):
-    def __init__(self, decomposed: bool = True):
-        super().__init__(decomposed=decomposed)
-        # its critics are split by agent: none of the joint critic's choices apply
-        joint_only = ("grasp_head", "critic_gripper_input", "next_gripper_value", "arm_objective")
-        self.unsupported_flags = tuple(dict.fromkeys((*self.unsupported_flags, *joint_only)))
+    """Per-agent critics; the joint critic's own choices do not apply (`config.JOINT_CRITIC_ONLY`)."""
 
     def build_critics(self, spec: AgentSpec, cfg: AgentConfig, enc: ObservationEncoder) -> nn.ModuleDict:
         z = enc.dim(spec.all_keys)
         return nn.ModuleDict(
             {
-                "arm": Critic(z, spec.action_dim, self.heads, cfg.ensemble_size, cfg.hidden_dim, 1, cfg.norm),
+                "arm": Critic(z, spec.action_dim, self.heads, cfg.ensemble_size, cfg.hidden_dim, 1, critic_norm(cfg)),
                 "gripper": Critic(
-                    z, 0, self.heads, cfg.ensemble_size, cfg.hidden_dim, spec.num_gripper_actions, cfg.norm
+                    z, 0, self.heads, cfg.ensemble_size, cfg.hidden_dim, spec.num_gripper_actions, critic_norm(cfg)
                 ),
             }
         )
@@ -52,8 +48,8 @@ class IndependentHARC(HARC):
                 rewards = torch.stack([b["r_task"], core.grasp_reward(b)])  # (2, B)
             else:
                 rewards = (b["r_task"] + core.grasp_reward(b))[None]  # (1, B): one head for the sum
-            qc_next = core.target_critics["arm"](z_next, a_next)[..., 0].min(dim=1).values  # (H, B)
-            qd_next = core.target_critics["gripper"](z_next, self._no_action(z_next)).min(dim=1).values  # (H, B, 3)
+            qc_next = core.target_min(core.target_critics["arm"](z_next, a_next)[..., 0])  # (H, B)
+            qd_next = core.target_min(core.target_critics["gripper"](z_next, self._no_action(z_next)))  # (H, B, 3)
             alpha_d = core.alpha_d()
             v_first = (p_next * (qd_next[0] - alpha_d * logp_d_next)).sum(-1)  # the entropy bonus: first head only
             vd = torch.stack([v_first, (p_next * qd_next[1]).sum(-1)]) if self.decomposed else v_first[None]
@@ -82,11 +78,17 @@ class IndependentHARC(HARC):
         return core.critics["arm"](z, a_c)[0, :, :, 0].mean(dim=0)
 
     def actor_losses(self, core, b: dict):
+        cfg = core.cfg
         with torch.no_grad():
             feats = core.encode(b["obs"])
         z = core.cat(feats, core.spec.all_keys)
         a_c, logp_c, p, logp_d = self._policies(core, feats)
+        # a grasp head weighted 0 adds exactly 0 to a value and its gradient: it is not evaluated
+        arm_heads = 1 if cfg.arm_grasp_value_coef == 0 else None
+        gripper_heads = 1 if cfg.grasp_value_coef == 0 else None
         with frozen(core.critics):
-            qc = self.q_mix(core, core.critics["arm"](z, a_c), core.cfg.arm_grasp_value_coef)[:, 0]  # the arm's own
-            qd = self.q_mix(core, core.critics["gripper"](z, self._no_action(z)))  # (B, 3): the gripper's
+            q_arm = core.critics["arm"](z, a_c, arm_heads)  # the arm's own critic
+            qc = self.q_mix(core, q_arm, cfg.arm_grasp_value_coef)[:, 0]
+        with torch.no_grad():  # the gripper climbs its own critic's values stop-grad (DESIGN §3.3): (B, 3)
+            qd = self.q_mix(core, core.critics["gripper"](z, self._no_action(z), gripper_heads))
         return self.hybrid_actor_losses(core, logp_c, p, logp_d, qc, qd)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import importlib
 
-from harc_marl.config import METHOD_TABLE, AgentConfig
+from harc_marl.config import METHOD_TABLE, AgentConfig, ignored_fields
 
 # HARC's losses by the critic they train (DESIGN §3.3): per-agent critics (the default) or the joint one
 HARC_LOSSES = {"agents": "harc_marl.agents.independent:IndependentHARC", "joint": "harc_marl.agents.harc:HARC"}
@@ -24,7 +24,7 @@ def make_method(cfg: AgentConfig):
     if hasattr(method, "configure"):
         method.configure(cfg)
     defaults = AgentConfig()
-    for flag in getattr(method, "unsupported_flags", ()):  # a choice the method has no place for is an error
+    for flag in ignored_fields(cfg):  # a choice the method has no place for is an error
         if getattr(cfg, flag) != getattr(defaults, flag):
             raise ValueError(f"{flag}={getattr(cfg, flag)!r} does not apply to method {cfg.method!r}")
     return method

@@ -1,0 +1,171 @@
+"""The shared pipeline's flags (DESIGN §3.4, §3.6): each one changes what the learner computes, or is
+refused by a method that has no place for it (never silently ignored); REDQ targets, critic norms,
+a higher UTD with the actors' schedule kept, the operator's schedule, and the learner-metric means."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from harc_marl.agents import AgentCore
+from harc_marl.agents.core import to_torch
+from harc_marl.agents.methods import make_method
+from harc_marl.config import METHOD_TABLE, OperatorConfig, apply_presets, ignored_fields
+from harc_marl.metrics import MetricMeans
+from harc_marl.operator import ScriptedOperator
+from tests.agent_fixtures import STATE_SPEC, hand_batch, tiny_config
+
+# an alternative value for every AgentConfig field that shapes the losses
+ALTERNATIVES = {
+    "critic": "joint",
+    "gamma": 0.9,
+    "ensemble_size": 3,
+    "target_subset": 1,
+    "norm": "layer",
+    "critic_norm": "none",
+    "target_entropy_c": -1.0,
+    "target_entropy_d": 0.5,
+    "grasp_value_coef": 0.5,
+    "arm_grasp_value_coef": 0.5,
+    "grasp_head": "residual",
+    "arm_objective": "executed",
+    "critic_gripper_input": "input",
+    "next_gripper_value": "policy_greedy",
+    "gripper_joint_obs": True,
+    "grasp_reward_coef": 0.5,
+    "entropy_backup": True,
+    "actor_ensemble_agg": "min",
+    "terminal_potential_zero": True,
+    "grasp_head_input": "wrist",
+    "bootstrap_truncation": False,
+}
+
+
+def _losses(cfg) -> dict[str, float]:
+    torch.manual_seed(0)
+    core = AgentCore(STATE_SPEC, cfg)
+    with torch.no_grad():  # targets apart from the online critics, so every target choice shows
+        for p in core.target_critics.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    b = to_torch(hand_batch(), core.device)
+    torch.manual_seed(1)
+    critic, _ = core.method.critic_loss(core, b)
+    actor, _ = core.method.actor_losses(core, b)
+    return {k: float(v.detach()) for k, v in {**critic, **actor}.items()}
+
+
+@pytest.mark.parametrize("method", list(METHOD_TABLE))
+def test_every_loss_flag_changes_the_losses_or_is_refused(method):
+    base = apply_presets(tiny_config(method=method))
+    reference = _losses(base)
+    presets = dict(METHOD_TABLE[method].presets)
+    for field, value in ALTERNATIVES.items():
+        if field in presets:
+            continue  # the method is defined with it
+        cfg = dataclasses.replace(base, **{field: value})
+        if field in ignored_fields(cfg) or field in ignored_fields(base):
+            with pytest.raises(ValueError, match=field):
+                make_method(cfg)
+            continue
+        changed = _losses(cfg)
+        assert changed != reference, f"{method}: {field}={value!r} leaves every loss unchanged"
+
+
+def test_target_subset_takes_the_min_over_random_members():
+    torch.manual_seed(0)
+    core = AgentCore(STATE_SPEC, tiny_config(ensemble_size=5, target_subset=2))
+    q = torch.randn(2, 5, 7, 3)
+    torch.manual_seed(3)
+    got = core.target_min(q)
+    torch.manual_seed(3)
+    picked = torch.randperm(5)[:2]
+    assert torch.equal(got, q[:, picked].min(dim=1).values)
+    assert not torch.equal(got, q.min(dim=1).values)  # not the min over all five
+    full = AgentCore(STATE_SPEC, tiny_config(ensemble_size=5))
+    assert torch.equal(full.target_min(q), q.min(dim=1).values)
+    with pytest.raises(ValueError, match="target_subset"):
+        from harc_marl.config import RunConfig, validate
+
+        validate(RunConfig(agent=tiny_config(ensemble_size=2, target_subset=3)))
+
+
+@pytest.mark.parametrize("kind, params", [("none", 0), ("rms", 1), ("layer", 2)])
+def test_critic_norm_sets_the_critics_norm_only(kind, params):
+    torch.manual_seed(0)
+    core = AgentCore(STATE_SPEC, tiny_config(critic_norm=kind))
+    norms = [m for m in core.critics.modules() if type(m).__name__ == "EnsembleNorm"]
+    assert norms and all(m.kind == kind for m in norms)
+    assert all(sum(p is not None for p in (m.weight, m.bias)) == params for m in norms)
+    actor_norms = {type(m).__name__ for m in core.arm_actor.modules()}
+    assert "RMSNorm" in actor_norms  # the actors keep `norm`
+
+
+def test_utd_above_two_keeps_the_actor_schedule():
+    """UTD 6 with actors every 12th critic step: one actor update per two iterations, as at UTD 2 / every 4th."""
+    torch.manual_seed(0)
+    core = AgentCore(STATE_SPEC, tiny_config(utd=6, actor_update_every=12))
+    for _ in range(4):
+        core.update(lambda: hand_batch())
+    assert (core.critic_steps, core.actor_steps, core.iterations) == (24, 2, 4)
+
+
+class _Expert:
+    def __init__(self):
+        self.resets = 0
+
+    def reset(self):
+        self.resets += 1
+
+    def act(self):
+        return {"arm": np.zeros(6, np.float32), "gripper": 1}
+
+
+def _progressing(step: int) -> dict:
+    return {"progress": 0.1 * step, "object_in_workspace": 1.0, "stage": 0}
+
+
+def test_deadline_hands_the_last_steps_to_the_operator():
+    op = ScriptedOperator(_Expert(), OperatorConfig(patience=50, takeover=10, deadline=3), max_steps=10)
+    op.reset()
+    taken = [op.act(_progressing(i)) is not None for i in range(10)]
+    assert taken == [False] * 7 + [True] * 3  # a policy that progresses still gets the last 3 steps taken
+    assert op.used == 3 and op.expert.resets == 1
+    with pytest.raises(ValueError, match="max_steps"):
+        ScriptedOperator(_Expert(), OperatorConfig(patience=5, takeover=5, deadline=3))
+
+
+def test_success_floor_lowers_the_patience_until_the_episodes_succeed():
+    cfg = OperatorConfig(patience=20, takeover=10, success_floor=0.5, floor_patience=4)
+    op = ScriptedOperator(_Expert(), cfg, max_steps=50)
+    op.reset()
+    assert op.rule.patience == 4  # no episode yet: below the floor
+    for success in (True, False, True):
+        op.end_episode(success)
+    op.reset()
+    assert op.rule.patience == 20  # 2 of 3 succeeded
+    stuck = {"progress": 0.0, "object_in_workspace": 1.0, "stage": 0}
+    assert [op.act(stuck) is not None for _ in range(22)].index(True) == 20
+    op.end_episode(False)
+    op.end_episode(False)
+    op.reset()
+    assert op.rule.patience == 4  # 2 of 5
+    state = op.state_dict()
+    other = ScriptedOperator(_Expert(), cfg, max_steps=50)
+    other.load_state_dict(state)
+    assert other.rule.patience == 4 and other.outcomes == op.outcomes
+    assert ScriptedOperator.FLOOR_WINDOW == 20
+    for _ in range(30):
+        op.end_episode(True)
+    assert len(op.outcomes) == 20
+
+
+def test_learner_metric_means_count_each_metric_on_its_own_iterations():
+    """Actor metrics come every 2nd iteration at UTD 2 / actors every 4th: their mean is not halved."""
+    means = MetricMeans()
+    for i in range(6):
+        means.add({"loss/critic": 1.0 * i, **({"alpha_c": 0.2} if i % 2 else {})})
+    got = means.means()
+    assert got["alpha_c"] == pytest.approx(0.2) and got["loss/critic"] == pytest.approx(2.5)
+    means.reset()
+    assert means.means() == {} and means.iterations == 0

@@ -1,0 +1,72 @@
+"""Run configs of every version load as the runs were made (config.json's `version`), and the
+gripper-value probe reads a residual grasp head with its -Phi(s) term."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from harc_marl.agents import AgentCore
+from harc_marl.agents.methods import make_method
+from harc_marl.config import CONFIG_VERSION, AgentConfig, RunConfig, apply_presets, validate
+from tests.agent_fixtures import STATE_SPEC, random_obs, tiny_config
+
+ROOT = Path(__file__).resolve().parents[1]
+COMMITTED = sorted((ROOT / "docs" / "results").rglob("config.json"))
+
+
+def test_every_committed_run_config_builds_its_method():
+    assert len(COMMITTED) >= 90  # the screening and comparison runs of docs/results
+    for path in COMMITTED:
+        cfg = RunConfig.from_dict(json.loads(path.read_text()))
+        validate(cfg)
+        make_method(cfg.agent)  # raises for a field its method has no place for
+
+
+def _v1(method: str, **agent) -> dict:
+    d = RunConfig().to_dict()
+    d.pop("version")
+    for name in ("critic", "arm_grasp_value_coef", "target_subset", "critic_norm"):
+        d["agent"].pop(name)
+    d["agent"].pop("grasp_value_coef")
+    d["agent"].update(method=method, **agent)
+    return d
+
+
+def test_version_1_configs_get_the_values_they_were_run_with():
+    old_harc = RunConfig.from_dict(_v1("harc")).agent  # HARC was the joint critic, lambda_g 1 in both actors
+    assert (old_harc.critic, old_harc.grasp_value_coef, old_harc.arm_grasp_value_coef) == ("joint", 1.0, 1.0)
+    indep = RunConfig.from_dict(_v1("harc_independent", grasp_value_coef=0.0)).agent  # one lambda_g for both
+    assert (indep.critic, indep.grasp_value_coef, indep.arm_grasp_value_coef) == ("agents", 0.0, 0.0)
+    hil = RunConfig.from_dict(_v1("hilserl", grasp_value_coef=1.0)).agent  # HIL-SERL never read lambda_g
+    assert (hil.critic, hil.grasp_value_coef) == (AgentConfig().critic, AgentConfig().grasp_value_coef)
+    for agent in (old_harc, indep, hil):
+        make_method(apply_presets(agent))
+
+
+def test_current_configs_round_trip_and_newer_ones_are_refused():
+    cfg = RunConfig(agent=AgentConfig(grasp_value_coef=0.3, target_subset=2, ensemble_size=4))
+    d = cfg.to_dict()
+    assert d["version"] == CONFIG_VERSION
+    assert RunConfig.from_dict(d).to_dict() == d
+    with pytest.raises(ValueError, match="newer"):
+        RunConfig.from_dict({**d, "version": CONFIG_VERSION + 1})
+
+
+def test_gripper_value_probe_includes_minus_phi_of_a_residual_grasp_head():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("gripper_values", ROOT / "benchmarks" / "gripper_values.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    query = module.query
+    torch.manual_seed(0)
+    core = AgentCore(STATE_SPEC, tiny_config(critic="joint", grasp_head="residual")).eval()
+    flat = random_obs(STATE_SPEC, 1, np.random.default_rng(0))
+    obs = {"arm": {k: v[0] for k, v in flat.items()}, "gripper": {}}
+    a_c = np.zeros(6, np.float32)
+    q0, q7 = query(core, obs, a_c, 0.0), query(core, obs, a_c, 0.7)
+    np.testing.assert_allclose(q7["Q_grasp"], q0["Q_grasp"] - 0.7, atol=1e-6)
+    np.testing.assert_allclose(q7["Q_task"], q0["Q_task"])

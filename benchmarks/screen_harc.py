@@ -104,7 +104,8 @@ VARIANTS: dict[str, Variant] = {
         "harc_g0 with V(s') at the greedy a_d",
     ),
     # the shared pipeline's open choices (issue 22, DESIGN §3.6), one change at a time from today's default
-    "p_default": Variant(("harc", "hilserl"), (), "today's pipeline", shared=True),
+    "p_default": Variant(("harc",), (), "today's pipeline", shared=True),
+    "p_hilserl": Variant(("hilserl",), (), "HIL-SERL on today's pipeline", shared=True),
     "p_ens10": Variant(
         ("harc",), ("--ensemble-size", "10", "--target-subset", "2"), "10 critics, min of 2 (REDQ)", True
     ),

@@ -15,12 +15,17 @@ measured side by side. Set the thread count with --threads (default 1, the train
 measured alternately in one process, best of --repeats), relative to the first method: what one env step
 costs each method at the trainer's update-to-data ratio, free of the machine's load (the comparison's wall
 clocks are not).
+
+`--variants p_default,p_ens4,...` does the same for the screening's settings (the `VARIANTS` of
+`screen_harc.py`, their agent flags on their first method): the cost per env step of each screened setting
+beside today's default, the column "vs" relative to the first variant named.
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
+import dataclasses
 import time
 
 import numpy as np
@@ -160,7 +165,15 @@ def main(argv=None) -> None:
     p.add_argument("--repeats", type=int, default=2, help="alternating reference/optimized rounds (best of)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (0: torch's default)")
     p.add_argument("--methods", default="", help=f"comma-separated, from {', '.join(METHODS)}: iterations/s per method")
+    p.add_argument("--variants", default="", help="comma-separated screen_harc.py variants: iterations/s per setting")
     args = p.parse_args(argv)
+    variants = {}
+    if args.variants:
+        table = screen_variants()
+        unknown = [v for v in args.variants.split(",") if v not in table]
+        if unknown:
+            p.error(f"unknown variants {unknown}; known: {', '.join(table)}")
+        variants = {v: variant_config(table[v]) for v in args.variants.split(",")}
     methods = [m for m in args.methods.split(",") if m]
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
@@ -192,19 +205,44 @@ def main(argv=None) -> None:
             r, u, o = best["ref"][j], best["unfused"][j], best["ours"][j]
             print(f"{mode:10s} {what:10s} {r:8.2f} {u:8.2f} {o:8.2f} {o / r:9.2f} {o / u:10.2f}")
     if methods:
-        method_table(methods, args, device, rng)
+        method_table({m: AgentConfig(method=m) for m in methods}, args, device, rng)
+    if variants:
+        method_table(variants, args, device, rng, what="variant")
 
 
-def method_table(methods: list[str], args, device, rng) -> dict[str, dict[str, float]]:
-    """Full learner iterations/s of each method's default agent, alternating methods, best of `repeats`."""
-    print(f"\n{'mode':10s} {'method':18s} {'iter /s':>8s} {'vs ' + methods[0]:>12s}")
+def screen_variants() -> dict:
+    """The screening's VARIANTS table (benchmarks/screen_harc.py, a script beside this one)."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("screen_harc", Path(__file__).with_name("screen_harc.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.VARIANTS
+
+
+def variant_config(variant) -> AgentConfig:
+    """The agent a variant's flags give its first method (the trainer's own parser reads them)."""
+    from trainers.common import build_parser, config_from_args
+
+    args = build_parser("learner_throughput", "", variant.methods).parse_args(list(variant.flags))
+    return dataclasses.replace(config_from_args(args).agent, method=variant.methods[0])
+
+
+def method_table(
+    configs: dict[str, AgentConfig], args, device, rng, what: str = "method"
+) -> dict[str, dict[str, float]]:
+    """Full learner iterations/s of each named agent (its method's presets applied), alternating them,
+    best of `repeats`; relative to the first."""
+    methods = list(configs)
+    print(f"\n{'mode':10s} {what:18s} {'iter /s':>8s} {'vs ' + methods[0]:>12s}")
     table: dict[str, dict[str, float]] = {}
     for mode in args.modes:
         spec = MODES[mode]
         n, batches = workload(mode, args.steps, device, rng)
         cores = {
-            m: AgentCore(spec, apply_presets(AgentConfig(method=m, bf16_autocast=bool(spec.image_keys))), device)
-            for m in methods
+            m: AgentCore(spec, apply_presets(dataclasses.replace(cfg, bf16_autocast=bool(spec.image_keys))), device)
+            for m, cfg in configs.items()
         }
         for core in cores.values():
             measure(core, batches, 2, device)  # warm-up

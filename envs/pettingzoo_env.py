@@ -56,6 +56,7 @@ class HarcParallelEnv(ParallelEnv):
         state_noise_std: float = 0.0,
         reward: str = "sim",
         classifier: str = "",
+        success_steps: int = 1,
     ):
         if obs_mode not in OBS_MODES:
             raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {obs_mode!r}")
@@ -79,6 +80,8 @@ class HarcParallelEnv(ParallelEnv):
             isinstance(max_cycles, bool) or not isinstance(max_cycles, (int, np.integer)) or max_cycles < 1
         ):
             raise ValueError(f"max_cycles must be a positive int, got {max_cycles!r}")
+        if isinstance(success_steps, bool) or not isinstance(success_steps, (int, np.integer)) or success_steps < 1:
+            raise ValueError(f"success_steps must be an int >= 1, got {success_steps!r}")
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
         if not 0.0 < shaping_gamma <= 1.0:
@@ -93,6 +96,9 @@ class HarcParallelEnv(ParallelEnv):
         self.obs_mode, self.image_size = obs_mode, int(image_size)
         self.visual_randomization, self.image_noise_std = bool(visual_randomization), float(image_noise_std)
         self.max_cycles = int(max_cycles) if max_cycles is not None else cfg.max_cycles
+        # success counts once the task's test has held this many steps in a row (1: at once)
+        self.success_steps = int(success_steps)
+        self.success_streak = 0
         self.render_mode, self.render_size = render_mode, tuple(render_size)
         self.shaping_gamma, self.switch_penalty = float(shaping_gamma), float(switch_penalty)
         self.gripper_command_in_proprio = bool(gripper_command_in_proprio)
@@ -185,6 +191,7 @@ class HarcParallelEnv(ParallelEnv):
         self.robot.reset(pos, mat)
         self.gripper_closed = False
         self.num_cycles = 0
+        self.success_streak = 0
         self._noise_rng = np.random.default_rng(rng.integers(2**63))
 
     def step(self, actions):
@@ -207,7 +214,9 @@ class HarcParallelEnv(ParallelEnv):
         robot.command_pose(target_pos, target_mat)
         self.num_cycles += 1
         phi_next = self._potential()
-        success = self.world.success() if self.success_detector is None else self.success_detector(self)
+        test = self.world.success() if self.success_detector is None else self.success_detector(self)
+        self.success_streak = self.success_streak + 1 if test else 0
+        success = self.success_streak >= self.success_steps  # a stable success, not a passing moment
         penalty = self.switch_penalty if flip else 0.0
         r_task = 1.0 if success else 0.0
         r_grasp = self.shaping_gamma * phi_next - phi + penalty
@@ -365,6 +374,7 @@ class HarcParallelEnv(ParallelEnv):
             **self.world.snapshot(),  # "robot", "visuals" in the sim
             "gripper_closed": self.gripper_closed,
             "num_cycles": self.num_cycles,
+            "success_streak": self.success_streak,
             "agents": list(self.agents),
             "rng": self._rng.bit_generator.state,
             "noise_rng": self._noise_rng.bit_generator.state,
@@ -380,6 +390,7 @@ class HarcParallelEnv(ParallelEnv):
         self.world.restore(snap)
         self.gripper_closed = bool(snap["gripper_closed"])
         self.num_cycles = int(snap["num_cycles"])
+        self.success_streak = int(snap.get("success_streak", 0))
         self.agents = list(snap["agents"])
         self._has_reset = True
         self._rng.bit_generator.state = snap["rng"]

@@ -74,8 +74,10 @@ JOINT_CRITIC_ONLY = (
     "arm_objective",
     "entropy_backup",
     "grasp_head_input",
+    "gripper_entropy_backup",
+    "gripper_objective",
 )
-ONE_HEAD_IGNORES = ("grasp_head", "grasp_value_coef", "arm_grasp_value_coef", "grasp_head_input")
+ONE_HEAD_IGNORES = ("grasp_head", "grasp_value_coef", "arm_grasp_value_coef", "grasp_head_input", "critic_trunk")
 HILSERL_IGNORES = (
     "critic",
     *JOINT_CRITIC_ONLY,
@@ -88,6 +90,7 @@ HILSERL_IGNORES = (
     "terminal_potential_zero",
     "grasp_reward_coef",
     "target_entropy_d",
+    "critic_trunk",
 )
 
 
@@ -139,6 +142,7 @@ class AgentConfig:
     )
     gamma: float = _f(0.97, "discount")
     ensemble_size: int = _f(2, "critic ensemble members E per head")
+    diagnostics_every: int = _f(50, "critic steps between the learner's diagnostics (0: never; DESIGN §5)")
     target_subset: int = _f(
         0, "the critic target's min over this many members drawn at random each critic step (REDQ; 0: all E)"
     )
@@ -174,8 +178,17 @@ class AgentConfig:
     )
     next_gripper_value: str = _f(
         "expected",
-        "V(s') under p', or at the gripper action greedy on p' or on the target critic",
-        ("expected", "policy_greedy", "critic_greedy"),
+        "V(s') under p', at the gripper action greedy on p' or on the target critic, or at the data's next a_d",
+        ("expected", "policy_greedy", "critic_greedy", "data"),
+    )
+    gripper_entropy_backup: bool = _f(True, "alpha_d H(p') in the joint critic's task target (DESIGN §3.2)")
+    gripper_objective: str = _f(
+        "sampled",
+        "the gripper climbs Q_mix at a fresh a_c ~ pi_c or at the batch's executed a_c",
+        ("sampled", "executed"),
+    )
+    critic_trunk: str = _f(
+        "separate", "each head its own MLP, or all heads of a member on one trunk (the paper)", ("separate", "shared")
     )
     gripper_update_every: int = _f(0, "gripper actor and alpha_d update every N-th critic step (0: with the arm)")
     gripper_collect: str = _f(
@@ -263,6 +276,7 @@ class EnvConfig:
     state_noise_std: float = _f(0.0, "Gaussian noise (std) on the privileged state features")
     image_noise_std: float = _f(0.0, "Gaussian pixel noise (std, in 0-255 units)")
     visual_randomization: bool = _f(False, "randomize lighting, colours and camera poses per episode")
+    success_steps: int = _f(1, "success counts once the task's test has held this many steps in a row (demos too)")
     # DESIGN §6: the backend, and where r_task comes from
     backend: str = _f("sim", "sim: MuJoCo in this process; real: a robot server (--robot-url)", ("sim", "real"))
     robot_url: str = _f("", "the robot server (backend real), e.g. http://127.0.0.1:8765; token: $HARC_ROBOT_TOKEN")
@@ -358,6 +372,7 @@ def validate(cfg: RunConfig) -> None:
         "sync_every": t.sync_every,
         "actor_chunk": t.actor_chunk,
         "loss_patience": o.loss_patience,
+        "success_steps": e.success_steps,
         "eval_episodes": t.eval_episodes,
     }
     for name, value in positive.items():
@@ -375,6 +390,7 @@ def validate(cfg: RunConfig) -> None:
         "actor_rate",
         "drq_pad",
         "gripper_update_every",
+        "diagnostics_every",
         "patience",
         "takeover",
         "deadline",
@@ -414,6 +430,8 @@ def validate(cfg: RunConfig) -> None:
         raise ValueError(f"image_size must be in [16, 480], got {e.image_size}")
     if not 0.0 <= o.success_floor <= 1.0:
         raise ValueError(f"success_floor must be in [0, 1], got {o.success_floor}")
+    if a.critic_trunk == "shared" and a.grasp_head_input != "all":
+        raise ValueError("critic_trunk shared gives every head the same features: grasp_head_input must be 'all'")
     if not 0 <= a.target_subset <= a.ensemble_size:
         raise ValueError(f"target_subset must be in [0, ensemble_size={a.ensemble_size}], got {a.target_subset}")
     if not 0.0 <= a.demo_fraction <= 1.0:

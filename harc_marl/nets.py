@@ -250,7 +250,9 @@ class Critic(nn.Module):
     """Heads x ensemble members on [z, a_c], each with `num_outputs` values (DESIGN §3.1, §4).
 
     forward(z, a_c) -> (heads, E, B, num_outputs). HARC: heads (task, grasp), 3 outputs (one per
-    gripper action); HIL-SERL's arm critic: one head, 1 output.
+    gripper action); HIL-SERL's arm critic: one head, 1 output. `shared_trunk`: each member is one MLP
+    whose last layer gives every head's outputs ("one value head for each reward component while
+    sharing a common feature extraction trunk", the paper), instead of one MLP per head and member.
     """
 
     def __init__(
@@ -263,10 +265,17 @@ class Critic(nn.Module):
         num_outputs: int,
         norm: str,
         head_feature_masks: dict[str, torch.Tensor] | None = None,
+        shared_trunk: bool = False,
     ):
         super().__init__()
         self.heads, self.ensemble, self.num_outputs = tuple(heads), ensemble, num_outputs
+        self.shared_trunk = shared_trunk
         in_dim = feature_dim + action_dim
+        if shared_trunk:
+            if head_feature_masks:
+                raise ValueError("heads on a shared trunk see the same features: no per-head feature masks")
+            self.net = EnsembleMLP(ensemble, in_dim, hidden, len(self.heads) * num_outputs, norm)
+            return
         mask = None  # every head sees every feature
         if head_feature_masks:
             mask = torch.ones(len(heads) * ensemble, 1, in_dim)
@@ -279,7 +288,11 @@ class Critic(nn.Module):
         """`num_heads`: evaluate only the first that many heads (e.g. the task head alone, when the others
         carry a weight of 0 in an objective: the same values, without their cost)."""
         heads = len(self.heads) if num_heads is None else num_heads
-        q = self.net(torch.cat([z, a_c], dim=-1), None if num_heads is None else heads * self.ensemble)
+        x = torch.cat([z, a_c], dim=-1)
+        if self.shared_trunk:  # (E, B, H * n) -> (H, E, B, n); the trunk is computed for every head anyway
+            q = self.net(x).reshape(self.ensemble, z.shape[0], len(self.heads), self.num_outputs)
+            return q.permute(2, 0, 1, 3)[:heads]
+        q = self.net(x, None if num_heads is None else heads * self.ensemble)
         return q.reshape(heads, self.ensemble, z.shape[0], self.num_outputs)
 
 

@@ -59,6 +59,7 @@ def spec_from_env(env) -> tuple[AgentSpec, dict]:
         tuple(sorted(grip.spaces)),
         action_dim=int(env.action_space("arm").shape[0]),
         num_gripper_actions=int(env.action_space("gripper").n),
+        gripper_command=bool(getattr(env, "gripper_command_in_proprio", False)) and "proprio" in obs_spec,
     )
     return spec, obs_spec
 
@@ -190,6 +191,8 @@ class Trainer:
             with open_npz(demo_path, "harc-demos file") as z:
                 lengths = z["episode_lengths"]
             self.demo_starts = [int(i) for i in np.concatenate([[0], np.cumsum(lengths)[:-1]])]
+        self.demo_grasps = self.grasp_indices() if demo_path is not None and not resume else []
+        self._grasp_signs: np.ndarray | None = None  # sign of Q(close) - Q(stay) there at the last log
         self.core = AgentCore(self.spec, a, self.device)
         self.policy = Policy(self.spec, a, self.device)
         self.policy.seed(t.seed + 1)
@@ -236,6 +239,7 @@ class Trainer:
             "demo_transitions": self.demo_transitions,
             "demo_episodes": self.demo_episodes,
             "demo_starts": self.demo_starts,
+            "demo_grasps": self.demo_grasps,
             "episodes_done": self.episodes_done,
             "elapsed_s": self.elapsed(),
         }
@@ -270,6 +274,7 @@ class Trainer:
         self.demo_transitions = int(ck["demo_transitions"])
         self.demo_episodes = int(ck.get("demo_episodes", 20))
         self.demo_starts = [int(i) for i in ck.get("demo_starts", [])]
+        self.demo_grasps = [int(i) for i in ck.get("demo_grasps", [])]
         self.episodes_done = int(ck["episodes_done"])
         self._elapsed_base = float(ck.get("elapsed_s", 0.0))
         # the weight slot as it was: published this step (newer than the actor's copy) or the actor's copy
@@ -458,6 +463,8 @@ class Trainer:
             values["demo_buffer"], values["policy_buffer"] = len(self.demo_buf), len(self.policy_buf)
             if self.demo_starts:
                 values["value/demo_start_task"] = self.demo_start_value()
+            if self.demo_grasps:
+                values.update(self.grasp_advantage())
             if self.pool is not None:
                 values.update({f"actors/{k}": v for k, v in self.pool.counts.items()})
                 values["actors/updates_per_env_step"] = self.core.iterations / max(step - t.training_starts, 1)
@@ -487,6 +494,29 @@ class Trainer:
         obs = to_torch({"obs": self.demo_buf.gather(starts)["obs"]}, self.device)["obs"]
         with torch.no_grad():
             return float(self.core.method.task_value(self.core, obs).mean())
+
+    CLOSE, STAY = 2, 1
+
+    def grasp_indices(self) -> list[int]:
+        """Demo-buffer indices of the demonstrations' grasps: `close` executed while the gripper was open."""
+        tr = self.demo_buf.transitions()
+        grasp = (tr["a_d"] == self.CLOSE) & (tr["switch_penalty"] != 0)
+        return [int(i) for i in np.flatnonzero(grasp)]
+
+    def grasp_advantage(self) -> dict:
+        """Q(close) - Q(stay) of the values the gripper acts on, at the demos' grasp states (DESIGN §5):
+        mean, share positive, and the share whose sign is the same as at the last log line."""
+        idx = np.asarray(self.demo_grasps, np.int64)
+        obs = to_torch({"obs": self.demo_buf.gather(idx)["obs"]}, self.device)["obs"]
+        with torch.no_grad():
+            q = self.core.method.gripper_values(self.core, self.core.encode(obs))
+        adv = (q[:, self.CLOSE] - q[:, self.STAY]).cpu().numpy()
+        signs = adv > 0
+        out = {"value/grasp_advantage": float(adv.mean()), "value/grasp_advantage_positive": float(signs.mean())}
+        if self._grasp_signs is not None and len(self._grasp_signs) == len(signs):
+            out["value/grasp_advantage_sign_kept"] = float((signs == self._grasp_signs).mean())
+        self._grasp_signs = signs
+        return out
 
     def _evaluate(self) -> dict:
         t = self.cfg.train

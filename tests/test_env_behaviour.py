@@ -323,3 +323,28 @@ def test_gripper_command_in_proprio_by_default_and_tracks_the_command(env_id):
         assert obs["arm"]["proprio"][-1] == expected == obs["gripper"]["proprio"][-1]
     env.close()
     plain.close()
+
+
+def test_success_steps_ends_an_episode_only_at_a_stable_success():
+    """`success_steps=N`: the task's success test must hold N steps in a row; until then the episode runs
+    on with r_task 0 (the expert's demos run on to a resting success, DESIGN §3.6)."""
+    import envs
+
+    lengths = {}
+    for n in (1, 4):
+        env = envs.make("tennis_ball_pnp_v0", obs_mode="state", success_steps=n)
+        expert = envs.make_expert(env)
+        env.reset(seed=3)
+        expert.reset()
+        rewards, streaks = [], []
+        while env.agents:
+            _, r, term, trunc, infos = env.step(expert.act())
+            rewards.append(infos["arm"]["reward_task"])
+            streaks.append(env.success_streak)
+        assert term["arm"] and rewards[-1] == 1.0 and sum(rewards) == 1.0
+        assert streaks[-n:] == list(range(1, n + 1))  # the test held on the last n steps, not before
+        lengths[n] = len(rewards)
+        env.close()
+    assert lengths[4] == lengths[1] + 3
+    with pytest.raises(ValueError, match="success_steps"):
+        envs.make("tennis_ball_pnp_v0", obs_mode="state", success_steps=0)

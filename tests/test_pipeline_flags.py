@@ -39,6 +39,9 @@ ALTERNATIVES = {
     "terminal_potential_zero": True,
     "grasp_head_input": "wrist",
     "bootstrap_truncation": False,
+    "gripper_entropy_backup": False,
+    "gripper_objective": "executed",
+    "critic_trunk": "shared",
 }
 
 
@@ -169,3 +172,61 @@ def test_learner_metric_means_count_each_metric_on_its_own_iterations():
     assert got["alpha_c"] == pytest.approx(0.2) and got["loss/critic"] == pytest.approx(2.5)
     means.reset()
     assert means.means() == {} and means.iterations == 0
+
+
+@pytest.mark.parametrize("method", ["harc", "harc_joint", "hilserl"])
+def test_diagnostics_are_logged_and_never_change_training(method):
+    def run(every: int):
+        torch.manual_seed(0)
+        spec = dataclasses.replace(STATE_SPEC, gripper_command=True)
+        core = AgentCore(spec, apply_presets(tiny_config(method=method, diagnostics_every=every)))
+        seeds = iter(range(100))
+        metrics = [core.update(lambda: hand_batch(seed=next(seeds))) for _ in range(3)]
+        return core, metrics
+
+    quiet, _ = run(0)
+    probed, metrics = run(1)
+    for a, b in zip(quiet.state_dict().values(), probed.state_dict().values(), strict=True):
+        assert torch.equal(a, b)  # the probes draw no random numbers and touch no weights
+    m = metrics[-1]
+    assert 0.0 <= float(m["diag/flip_prob"]) <= 1.0 and 0.0 <= float(m["diag/flip_rate_data"]) <= 1.0
+    if method != "hilserl":
+        assert float(m["diag/grasp_task_grad_ratio"]) > 0
+        assert "diag/partner_swap" in m and float(m["diag/partner_swap_abs"]) >= abs(float(m["diag/partner_swap"]))
+        assert float(m["diag/gripper_entropy_in_target"]) > 0
+
+
+def test_partner_swap_compares_the_current_gripper_with_the_data_next_action():
+    from harc_marl.agents.harc import HARC
+
+    p = torch.tensor([[0.5, 0.5, 0.0], [0.0, 0.0, 1.0]])
+    q = torch.tensor([[1.0, 3.0, 5.0], [1.0, 2.0, 4.0]])
+    b = {"has_next": torch.tensor([1.0, 0.0]), "next_a_d": torch.tensor([2, 0])}
+    out = HARC.partner_swap(b, p, q)  # row 0: V = 2 vs Q(close) = 5; row 1 has no next action
+    assert float(out["diag/partner_swap"]) == pytest.approx(-3.0) and float(out["diag/partner_swap_abs"]) == 3.0
+
+
+def test_data_next_gripper_value_backs_up_the_stored_action():
+    from harc_marl.agents.harc import HARC
+
+    core = AgentCore(STATE_SPEC, tiny_config(critic="joint", next_gripper_value="data"))
+    p = torch.full((6, 3), 1 / 3)
+    b = to_torch(hand_batch(), core.device)
+    weights, entropy = HARC.next_gripper_weights(core, p, p.log(), None, b)
+    has = b["has_next"].bool()
+    assert torch.equal(weights[has].argmax(-1), b["next_a_d"][has]) and torch.all(weights[has].max(-1).values == 1)
+    assert torch.allclose(weights[~has], p[~has]) and torch.all(entropy[has] == 0) and torch.all(entropy[~has] > 0)
+
+
+def test_shared_trunk_gives_every_head_one_mlp_per_member():
+    from harc_marl.nets import Critic
+
+    torch.manual_seed(0)
+    shared = Critic(5, 2, ("task", "grasp"), 3, 8, 3, "rms", shared_trunk=True)
+    separate = Critic(5, 2, ("task", "grasp"), 3, 8, 3, "rms")
+    assert shared.net.l1.weight.shape[0] == 3 and separate.net.l1.weight.shape[0] == 6
+    z, a = torch.randn(4, 5), torch.randn(4, 2)
+    q = shared(z, a)
+    assert q.shape == separate(z, a).shape == (2, 3, 4, 3)
+    flat = shared.net(torch.cat([z, a], -1))  # (E, B, H * 3): head h is columns 3h .. 3h + 2
+    assert torch.equal(q[1, 2], flat[2, :, 3:6]) and torch.equal(shared(z, a, 1), q[:1])

@@ -115,3 +115,18 @@ def test_mixed_sampler_is_half_demo_half_online():
     assert empty.split() == (0, 8)
     only_demo = MixedSampler(demo, ReplayBuffer(5, SPEC), 8, 0.5, np.random.default_rng(0))
     assert only_demo.split() == (8, 0)
+
+
+def test_batches_carry_the_action_executed_at_the_next_state():
+    """`next_a_c` / `next_a_d` are the next transition's actions within an episode; `has_next` is 0 at an
+    episode's last stored step and at the newest transition (its successor is not stored yet)."""
+    buf = ReplayBuffer(12, SPEC)
+    _fill(buf, episodes=4, length=5)  # wraps: 20 transitions through 12 slots
+    tr = buf.transitions()
+    t = tr["next_obs"]["vec"][:, 0].astype(int)  # the step number each transition ends at
+    has = tr["has_next"].astype(bool)
+    assert not has[-1] and has.sum() == len(t) - 1 - sum(t[:-1] % 1005 % 5 == 0)  # episode ends: 5 per episode
+    np.testing.assert_array_equal(tr["next_a_d"][has], (t[has] + 1) % 3)
+    np.testing.assert_allclose(tr["next_a_c"][has][:, 0], (t[has] + 1) / 100, rtol=1e-6)
+    ends = np.flatnonzero(~has[:-1])
+    np.testing.assert_array_equal(t[ends] % 1005 % 5, 0)  # only at the ends of episodes

@@ -88,9 +88,18 @@ def test_cli_smoke_run_writes_a_complete_run_directory(tmp_path):
         "entropy/arm",
         "entropy/gripper",
         "updates_per_s",
+        "value/grasp_advantage",  # Q(close) - Q(stay) at the demos' grasps, its sign and its stability
+        "value/grasp_advantage_positive",
+        "diag/flip_prob",  # the learner's probes (DESIGN §5)
+        "diag/flip_rate_data",
+        "diag/grasp_task_grad_ratio",
+        "diag/partner_swap",
+        "diag/gripper_entropy_in_target",
     ):
         assert key in learner, key
     assert learner["critic_steps"] > 0
+    later = [r for r in records if r["kind"] == "learner"][1:]
+    assert later and all(0.0 <= r["value/grasp_advantage_sign_kept"] <= 1.0 for r in later)
     ev = json.loads((run / "eval.json").read_text())
     assert ev["eval_episodes"] == 2 and 0.0 <= ev["success_rate"] <= 1.0 and ev["env_steps"] == 300
     assert "success_rate_deterministic_arm" in ev
@@ -660,3 +669,15 @@ def test_learner_throughput_times_every_method_side_by_side(capsys):
     assert per_method["hilserl"][1] == pytest.approx(per_method["hilserl"][0] / per_method["harc"][0], rel=0.02)
     with pytest.raises(SystemExit):
         bench.main(["--modes", "state", "--methods", "harc,dqn"])
+
+
+def test_learner_throughput_times_the_screened_settings_beside_the_default(capsys):
+    bench = _benchmark("learner_throughput")
+    bench.main(["--modes", "state", "--steps", "2", "--repeats", "1", "--variants", "p_default,p_ens4,p_floor"])
+    rows = [line.split() for line in capsys.readouterr().out.splitlines() if line.startswith("state ")]
+    per = {r[1]: (float(r[2]), float(r[3])) for r in rows if r[1].startswith("p_")}
+    assert set(per) == {"p_default", "p_ens4", "p_floor"} and per["p_default"][1] == 1.0
+    ens4 = bench.variant_config(bench.screen_variants()["p_ens4"])
+    assert (ens4.ensemble_size, ens4.target_subset, ens4.method) == (4, 2, "harc")
+    with pytest.raises(SystemExit):
+        bench.main(["--modes", "state", "--variants", "p_nothing"])

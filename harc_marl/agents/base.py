@@ -5,7 +5,7 @@ core and the methods import it without a cycle."""
 from __future__ import annotations
 
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -22,6 +22,8 @@ class AgentSpec:
     gripper_keys: tuple[str, ...]
     action_dim: int = 6
     num_gripper_actions: int = 3
+    # proprio's last entry is the commanded gripper state (0 open, 1 closed): the flip diagnostics read it
+    gripper_command: bool = field(default=False, compare=False)
 
     def __post_init__(self):
         for k in (*self.arm_keys, *self.gripper_keys):
@@ -43,6 +45,7 @@ class AgentSpec:
             "gripper_keys": list(self.gripper_keys),
             "action_dim": self.action_dim,
             "num_gripper_actions": self.num_gripper_actions,
+            "gripper_command": self.gripper_command,
         }
 
     @classmethod
@@ -53,6 +56,7 @@ class AgentSpec:
             tuple(d["gripper_keys"]),
             d["action_dim"],
             d["num_gripper_actions"],
+            bool(d.get("gripper_command", False)),
         )
 
 

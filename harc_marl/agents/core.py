@@ -166,12 +166,29 @@ class AgentCore(nn.Module):
         self.actor_steps += 1
         return {**{f"loss/{k}": v.detach() for k, v in losses.items()}, **metrics}
 
+    OPEN, CLOSE = 0, 2  # gripper actions (DESIGN §2.2)
+
+    def diagnostics(self, b: dict) -> dict:
+        """Cheap probes of one batch (DESIGN §5), no random draws: the gripper's probability of flipping its
+        commanded state and the data's flip rate, and the grasp head's pull on the arm vs the task head's."""
+        with torch.no_grad():
+            feats = self.encode(b["obs"])
+            out = {"diag/flip_rate_data": (b["switch_penalty"] != 0).float().mean()}
+            if self.spec.gripper_command:
+                closed = b["obs"]["proprio"][:, -1] > 0.5
+                flip = torch.where(closed, self.OPEN, self.CLOSE).long()[:, None]
+                out["diag/flip_prob"] = self.method.gripper_probs(self, feats).gather(-1, flip).mean()
+        out.update(self.method.action_gradients(self, feats))
+        return out
+
     def update(self, sample) -> dict:
         """One learner iteration: `utd` critic steps on fresh batches, actors every `actor_update_every`-th."""
         metrics: dict = {}
         for _ in range(self.cfg.utd):
             b = self.augment(to_torch(sample(), self.device))
             metrics.update(self.critic_step(b))
+            if self.cfg.diagnostics_every and self.critic_steps % self.cfg.diagnostics_every == 0:
+                metrics.update(self.diagnostics(b))
             arm_due = self.critic_steps % self.cfg.actor_update_every == 0
             gripper_due = self.critic_steps % (self.cfg.gripper_update_every or self.cfg.actor_update_every) == 0
             if arm_due or gripper_due:

@@ -56,6 +56,7 @@ class HARC:
             1 if as_input else n_d,
             critic_norm(cfg),
             masks,
+            shared_trunk=cfg.critic_trunk == "shared",
         )
         return nn.ModuleDict({"critic": critic})
 
@@ -115,8 +116,9 @@ class HARC:
             q_next = core.target_min(q_next)  # m^k(d): (H, B, 3)
             alpha_c, alpha_d = core.alpha_c(), core.alpha_d()
             mask = core.bootstrap_mask(b)
-            weights, entropy = self.next_gripper_weights(core, p_next, logp_d_next, q_next)
-            v_first = (weights * q_next[0]).sum(-1) + alpha_d * entropy
+            weights, entropy = self.next_gripper_weights(core, p_next, logp_d_next, q_next, b)
+            entropy_term = alpha_d * entropy if cfg.gripper_entropy_backup else torch.zeros_like(entropy)
+            v_first = (weights * q_next[0]).sum(-1) + entropy_term
             if cfg.entropy_backup:
                 v_first = v_first - alpha_c * logp_next
             r_grasp = core.grasp_reward(b)
@@ -133,6 +135,8 @@ class HARC:
         losses = {f"critic_{h}": per_head[i] for i, h in enumerate(self.heads)}
         metrics = {f"q/{h}": q[i].mean().detach() for i, h in enumerate(self.heads)}
         metrics.update({f"target/{h}": targets[i].mean() for i, h in enumerate(self.heads)})
+        metrics["diag/gripper_entropy_in_target"] = (cfg.gamma * mask * entropy_term).mean()
+        metrics.update(self.partner_swap(b, p_next, q_next[0]))
         if self.decomposed:  # the grasp head's exact value is <= -Phi(s) (DESIGN §3.3): how far it breaks that
             excess = q[1].detach().mean(0) + b["potential"]
             metrics["bound/q_grasp_plus_phi"] = excess.mean()
@@ -140,14 +144,33 @@ class HARC:
         return losses, metrics
 
     @staticmethod
-    def next_gripper_weights(core, p_next, logp_d_next, q_next):
+    def partner_swap(b: dict, p_next: torch.Tensor, q_next_task: torch.Tensor) -> dict:
+        """The partner probe (DESIGN §5): V_task(s') under the current gripper p' minus its value at the
+        gripper action the data executed at s' (where the batch has it), mean and mean absolute."""
+        if "has_next" not in b:
+            return {}
+        has = b["has_next"]
+        data = q_next_task.gather(-1, b["next_a_d"].long()[:, None]).squeeze(-1)
+        gap = ((p_next * q_next_task).sum(-1) - data) * has
+        n = has.sum().clamp(min=1.0)
+        return {"diag/partner_swap": gap.sum() / n, "diag/partner_swap_abs": gap.abs().sum() / n}
+
+    @staticmethod
+    def next_gripper_weights(core, p_next, logp_d_next, q_next, b: dict):
         """How V(s') weighs the next gripper actions, and the entropy term the task head backs up.
 
         `expected` (DESIGN §3.2): p'(d) and H(p'); `policy_greedy`: one-hot argmax p'; `critic_greedy`:
-        one-hot argmax_d of m^task(d) + lambda_g m^grasp(d) (a greedy backup has no entropy term)."""
+        one-hot argmax_d of m^task(d) + lambda_g m^grasp(d) (a greedy backup has no entropy term);
+        `data`: the gripper action the data executed at s' (MADDPG's partner from the buffer), no entropy
+        term, falling back to `expected` where the stored episode ends at s'."""
         choice = core.cfg.next_gripper_value
+        entropy = -(p_next * logp_d_next).sum(-1)
         if choice == "expected":
-            return p_next, -(p_next * logp_d_next).sum(-1)
+            return p_next, entropy
+        if choice == "data":
+            has = b["has_next"][:, None]
+            data = F.one_hot(b["next_a_d"].long(), p_next.shape[-1]).to(p_next.dtype)
+            return has * data + (1 - has) * p_next, (1 - has[:, 0]) * entropy
         if choice == "policy_greedy":
             best = p_next.argmax(-1)
         else:
@@ -161,6 +184,37 @@ class HARC:
         p = F.softmax(core.gripper(core.cat(feats, self.gripper_input_keys(core.spec))), dim=-1)
         q = self.q_values(core, core.critics["critic"], z, a_c, torch.zeros_like(z[:, 0]))
         return (p * q[0].mean(dim=0)).sum(-1)
+
+    # ------------------------------------------------------------------ diagnostics (DESIGN §5)
+    def gripper_probs(self, core, feats: dict) -> torch.Tensor:
+        """The gripper actor's p(d | s) (B, 3)."""
+        return F.softmax(core.gripper(core.cat(feats, self.gripper_input_keys(core.spec))), dim=-1)
+
+    def gripper_values(self, core, feats: dict) -> torch.Tensor:
+        """The values the gripper actor climbs, Q_mix(s, mu_c(s), d) at the arm's mean action (B, 3)."""
+        z = core.cat(feats, core.spec.all_keys)
+        a_c, _ = core.arm_actor.sample(core.cat(feats, core.spec.arm_keys), deterministic=True)
+        return self.q_mix(core, self.q_values(core, core.critics["critic"], z, a_c, torch.zeros_like(z[:, 0])))
+
+    def arm_head_values(self, core, feats: dict, a_c: torch.Tensor) -> torch.Tensor:
+        """Each head's value of the arm action a_c, the ensemble mean, under the gripper's p (H, B)."""
+        z = core.cat(feats, core.spec.all_keys)
+        q = self.q_values(core, core.critics["critic"], z, a_c, torch.zeros_like(z[:, 0])).mean(dim=1)
+        return (self.gripper_probs(core, feats)[None] * q).sum(-1)
+
+    def action_gradients(self, core, feats: dict) -> dict:
+        """||dQ_grasp/da_c|| / ||dQ_task/da_c|| at the arm's mean action (batch means of the norms): how much
+        the grasp head would steer the arm against the task head (DESIGN §3.3)."""
+        if not self.decomposed:
+            return {}
+        a_c, _ = core.arm_actor.sample(core.cat(feats, core.spec.arm_keys), deterministic=True)
+        a_c = a_c.detach().requires_grad_(True)
+        with frozen(core.critics):
+            values = self.arm_head_values(core, feats, a_c)
+            (g_task,) = torch.autograd.grad(values[0].sum(), a_c, retain_graph=True)
+            (g_grasp,) = torch.autograd.grad(values[1].sum(), a_c)
+        norm_task, norm_grasp = g_task.norm(dim=-1).mean(), g_grasp.norm(dim=-1).mean()
+        return {"diag/grasp_task_grad_ratio": (norm_grasp / norm_task.clamp(min=1e-12)).detach()}
 
     # ------------------------------------------------------------------ DESIGN §3.3
     def q_mix(self, core, q: torch.Tensor, grasp_coef: float | None = None) -> torch.Tensor:
@@ -179,8 +233,11 @@ class HARC:
         a_c, logp_c, p, logp_d = self._policies(core, feats)
         with frozen(core.critics):
             q = self.q_values(core, core.critics["critic"], z, a_c, b["potential"])
-        q_gripper = self.q_mix(core, q)
         q_arm = self.q_mix(core, q, core.cfg.arm_grasp_value_coef)
+        if core.cfg.gripper_objective == "executed":  # MADDPG: the partner's action from the batch
+            with torch.no_grad():
+                q = self.q_values(core, core.critics["critic"], z, b["a_c"], b["potential"])
+        q_gripper = self.q_mix(core, q)
         return self.hybrid_actor_losses(core, logp_c, p, logp_d, self.arm_value(core, q_arm, p, b), q_gripper)
 
     @staticmethod

@@ -71,6 +71,18 @@ class HILSERL:
         }
         return losses, metrics
 
+    def gripper_probs(self, core, feats: dict) -> torch.Tensor:
+        """The greedy grasp DQN as a distribution: one-hot at argmax_d Q_g(s, d) (B, 3)."""
+        q = self.gripper_values(core, feats)
+        return torch.nn.functional.one_hot(q.argmax(-1), q.shape[-1]).to(q.dtype)
+
+    def gripper_values(self, core, feats: dict) -> torch.Tensor:
+        """The grasp DQN's Q_g(s, d) on the joint features (B, 3)."""
+        return core.gripper(core.cat(feats, core.spec.all_keys))
+
+    def action_gradients(self, core, feats: dict) -> dict:
+        return {}  # one head: nothing steers the arm but the task value
+
     def task_value(self, core, obs: dict) -> torch.Tensor:
         """The arm critic's value at the arm's mean action (B,)."""
         _, z, a_c = core.mean_arm_action(obs)

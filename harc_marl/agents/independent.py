@@ -28,9 +28,25 @@ class IndependentHARC(HARC):
         z = enc.dim(spec.all_keys)
         return nn.ModuleDict(
             {
-                "arm": Critic(z, spec.action_dim, self.heads, cfg.ensemble_size, cfg.hidden_dim, 1, critic_norm(cfg)),
+                "arm": Critic(
+                    z,
+                    spec.action_dim,
+                    self.heads,
+                    cfg.ensemble_size,
+                    cfg.hidden_dim,
+                    1,
+                    critic_norm(cfg),
+                    shared_trunk=cfg.critic_trunk == "shared",
+                ),
                 "gripper": Critic(
-                    z, 0, self.heads, cfg.ensemble_size, cfg.hidden_dim, spec.num_gripper_actions, critic_norm(cfg)
+                    z,
+                    0,
+                    self.heads,
+                    cfg.ensemble_size,
+                    cfg.hidden_dim,
+                    spec.num_gripper_actions,
+                    critic_norm(cfg),
+                    shared_trunk=cfg.critic_trunk == "shared",
                 ),
             }
         )
@@ -66,11 +82,25 @@ class IndependentHARC(HARC):
         for i, head in enumerate(self.heads):
             losses[f"critic_arm_{head}"], losses[f"critic_gripper_{head}"] = lc[i], ld[i]
             metrics[f"q/{head}"], metrics[f"q/gripper_{head}"] = qc[i].mean().detach(), qd[i].mean().detach()
+        metrics["diag/gripper_entropy_in_target"] = (
+            cfg.gamma * mask * alpha_d * -(p_next * logp_d_next).sum(-1)
+        ).mean()
+        metrics.update(self.partner_swap(b, p_next, qd_next[0]))
         if self.decomposed:  # the arm's grasp head against its bound -Phi(s) (DESIGN §3.3), as HARC's joint one
             excess = qc[1].detach().mean(0) + b["potential"]
             metrics["bound/q_grasp_plus_phi"] = excess.mean()
             metrics["bound/q_grasp_plus_phi_above_0"] = (excess > 0).float().mean()
         return losses, metrics
+
+    def gripper_values(self, core, feats: dict) -> torch.Tensor:
+        """The values the gripper actor climbs: its own critic's Q_mix(s, d) (B, 3)."""
+        z = core.cat(feats, core.spec.all_keys)
+        return self.q_mix(core, core.critics["gripper"](z, self._no_action(z)))
+
+    def arm_head_values(self, core, feats: dict, a_c: torch.Tensor) -> torch.Tensor:
+        """Each head of the arm's own critic at a_c, the ensemble mean (H, B)."""
+        z = core.cat(feats, core.spec.all_keys)
+        return core.critics["arm"](z, a_c)[..., 0].mean(dim=1)
 
     def task_value(self, core, obs: dict) -> torch.Tensor:
         """The arm critic's task value at the arm's mean action (B,)."""

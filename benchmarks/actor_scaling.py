@@ -27,9 +27,9 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from harc_marl.agents.methods import METHOD_TABLE  # noqa: E402
 from harc_marl.cli import HelpFormatter  # noqa: E402
-from harc_marl.config import METHOD_TABLE  # noqa: E402
-from harc_marl.metrics import read_jsonl  # noqa: E402
+from harc_marl.runtime.metrics import read_jsonl  # noqa: E402
 
 SMALL = ["--no-progress", "--threads", "1", "--num-demos", "2", "--eval-episodes", "1", "--eval-every", "0"]
 

@@ -14,7 +14,7 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from harc_marl.cli import HelpFormatter  # noqa: E402
-from harc_marl.trainer import load_run  # noqa: E402
+from harc_marl.runtime.trainer import load_run  # noqa: E402
 from trainers.common import make_env  # noqa: E402
 
 

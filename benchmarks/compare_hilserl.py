@@ -34,10 +34,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 
+from harc_marl.agents.methods import METHOD_TABLE, preset_conflicts
 from harc_marl.cli import HelpFormatter
-from harc_marl.config import METHOD_TABLE, METHODS, preset_conflicts  # noqa: E402
-from harc_marl.metrics import read_jsonl  # noqa: E402
-from harc_marl.report import plot_runs  # noqa: E402
+from harc_marl.config import METHODS  # noqa: E402
+from harc_marl.runtime.metrics import read_jsonl  # noqa: E402
+from harc_marl.runtime.report import plot_runs  # noqa: E402
 from trainers.common import (  # noqa: E402
     build_parser,
     check_settings,

@@ -16,7 +16,7 @@ import numpy as np
 
 import envs
 from harc_marl.cli import HelpFormatter
-from harc_marl.rollout import run_episode
+from harc_marl.runtime.rollout import run_episode
 
 
 def expert_rate(env_id: str, episodes: int, obs_mode: str, image_size: int, **backend) -> dict:

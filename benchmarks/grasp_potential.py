@@ -24,7 +24,7 @@ import numpy as np
 import envs
 from envs.sim.geometry import euler_xyz_to_mat, rotation_error, yaw_mat
 from harc_marl.cli import HelpFormatter
-from harc_marl.rollout import run_episode
+from harc_marl.runtime.rollout import run_episode
 
 FAKE_TARGET, REAL_TARGET = 0.1, 0.9
 OPEN, STAY, CLOSE = 0, 1, 2

@@ -31,8 +31,8 @@ import envs
 from harc_marl.agents import AgentCore
 from harc_marl.cli import HelpFormatter
 from harc_marl.config import RunConfig
-from harc_marl.rollout import run_episode
-from harc_marl.trainer import load_run
+from harc_marl.runtime.rollout import run_episode
+from harc_marl.runtime.trainer import load_run
 from trainers.common import make_env
 
 OPEN, STAY, CLOSE = 0, 1, 2

@@ -34,9 +34,10 @@ from torch import nn
 
 from harc_marl.agents import AgentCore, AgentSpec
 from harc_marl.agents.core import resolve_device
+from harc_marl.agents.methods import apply_presets
+from harc_marl.agents.nets import mlp
 from harc_marl.cli import HelpFormatter
-from harc_marl.config import METHODS, AgentConfig, apply_presets
-from harc_marl.nets import mlp
+from harc_marl.config import METHODS, AgentConfig
 
 MODES = {
     "state": AgentSpec(

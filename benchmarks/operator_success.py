@@ -23,8 +23,8 @@ import numpy as np
 import envs
 from harc_marl.cli import HelpFormatter
 from harc_marl.config import OperatorConfig
-from harc_marl.operator import ScriptedOperator, with_task_defaults
-from harc_marl.rollout import run_episode
+from harc_marl.hil.operator import ScriptedOperator, with_task_defaults
+from harc_marl.runtime.rollout import run_episode
 
 POLICIES = ("passive", "random", "drift", "expert50", "expert")
 

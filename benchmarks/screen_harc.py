@@ -28,9 +28,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 
+from harc_marl.agents.methods import METHOD_TABLE  # noqa: E402
 from harc_marl.cli import HelpFormatter  # noqa: E402
-from harc_marl.config import METHOD_TABLE  # noqa: E402
-from harc_marl.metrics import read_jsonl  # noqa: E402
+from harc_marl.runtime.metrics import read_jsonl  # noqa: E402
 from trainers.common import (  # noqa: E402
     build_parser,
     check_settings,
@@ -47,61 +47,80 @@ class Variant(NamedTuple):
     flags: tuple[str, ...]
     label: str
     shared: bool = False  # the flags are the shared pipeline's: every method of the variant runs with them
+    folders: tuple[str, ...] = ()  # the runs' folder per method, where it is not the method's name
+
+    def folder(self, method: str) -> str:
+        return self.folders[self.methods.index(method)] if self.folders else method
 
 
 NO_GRASP_VALUE = ("--grasp-value-coef", "0", "--arm-grasp-value-coef", "0")
-# the screening ran before issue #11 chose HARC's defaults: its `harc` runs are the joint critic with the
-# paper's lambda_g = 1 unless a variant says otherwise, and every flag is spelled out so the runs stay the same
-JOINT = ("--critic", "joint")
 PAPER_LAMBDA = ("--grasp-value-coef", "1", "--arm-grasp-value-coef", "1")
+# The screening of issue #11 ran before HARC's defaults were chosen: its joint-critic runs (today's
+# `harc_joint`) sit in folders named `harc`, its per-agent runs (today's `harc`) in `harc_independent`;
+# every flag is spelled out so the runs stay the same.
+J, A = ("harc",), ("harc_independent",)  # their folders
 VARIANTS: dict[str, Variant] = {
-    "base": Variant(("hilserl", "harc"), (*JOINT, *PAPER_LAMBDA), "HIL-SERL; HARC paper-literal"),
+    "base": Variant(
+        ("hilserl", "harc_joint"), PAPER_LAMBDA, "HIL-SERL; HARC paper-literal", folders=("hilserl", "harc")
+    ),
     # the path from HIL-SERL to HARC, one piece at a time (issue #11)
     "path_joint_obs": Variant(
-        ("harc_independent",), (*NO_GRASP_VALUE, "--gripper-joint-obs"), "SAC gripper on the joint obs, own critics"
+        ("harc",), (*NO_GRASP_VALUE, "--gripper-joint-obs"), "SAC gripper on the joint obs, own critics", folders=A
     ),
-    "indep_g0": Variant(("harc_independent",), NO_GRASP_VALUE, "SAC gripper on its own obs, own critics"),
-    "harc_g0": Variant(("harc",), (*JOINT, *NO_GRASP_VALUE), "HARC's joint critic, no grasp value in either actor"),
+    "indep_g0": Variant(("harc",), NO_GRASP_VALUE, "SAC gripper on its own obs, own critics", folders=A),
+    "harc_g0": Variant(
+        ("harc_joint",), NO_GRASP_VALUE, "HARC's joint critic, no grasp value in either actor", folders=J
+    ),
     # single changes to HARC
     "arm0_resid": Variant(
-        ("harc",),
-        (*JOINT, "--grasp-value-coef", "1", "--arm-grasp-value-coef", "0", "--grasp-head", "residual"),
+        ("harc_joint",),
+        ("--grasp-value-coef", "1", "--arm-grasp-value-coef", "0", "--grasp-head", "residual"),
         "arm lambda_g 0, residual grasp head",
+        folders=J,
     ),
     "arm0_input": Variant(
-        ("harc",),
-        (*JOINT, "--grasp-value-coef", "1", "--arm-grasp-value-coef", "0", "--critic-gripper-input", "input"),
+        ("harc_joint",),
+        ("--grasp-value-coef", "1", "--arm-grasp-value-coef", "0", "--critic-gripper-input", "input"),
         "arm lambda_g 0, a_d as input",
+        folders=J,
     ),
     "arm0_exec_dq": Variant(
-        ("harc",),
+        ("harc_joint",),
         (
-            *JOINT,
             *("--grasp-value-coef", "1", "--arm-grasp-value-coef", "0", "--arm-objective", "executed"),
             *("--gripper-update-every", "1", "--gripper-collect", "greedy"),
         ),
         "arm lambda_g 0, arm at the executed a_d, gripper every critic step and greedy",
+        folders=J,
     ),
     "critic_greedy": Variant(
-        ("harc",), (*JOINT, *PAPER_LAMBDA, "--next-gripper-value", "critic_greedy"), "V(s') at the greedy a_d"
+        ("harc_joint",), (*PAPER_LAMBDA, "--next-gripper-value", "critic_greedy"), "V(s') at the greedy a_d", folders=J
     ),
     "indep_arm0": Variant(
-        ("harc_independent",),
+        ("harc",),
         ("--grasp-value-coef", "1", "--arm-grasp-value-coef", "0"),
         "own critics, grasp value in the gripper's objective only",
+        folders=A,
     ),
     "hilserl": Variant(("hilserl",), (), "the baseline alone (other tasks)"),
     # fixes for the joint critic, from harc_g0 (the step of the path where success drops)
     "g0_exec": Variant(
-        ("harc",), (*JOINT, *NO_GRASP_VALUE, "--arm-objective", "executed"), "harc_g0 with the arm at the executed a_d"
+        ("harc_joint",),
+        (*NO_GRASP_VALUE, "--arm-objective", "executed"),
+        "harc_g0 with the arm at the executed a_d",
+        folders=J,
     ),
     "g0_input": Variant(
-        ("harc",), (*JOINT, *NO_GRASP_VALUE, "--critic-gripper-input", "input"), "harc_g0 with a_d as a critic input"
+        ("harc_joint",),
+        (*NO_GRASP_VALUE, "--critic-gripper-input", "input"),
+        "harc_g0 with a_d as a critic input",
+        folders=J,
     ),
     "g0_cgreedy": Variant(
-        ("harc",),
-        (*JOINT, *NO_GRASP_VALUE, "--next-gripper-value", "critic_greedy"),
+        ("harc_joint",),
+        (*NO_GRASP_VALUE, "--next-gripper-value", "critic_greedy"),
         "harc_g0 with V(s') at the greedy a_d",
+        folders=J,
     ),
     # the shared pipeline's open choices (issue 22, DESIGN §3.6), one change at a time from today's default
     "p_default": Variant(("harc",), (), "today's pipeline", shared=True),
@@ -159,7 +178,7 @@ def table(out: Path, variants: list[str], tasks: list[str], seeds: list[int]) ->
         v = VARIANTS[name]
         for method in v.methods:
             for task in tasks:
-                rows = [run_summary(out / name / task / method / f"s{s}") for s in seeds]
+                rows = [run_summary(out / name / task / v.folder(method) / f"s{s}") for s in seeds]
                 rows = [r for r in rows if r is not None]
                 results.setdefault(name, {}).setdefault(method, {})[task] = rows
                 if not rows:
@@ -239,7 +258,7 @@ def main(argv=None) -> dict:
                         demos.parent.mkdir(parents=True, exist_ok=True)
                         record_demos(task, args.num_demos, demos, options, seed=s)
                     for method in v.methods:
-                        run_dir = out / name / task / method / f"s{s}"
+                        run_dir = out / name / task / v.folder(method) / f"s{s}"
                         if not (run_dir / "eval.json").exists():
                             # HARC's choices leave HIL-SERL as it is; the shared pipeline's apply to both
                             cfg = base if METHOD_TABLE[method].cli == "harc" or v.shared else plain

@@ -19,7 +19,6 @@ from pettingzoo import ParallelEnv
 
 from envs.interfaces import World
 from envs.sim.geometry import euler_xyz_to_mat, mat_to_euler_xyz, rot6d
-from envs.success import make_detector
 
 if TYPE_CHECKING:
     from envs.tasks.base import Task
@@ -54,8 +53,7 @@ class HarcParallelEnv(ParallelEnv):
         gripper_command_in_proprio: bool = True,
         proprio_noise_std: float = 0.0,
         state_noise_std: float = 0.0,
-        reward: str = "sim",
-        classifier: str = "",
+        success=None,
         success_steps: int = 1,
     ):
         if obs_mode not in OBS_MODES:
@@ -82,6 +80,14 @@ class HarcParallelEnv(ParallelEnv):
             raise ValueError(f"max_cycles must be a positive int, got {max_cycles!r}")
         if isinstance(success_steps, bool) or not isinstance(success_steps, (int, np.integer)) or success_steps < 1:
             raise ValueError(f"success_steps must be an int >= 1, got {success_steps!r}")
+        if (
+            not isinstance(render_size, (tuple, list))
+            or len(render_size) != 2
+            or not all(
+                isinstance(v, (int, np.integer)) and not isinstance(v, bool) and 16 <= v <= 4096 for v in render_size
+            )
+        ):
+            raise ValueError(f"render_size must be (height, width), ints in [16, 4096], got {render_size!r}")
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
         if not 0.0 < shaping_gamma <= 1.0:
@@ -114,9 +120,12 @@ class HarcParallelEnv(ParallelEnv):
         # observation keys of the scene cameras: the camera name without its model prefix ("arm/head" -> "head")
         self.scene_camera_keys = [cam.split("/")[-1] for cam in cfg.scene_cameras]
         self._cameras: dict = {}
-        # r_task's source (docs/design.md §6): ground truth (None), the success classifier or a human key
-        self.reward_source = reward
-        self.success_detector = make_detector(reward, classifier)
+        # r_task's source (docs/design.md §6): the world's ground truth (None), or a detector passed in (the
+        # success classifier or a human key, built by the trainers from harc_marl.hil.success): a callable
+        # success(env) -> bool, with optional reset() at every episode start and check(env) once here
+        if success is not None and not callable(success):
+            raise ValueError(f"success must be a callable success(env) -> bool or None, got {success!r}")
+        self.success_detector = success
         if hasattr(self.success_detector, "check"):
             self.success_detector.check(self)
 
@@ -173,7 +182,7 @@ class HarcParallelEnv(ParallelEnv):
             self._rng = np.random.default_rng(int(seed))
         self._has_reset = True
         self._reset_sim(self._rng)
-        if self.success_detector is not None:
+        if hasattr(self.success_detector, "reset"):
             self.success_detector.reset()
         self.agents = list(self.possible_agents)
         phi = self._potential()

@@ -6,6 +6,7 @@ Each field carries a one-line `help`; the trainers' CLI flags and `--help` are g
 from __future__ import annotations
 
 import dataclasses
+import json
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -17,92 +18,8 @@ def _f(default: Any, help: str, choices: tuple | None = None):  # noqa: A002 - m
     return field(default=default, metadata=meta)
 
 
-@dataclass(frozen=True)
-class MethodInfo:
-    """One row of the method table: the loss class, how it is labelled, which CLI trains it, presets."""
-
-    losses: str  # "module:Class" of the loss set; "harc": HARC's, by the config's `critic` (DESIGN §3.3)
-    label: str  # name in tables and plots
-    cli: str  # the trainer module that trains it: "harc" or "hilserl"
-    kwargs: tuple[tuple[str, Any], ...] = ()  # constructor arguments of the loss class
-    presets: tuple[tuple[str, Any], ...] = ()  # AgentConfig fields the method is defined with
-
-    @property
-    def norm(self) -> str | None:
-        """The norm the method is defined with, if it presets one (DESIGN §4: HIL-SERL's LayerNorm)."""
-        return dict(self.presets).get("norm")
-
-
-PAPER_CHOICES: tuple[tuple[str, Any], ...] = (
-    ("critic", "joint"),
-    ("grasp_value_coef", 1.0),
-    ("arm_grasp_value_coef", 1.0),
-    ("grasp_head", "direct"),
-    ("arm_objective", "expected"),
-    ("critic_gripper_input", "outputs"),
-    ("next_gripper_value", "expected"),
-    ("gripper_update_every", 0),
-    ("gripper_collect", "sample"),
-    ("gripper_joint_obs", False),
-    ("target_entropy_d", 0.1),
-    ("norm", "rms"),
-)
-
-# The one method table (DESIGN §3, §4): config choices, the loss classes, CLIs, labels and presets.
-METHOD_TABLE: dict[str, MethodInfo] = {
-    "harc": MethodInfo("harc", "HARC", "harc"),
-    "hilserl": MethodInfo("harc_marl.agents.hilserl:HILSERL", "HIL-SERL", "hilserl", presets=(("norm", "layer"),)),
-    # ablations on HARC's defaults (issue #11): one head; the paper's centralized critic; LayerNorm
-    "harc_no_hra": MethodInfo("harc", "HARC w/o HRA", "harc", (("decomposed", False),)),
-    "harc_joint": MethodInfo("harc", "HARC joint critic", "harc", presets=(("critic", "joint"),)),
-    "harc_layernorm": MethodInfo("harc", "HARC LayerNorm", "harc", presets=(("norm", "layer"),)),
-    # the paper's form, whatever HARC's defaults become (DESIGN §3.3): every open choice pinned
-    "harc_paper": MethodInfo("harc", "HARC (paper)", "harc", presets=PAPER_CHOICES),
-    # before issue #11 the per-agent critics were this ablation; now they are HARC's default (same losses)
-    "harc_independent": MethodInfo("harc", "HARC independent critics", "harc", presets=(("critic", "agents"),)),
-}
-METHODS = tuple(METHOD_TABLE)
-
-
-# Fields a loss set has no place for (a non-default value is an error, never silently ignored):
-# the joint critic's own choices under per-agent critics, the grasp head's under one head, and HARC's
-# actor and grasp-head choices under HIL-SERL's DQN gripper (DESIGN §3.3, §4).
-JOINT_CRITIC_ONLY = (
-    "grasp_head",
-    "critic_gripper_input",
-    "next_gripper_value",
-    "arm_objective",
-    "entropy_backup",
-    "grasp_head_input",
-    "gripper_entropy_backup",
-    "gripper_objective",
-)
-ONE_HEAD_IGNORES = ("grasp_head", "grasp_value_coef", "arm_grasp_value_coef", "grasp_head_input", "critic_trunk")
-HILSERL_IGNORES = (
-    "critic",
-    *JOINT_CRITIC_ONLY,
-    "arm_grasp_value_coef",
-    "grasp_value_coef",
-    "gripper_update_every",
-    "gripper_collect",
-    "gripper_joint_obs",
-    "actor_ensemble_agg",
-    "terminal_potential_zero",
-    "grasp_reward_coef",
-    "target_entropy_d",
-    "critic_trunk",
-)
-
-
-def ignored_fields(agent: AgentConfig) -> tuple[str, ...]:
-    """The AgentConfig fields `agent`'s losses never read (they must keep their defaults)."""
-    info = METHOD_TABLE[agent.method]
-    if info.losses != "harc":
-        return HILSERL_IGNORES
-    out = JOINT_CRITIC_ONLY if agent.critic == "agents" else ()
-    if not dict(info.kwargs).get("decomposed", True):
-        out = (*out, *ONE_HEAD_IGNORES)
-    return tuple(dict.fromkeys(out))
+# The methods by name (the table of their loss classes, labels and presets is harc_marl.agents.methods)
+METHODS = ("harc", "hilserl", "harc_no_hra", "harc_layernorm", "harc_joint", "harc_joint_no_hra", "harc_paper")
 
 
 def critic_norm(agent: AgentConfig) -> str:
@@ -110,36 +27,11 @@ def critic_norm(agent: AgentConfig) -> str:
     return agent.norm if agent.critic_norm == "same" else agent.critic_norm
 
 
-def apply_presets(agent: AgentConfig) -> AgentConfig:
-    """`agent` with the fields its method is defined with set to their presets."""
-    return dataclasses.replace(agent, **dict(METHOD_TABLE[agent.method].presets))
-
-
-def preset_conflicts(agent: AgentConfig, explicit: set[str] | frozenset[str]) -> list[str]:
-    """The explicitly set fields that contradict the method's presets, as 'name=value (method: preset)'."""
-    presets = dict(METHOD_TABLE[agent.method].presets)
-    return [
-        f"{k}={getattr(agent, k)!r} (method {agent.method!r} is defined with {v!r})"
-        for k, v in presets.items()
-        if k in explicit and getattr(agent, k) != v
-    ]
-
-
-def methods_of(cli: str) -> tuple[str, ...]:
-    """The methods a trainer CLI trains, its own method first."""
-    return tuple(m for m, info in METHOD_TABLE.items() if info.cli == cli)
-
-
 @dataclass
 class AgentConfig:
     """Networks, losses and the update schedule (DESIGN §3.1-3.4, Table I)."""
 
     method: str = _f("harc", "which losses: HARC or a baseline/ablation", METHODS)
-    critic: str = _f(
-        "agents",
-        "each actor's own critic on its own action (agents), or the paper's one critic on the joint action (joint)",
-        ("agents", "joint"),
-    )
     gamma: float = _f(0.97, "discount")
     ensemble_size: int = _f(2, "critic ensemble members E per head")
     diagnostics_every: int = _f(50, "critic steps between the learner's diagnostics (0: never; DESIGN §5)")
@@ -247,10 +139,13 @@ class TrainConfig:
     buffer_capacity: int = _f(100_000, "transitions per buffer (demo and policy)")
     training_starts: int = _f(100, "env steps before the first learner iteration")
     sync_every: int = _f(10, "learner iterations between weight syncs to the actor")
-    log_every: int = _f(1000, "env steps between learner-metric log lines")
+    log_every: int = _f(1000, "env steps between learner-metric log lines (0: none)")
     eval_every: int = _f(5000, "env steps between evaluations (0: only at the end)")
     eval_episodes: int = _f(20, "episodes per evaluation (no interventions)")
-    checkpoint_every: int = _f(5000, "env steps between checkpoints")
+    eval_video: int = _f(
+        0, "the first N episodes of each evaluation as mp4 (render camera beside wrist) in videos/ and TensorBoard"
+    )
+    checkpoint_every: int = _f(5000, "env steps between checkpoints (0: only at the end)")
     threads: int = _f(
         1, "torch CPU threads (0: torch's default, which slows down sharply when other processes are busy)"
     )
@@ -287,32 +182,47 @@ class EnvConfig:
     classifier: str = _f("", "success classifier checkpoint (reward classifier; python -m trainers.train_classifier)")
 
 
-# What config.json's `version` means: 1 (no field) the first layout; 2 adds `version` itself.
-CONFIG_VERSION = 2
+# What config.json's `version` means: 1 (no field) the first layouts; 2 adds `version` itself; 3 drops the
+# agent's `critic` field (the method names its critic: harc_joint, harc_joint_no_hra).
+CONFIG_VERSION = 3
 
 # Version 1 kept env options in `train` under other names (before EnvConfig existed).
 _V1_ENV_FIELDS = {"obs": "obs_mode", "image_size": "image_size", "gripper_command_obs": "gripper_command_in_proprio"}
 _V1_ENV_FIELDS.update({k: k for k in ("proprio_noise_std", "state_noise_std")})
 
 
-def _migrate_v1_agent(agent: dict) -> dict:
-    """A version-1 agent section as the current fields: a field it lacks gets the value it had then.
+# Methods renamed by version 3, which dropped the `critic` field (the critic is the method's own):
+# (method, critic) -> method
+_V2_METHODS = {
+    ("harc_independent", "agents"): "harc",
+    ("harc", "joint"): "harc_joint",
+    ("harc_no_hra", "joint"): "harc_joint_no_hra",
+    ("harc_layernorm", "joint"): "harc_joint",  # its LayerNorm stays in the config's `norm`
+}
 
-    `grasp_value_coef` was 1.0 by default and weighed both actors (no `arm_grasp_value_coef` yet); HARC's
-    losses used the joint critic unless the method was the per-agent one; fields the method never read
-    (e.g. HIL-SERL's lambda_g) return to their defaults, which is what they meant for that method."""
+
+def _migrate_agent(agent: dict) -> dict:
+    """A version-1 or -2 agent section as the current fields: a field it lacks gets the value it had then.
+
+    Before `critic` existed (version 1, first layout) `grasp_value_coef` was 1.0 by default and weighed
+    both actors (no `arm_grasp_value_coef` yet), and HARC's losses were the joint critic's unless the
+    method was the per-agent one; HIL-SERL and the one-head ablations never read the grasp weights, which
+    return to their defaults."""
     agent = dict(agent)
-    agent.setdefault("grasp_value_coef", 1.0)
-    agent.setdefault("arm_grasp_value_coef", agent["grasp_value_coef"])
-    info = METHOD_TABLE.get(agent.get("method", "harc"))
+    method = agent.get("method", "harc")
     if "critic" not in agent:
-        if info is not None and info.losses == "harc":
-            agent["critic"] = dict(info.presets).get("critic", "joint")
-    defaults = AgentConfig()
-    if info is not None:
-        probe = AgentConfig(**{**dataclasses.asdict(defaults), **agent})
-        for name in ignored_fields(probe):
-            agent[name] = getattr(defaults, name)
+        agent.setdefault("grasp_value_coef", 1.0)
+        agent.setdefault("arm_grasp_value_coef", agent["grasp_value_coef"])
+    critic = agent.pop("critic", "agents" if method == "harc_independent" else "joint")
+    if method == "harc_independent":
+        critic = "agents"
+    agent["method"] = _V2_METHODS.get((method, critic), method)
+    if agent["method"] in ("hilserl", "harc_no_hra", "harc_joint_no_hra"):  # no grasp head to weigh
+        defaults = AgentConfig()
+        agent["grasp_value_coef"], agent["arm_grasp_value_coef"] = (
+            defaults.grasp_value_coef,
+            defaults.arm_grasp_value_coef,
+        )
     return agent
 
 
@@ -336,14 +246,30 @@ class RunConfig:
         if "env" not in d:  # a version-1 config written before EnvConfig existed
             env = {new: train.pop(old) for old, new in _V1_ENV_FIELDS.items() if old in train}
             env.setdefault("gripper_command_in_proprio", False)  # the first version's default
-        if version == 1:
-            agent = _migrate_v1_agent(agent)
+        if version < 3:
+            agent = _migrate_agent(agent)
         return cls(
             train=TrainConfig(**train),
             agent=AgentConfig(**agent),
             operator=OperatorConfig(**d["operator"]),
             env=EnvConfig(**env),
         )
+
+
+def parse_resources(text: str) -> dict[str, float]:
+    """`--actor-resources '{"sim": 1}'` -> {"sim": 1.0}; a clear error for anything else."""
+    if not text:
+        return {}
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise ValueError(f"actor_resources must be a JSON object like '{{\"sim\": 1}}', got {text!r}") from err
+    if not isinstance(value, dict) or not all(
+        isinstance(k, str) and isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0
+        for k, v in value.items()
+    ):
+        raise ValueError(f"actor_resources must map resource names to positive numbers, got {text!r}")
+    return {k: float(v) for k, v in value.items()}
 
 
 def validate(cfg: RunConfig) -> None:
@@ -389,6 +315,7 @@ def validate(cfg: RunConfig) -> None:
         "actors",
         "actor_rate",
         "drq_pad",
+        "eval_video",
         "gripper_update_every",
         "diagnostics_every",
         "patience",
@@ -399,11 +326,13 @@ def validate(cfg: RunConfig) -> None:
         section = next(x for x in (a, t, o) if hasattr(x, name))
         if getattr(section, name) < 0:
             raise ValueError(f"{name} must be >= 0, got {getattr(section, name)}")
+    if not 0 <= t.seed < 2**32:
+        raise ValueError(f"seed must be an int in [0, 2**32), got {t.seed}")
+    if o.budget < -1:
+        raise ValueError(f"budget must be >= 0, or -1 for no limit, got {o.budget}")
     if t.actor_deadline <= 0:
         raise ValueError(f"actor_deadline must be > 0 seconds, got {t.actor_deadline}")
     if t.actor_resources:
-        from harc_marl.distributed import parse_resources
-
         parse_resources(t.actor_resources)
     if (t.ray_address or t.actor_resources) and not t.actors:
         raise ValueError("ray_address and actor_resources need actors >= 1 (--actors N)")

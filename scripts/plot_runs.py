@@ -9,7 +9,7 @@ import argparse
 from pathlib import Path
 
 from harc_marl.cli import HelpFormatter
-from harc_marl.report import plot_runs
+from harc_marl.runtime.report import plot_runs
 
 
 def main(argv=None) -> None:

@@ -11,10 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from harc_marl import distributed
-from harc_marl.distributed import ActorFailedError, ActorPool
-from harc_marl.metrics import read_jsonl
-from harc_marl.replay import ReplayBuffer
+from harc_marl.data import checkpoint
+from harc_marl.data.replay import ReplayBuffer
+from harc_marl.runtime import distributed
+from harc_marl.runtime.distributed import ActorFailedError, ActorPool
+from harc_marl.runtime.metrics import read_jsonl
 from tests.agent_fixtures import SMALL_RUN_FLAGS
 
 SMALL = SMALL_RUN_FLAGS
@@ -222,7 +223,7 @@ def _wait_for(out: Path, pred, proc: subprocess.Popen, timeout: float = 180) -> 
 def _consistent(out: Path) -> dict:
     """Every filed transition is in the policy buffer once, and every logged episode was filed whole."""
     result = json.loads((out / "eval.json").read_text())
-    (buf,) = out.glob("policy_buffer_*.npz")
+    buf = out / checkpoint.load(out / "checkpoint.pt")["buffers"]["policy"]  # the previous one's is kept too
     episodes = [r for r in read_jsonl(out / "metrics.jsonl") if r["kind"] == "episode"]
     assert len(ReplayBuffer.load(buf)) == result["env_steps"] == sum(e["episode_steps"] for e in episodes)
     assert {e["actor"] for e in episodes} == {0, 1}
@@ -289,11 +290,11 @@ def test_actors_without_ray_say_how_to_install_it(monkeypatch):
 @pytest.mark.parametrize(
     "flags, message",
     [
-        (["--actor-resources", "sim"], "actor_resources must be a JSON object"),
+        (["--actor-resources", "sim"], "--actor-resources must be a JSON object"),
         (["--actor-resources", '{"sim": -1}'], "positive numbers"),
         (["--ray-address", "auto"], "need actors >= 1"),
         (["--actors", "-1"], "actors must be >= 0"),
-        (["--actors", "1", "--actor-deadline", "0"], "actor_deadline must be > 0"),
+        (["--actors", "1", "--actor-deadline", "0"], "--actor-deadline must be > 0"),
     ],
 )
 def test_bad_actor_settings_are_one_clear_error(tmp_path, flags, message, capsys):

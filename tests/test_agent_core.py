@@ -7,8 +7,8 @@ import pytest
 import torch
 
 from harc_marl.agents import Policy
+from harc_marl.agents.augment import random_shift
 from harc_marl.agents.core import NonFiniteLossError, to_torch
-from harc_marl.augment import random_shift
 from tests.agent_fixtures import PIXEL_SPEC, STATE_SPEC, hand_batch, tiny_config, tiny_core
 
 

@@ -122,19 +122,20 @@ def test_hilserl_requires_layernorm():
 
 
 def test_one_method_table_names_every_method_its_losses_cli_and_label():
-    from harc_marl.agents.methods import HARC_LOSSES, make_method
-    from harc_marl.config import METHOD_TABLE, METHODS, AgentConfig, methods_of
+    from harc_marl.agents.harc import HARC
+    from harc_marl.agents.harc_joint import JointHARC
+    from harc_marl.agents.methods import METHOD_TABLE, make_method, methods_of
+    from harc_marl.config import METHODS, AgentConfig
 
     assert METHODS == tuple(METHOD_TABLE) and set(methods_of("harc")) | set(methods_of("hilserl")) == set(METHODS)
     assert methods_of("harc")[0] == "harc" and methods_of("hilserl") == ("hilserl",)
     for name, info in METHOD_TABLE.items():
         cfg = AgentConfig(**{"method": name, **dict(info.presets)})
         method = make_method(cfg)
-        losses = HARC_LOSSES[cfg.critic] if info.losses == "harc" else info.losses
-        assert type(method).__name__ == losses.split(":")[1] and info.label
-    # HARC's default critics are the per-agent ones; the paper's joint critic is an ablation (issue #11)
-    assert type(make_method(AgentConfig())).__name__ == "IndependentHARC"
-    assert type(make_method(AgentConfig(method="harc_joint", critic="joint"))).__name__ == "HARC"
+        assert type(method) is info.cls and info.label
+    # HARC's default critics are the per-agent ones; the paper's joint critic is a method of its own
+    assert type(make_method(AgentConfig())) is HARC
+    assert type(make_method(AgentConfig(method="harc_joint"))) is JointHARC
     with pytest.raises(ValueError, match="unknown method 'dqn'"):
         make_method(AgentConfig(method="dqn"))
 
@@ -143,15 +144,15 @@ def test_one_method_table_names_every_method_its_losses_cli_and_label():
     "method, flag, value",
     [
         ("hilserl", "arm_grasp_value_coef", 1.0),
-        ("hilserl", "critic", "joint"),
+        ("hilserl", "critic_trunk", "shared"),
         ("hilserl", "gripper_collect", "greedy"),
-        ("harc_independent", "critic_gripper_input", "input"),
+        ("harc", "critic_gripper_input", "input"),
         ("harc_no_hra", "grasp_head", "residual"),
     ],
 )
 def test_a_choice_a_method_has_no_place_for_is_refused(method, flag, value):
-    from harc_marl.agents.methods import make_method
-    from harc_marl.config import METHOD_TABLE, AgentConfig
+    from harc_marl.agents.methods import METHOD_TABLE, make_method
+    from harc_marl.config import AgentConfig
 
     norm = METHOD_TABLE[method].norm or "rms"
     with pytest.raises(ValueError, match=f"{flag}=.* does not apply to method '{method}'"):
@@ -159,15 +160,15 @@ def test_a_choice_a_method_has_no_place_for_is_refused(method, flag, value):
 
 
 def test_harc_paper_pins_the_papers_choices_whatever_the_defaults():
-    from harc_marl.agents.methods import make_method
-    from harc_marl.config import PAPER_CHOICES, AgentConfig, apply_presets, preset_conflicts
+    from harc_marl.agents.methods import PAPER_CHOICES, apply_presets, make_method, preset_conflicts
+    from harc_marl.config import AgentConfig
 
     cfg = apply_presets(AgentConfig(method="harc_paper", arm_grasp_value_coef=0.5, grasp_head="residual"))
     assert all(getattr(cfg, k) == v for k, v in PAPER_CHOICES)
     make_method(cfg)
     with pytest.raises(ValueError, match="defined with arm_grasp_value_coef=1.0"):
         make_method(dataclasses.replace(apply_presets(AgentConfig(method="harc_paper")), arm_grasp_value_coef=0.0))
-    with pytest.raises(ValueError, match="defined with critic='joint'"):
+    with pytest.raises(ValueError, match="defined with grasp_value_coef=1.0"):
         make_method(AgentConfig(method="harc_paper"))
     explicit = AgentConfig(method="harc_paper", arm_grasp_value_coef=0.0)
     assert preset_conflicts(explicit, {"arm_grasp_value_coef"}) == [

@@ -1,5 +1,5 @@
-"""HARC's per-agent critics (the default since issue #11; `harc_independent` names them too, `harc_no_hra` is
-their one-head form): losses against independent numpy / loop computations."""
+"""HARC's per-agent critics (`--method harc`; `harc_no_hra` is their one-head form): losses against
+independent numpy / loop computations."""
 
 import numpy as np
 import pytest
@@ -52,7 +52,7 @@ def test_independent_critic_losses_match_independent_computation(method):
 
 
 def test_independent_actor_losses_use_own_critics_only():
-    core = tiny_core(method="harc_independent", grasp_value_coef=0.7, arm_grasp_value_coef=0.4)
+    core = tiny_core(method="harc", grasp_value_coef=0.7, arm_grasp_value_coef=0.4)
     cfg, spec = core.cfg, core.spec
     b = to_torch(hand_batch(), core.device)
     torch.manual_seed(7)

@@ -9,8 +9,8 @@ from tests.agent_fixtures import hand_batch, softmax, tiny_core, to_np
 
 
 def joint_core(*args, **kw):
-    """HARC's joint critic (`critic="joint"`, the paper's) with lambda_g = 1 for both actors unless a test sets it."""
-    return tiny_core(*args, **{"critic": "joint", "grasp_value_coef": 1.0, "arm_grasp_value_coef": 1.0, **kw})
+    """HARC's joint critic (`harc_joint`, the paper's) with lambda_g = 1 for both actors unless a test sets it."""
+    return tiny_core(*args, **{"method": "harc_joint", "grasp_value_coef": 1.0, "arm_grasp_value_coef": 1.0, **kw})
 
 
 def _member_q(critic, z, a_c, head, member, cfg=None, phi=None):
@@ -180,7 +180,7 @@ def test_temperature_gradient_sign():
 
 
 def test_no_hra_ablation_regresses_the_sum():
-    core = tiny_core(method="harc_no_hra", critic="joint")
+    core = tiny_core(method="harc_joint_no_hra")
     b = to_torch(hand_batch(), core.device)
     losses, _ = core.method.critic_loss(core, b)
     assert set(losses) == {"critic_total"}
@@ -254,7 +254,7 @@ def test_gripper_joint_obs_feeds_the_gripper_both_agents_features():
     joint.arm_actor.sample(joint.cat(f, spec.arm_keys))
     p = torch.softmax(joint.gripper(joint.cat(f, spec.all_keys)), -1)
     assert torch.isfinite(losses["gripper"]) and p.shape == (6, 3)
-    from harc_marl.agents.core import Policy
+    from harc_marl.agents.policy import Policy
     from harc_marl.config import AgentConfig
 
     policy = Policy(spec, AgentConfig(**{**joint.cfg.__dict__}))

@@ -10,15 +10,14 @@ import torch
 
 from harc_marl.agents import AgentCore
 from harc_marl.agents.core import to_torch
-from harc_marl.agents.methods import make_method
-from harc_marl.config import METHOD_TABLE, OperatorConfig, apply_presets, ignored_fields
-from harc_marl.metrics import MetricMeans
-from harc_marl.operator import ScriptedOperator
+from harc_marl.agents.methods import METHOD_TABLE, apply_presets, ignored_fields, make_method
+from harc_marl.config import OperatorConfig
+from harc_marl.hil.operator import ScriptedOperator
+from harc_marl.runtime.metrics import MetricMeans
 from tests.agent_fixtures import STATE_SPEC, hand_batch, tiny_config
 
 # an alternative value for every AgentConfig field that shapes the losses
 ALTERNATIVES = {
-    "critic": "joint",
     "gamma": 0.9,
     "ensemble_size": 3,
     "target_subset": 1,
@@ -197,29 +196,29 @@ def test_diagnostics_are_logged_and_never_change_training(method):
 
 
 def test_partner_swap_compares_the_current_gripper_with_the_data_next_action():
-    from harc_marl.agents.harc import HARC
+    from harc_marl.agents.hybrid import HybridActors
 
     p = torch.tensor([[0.5, 0.5, 0.0], [0.0, 0.0, 1.0]])
     q = torch.tensor([[1.0, 3.0, 5.0], [1.0, 2.0, 4.0]])
     b = {"has_next": torch.tensor([1.0, 0.0]), "next_a_d": torch.tensor([2, 0])}
-    out = HARC.partner_swap(b, p, q)  # row 0: V = 2 vs Q(close) = 5; row 1 has no next action
+    out = HybridActors.partner_swap(b, p, q)  # row 0: V = 2 vs Q(close) = 5; row 1 has no next action
     assert float(out["diag/partner_swap"]) == pytest.approx(-3.0) and float(out["diag/partner_swap_abs"]) == 3.0
 
 
 def test_data_next_gripper_value_backs_up_the_stored_action():
-    from harc_marl.agents.harc import HARC
+    from harc_marl.agents.harc_joint import JointHARC
 
-    core = AgentCore(STATE_SPEC, tiny_config(critic="joint", next_gripper_value="data"))
+    core = AgentCore(STATE_SPEC, tiny_config(method="harc_joint", next_gripper_value="data"))
     p = torch.full((6, 3), 1 / 3)
     b = to_torch(hand_batch(), core.device)
-    weights, entropy = HARC.next_gripper_weights(core, p, p.log(), None, b)
+    weights, entropy = JointHARC.next_gripper_weights(core, p, p.log(), None, b)
     has = b["has_next"].bool()
     assert torch.equal(weights[has].argmax(-1), b["next_a_d"][has]) and torch.all(weights[has].max(-1).values == 1)
     assert torch.allclose(weights[~has], p[~has]) and torch.all(entropy[has] == 0) and torch.all(entropy[~has] > 0)
 
 
 def test_shared_trunk_gives_every_head_one_mlp_per_member():
-    from harc_marl.nets import Critic
+    from harc_marl.agents.nets import Critic
 
     torch.manual_seed(0)
     shared = Critic(5, 2, ("task", "grasp"), 3, 8, 3, "rms", shared_trunk=True)

@@ -27,7 +27,7 @@ LIMITS = SafetyLimits((0.2, -0.35, 0.025), (0.8, 0.45, 0.4), max_step=0.03, max_
 class FakeArm(ArmDriver):
     """An arm that goes where it is told (no sim): what a driver for a new arm looks like, minimally."""
 
-    name = "fake"
+    name, task = "fake", "tennis_ball_pnp_v0"
 
     def __init__(self):
         self.pos, self.mat, self.closed = np.array([0.45, 0.0, 0.2]), DOWN.copy(), False
@@ -243,3 +243,31 @@ def test_concurrent_clients_are_serialized_by_the_server(fake_server):
 def test_safety_limits_refuse_a_non_rotation():
     with pytest.raises(SafetyError, match="not a rotation matrix"):
         LIMITS.limit_pose(np.zeros(3) + 0.3, DOWN, np.zeros(3) + 0.3, np.eye(3) * 2)
+
+
+def test_the_client_refuses_a_server_of_another_task_or_layout(sim_server, monkeypatch):
+    """A server started for tennis must not record 'banana' demos: the task and the layout are checked at
+    connect, with one line naming both."""
+    with pytest.raises(RobotError, match="serves 'tennis_ball_pnp_v0', not 'banana_pnp_v0'"):
+        envs.make("banana_pnp_v0", backend="real", robot_url=sim_server.url, obs_mode="pixels", cameras="server")
+    health = RobotClient(sim_server.url).health()
+    assert health["task"] == "tennis_ball_pnp_v0" and health["layout"]["state"][0] == "tcp_pos:3"
+    import envs.real.client as client_module
+
+    monkeypatch.setattr(client_module, "LAYOUT", {**client_module.LAYOUT, "gripper": ["width:1"]})
+    with pytest.raises(RobotError, match="declares the layout"):
+        envs.make("tennis_ball_pnp_v0", backend="real", robot_url=sim_server.url, obs_mode="pixels", cameras="server")
+
+
+def test_a_driver_must_declare_its_task_and_unknown_routes_answer_json(fake_server):
+    class Anonymous(FakeArm):
+        task = ""
+
+    with pytest.raises(ValueError, match="declares no task"):
+        RobotServer(Anonymous(), LIMITS)
+    _, thread, _ = fake_server
+    import httpx
+
+    for method, path in (("GET", "/nowhere"), ("POST", "/health")):
+        r = httpx.request(method, thread.url + path)
+        assert r.status_code in (404, 405) and r.json()["protocol"] == 1 and path in r.json()["error"]

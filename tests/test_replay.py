@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from harc_marl.replay import FIELDS, MixedSampler, ReplayBuffer
+from harc_marl.data.replay import FIELDS, MixedSampler, ReplayBuffer
 
 SPEC = {"img": ((4, 4, 3), np.uint8), "vec": ((2,), np.float32)}
 

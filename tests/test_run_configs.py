@@ -9,8 +9,8 @@ import pytest
 import torch
 
 from harc_marl.agents import AgentCore
-from harc_marl.agents.methods import make_method
-from harc_marl.config import CONFIG_VERSION, AgentConfig, RunConfig, apply_presets, validate
+from harc_marl.agents.methods import apply_presets, make_method
+from harc_marl.config import CONFIG_VERSION, AgentConfig, RunConfig, validate
 from tests.agent_fixtures import STATE_SPEC, random_obs, tiny_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -28,7 +28,7 @@ def test_every_committed_run_config_builds_its_method():
 def _v1(method: str, **agent) -> dict:
     d = RunConfig().to_dict()
     d.pop("version")
-    for name in ("critic", "arm_grasp_value_coef", "target_subset", "critic_norm"):
+    for name in ("arm_grasp_value_coef", "target_subset", "critic_norm"):
         d["agent"].pop(name)
     d["agent"].pop("grasp_value_coef")
     d["agent"].update(method=method, **agent)
@@ -37,12 +37,19 @@ def _v1(method: str, **agent) -> dict:
 
 def test_version_1_configs_get_the_values_they_were_run_with():
     old_harc = RunConfig.from_dict(_v1("harc")).agent  # HARC was the joint critic, lambda_g 1 in both actors
-    assert (old_harc.critic, old_harc.grasp_value_coef, old_harc.arm_grasp_value_coef) == ("joint", 1.0, 1.0)
+    assert (old_harc.method, old_harc.grasp_value_coef, old_harc.arm_grasp_value_coef) == ("harc_joint", 1.0, 1.0)
     indep = RunConfig.from_dict(_v1("harc_independent", grasp_value_coef=0.0)).agent  # one lambda_g for both
-    assert (indep.critic, indep.grasp_value_coef, indep.arm_grasp_value_coef) == ("agents", 0.0, 0.0)
+    assert (indep.method, indep.grasp_value_coef, indep.arm_grasp_value_coef) == ("harc", 0.0, 0.0)
     hil = RunConfig.from_dict(_v1("hilserl", grasp_value_coef=1.0)).agent  # HIL-SERL never read lambda_g
-    assert (hil.critic, hil.grasp_value_coef) == (AgentConfig().critic, AgentConfig().grasp_value_coef)
-    for agent in (old_harc, indep, hil):
+    assert (hil.method, hil.grasp_value_coef) == ("hilserl", AgentConfig().grasp_value_coef)
+    no_hra = RunConfig.from_dict(_v1("harc_no_hra")).agent  # the joint critic's one-head form
+    assert no_hra.method == "harc_joint_no_hra"
+    v2 = RunConfig().to_dict()  # version 2 named the critic in a field of its own
+    v2["version"], v2["agent"]["critic"] = 2, "joint"
+    assert RunConfig.from_dict(v2).agent.method == "harc_joint"
+    v2["agent"].update(critic="agents", method="harc_independent")
+    assert RunConfig.from_dict(v2).agent.method == "harc"
+    for agent in (old_harc, indep, hil, no_hra):
         make_method(apply_presets(agent))
 
 
@@ -63,7 +70,7 @@ def test_gripper_value_probe_includes_minus_phi_of_a_residual_grasp_head():
     spec.loader.exec_module(module)
     query = module.query
     torch.manual_seed(0)
-    core = AgentCore(STATE_SPEC, tiny_config(critic="joint", grasp_head="residual")).eval()
+    core = AgentCore(STATE_SPEC, tiny_config(method="harc_joint", grasp_head="residual")).eval()
     flat = random_obs(STATE_SPEC, 1, np.random.default_rng(0))
     obs = {"arm": {k: v[0] for k, v in flat.items()}, "gripper": {}}
     a_c = np.zeros(6, np.float32)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from harc_marl.metrics import read_jsonl
+from harc_marl.runtime.metrics import read_jsonl
 from tests.agent_fixtures import SMALL_RUN_FLAGS
 from trainers import harc as harc_cli
 from trainers import hilserl as hilserl_cli
@@ -56,7 +56,7 @@ def test_sigint_checkpoints_says_how_to_resume_and_exits_130(tmp_path):
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
-    assert "Traceback" not in err and "Resume with: python -m trainers.harc --resume --out" in err
+    assert "Traceback" not in err and f"Resume with: {sys.executable} -m trainers.harc --resume --out" in err
     records = read_jsonl(out / "metrics.jsonl")
     stopped = records[-1]
     assert stopped["kind"] == "interrupted" and stopped["signal"] == signal.SIGINT
@@ -114,9 +114,9 @@ def test_resume_tolerates_a_torn_last_line_rebuilds_tb_and_redoes_a_lost_evaluat
     ids=["text", "truncated", "empty"],
 )
 def test_damaged_demo_buffer_and_checkpoint_files_are_one_clear_error(finished_run, tmp_path, damage):
-    from harc_marl import checkpoint
-    from harc_marl.demos import read_header
-    from harc_marl.replay import ReplayBuffer
+    from harc_marl.data import checkpoint
+    from harc_marl.data.demos import read_header
+    from harc_marl.data.replay import ReplayBuffer
 
     run = _copy(finished_run, tmp_path / "r")
     demos = run / "demos.npz"
@@ -145,7 +145,7 @@ def test_resume_without_config_json_uses_the_checkpoints_copy(finished_run, tmp_
 @pytest.mark.parametrize(
     "flags, message",
     [
-        (["--image-size", "5"], "image_size must be in \\[16, 480\\]"),
+        (["--image-size", "5"], "--image-size must be in \\[16, 480\\]"),
         (["--buffer-capacity", "100"], "--buffer-capacity 100 cannot hold 1 demonstrations"),
         (["--device", "cuda"], "cuda"),
         (["--env", "nope_v0"], "invalid choice: 'nope_v0'"),
@@ -227,7 +227,7 @@ def test_library_api_train_then_load_run(tmp_path):
     import numpy as np
 
     from harc_marl.config import RunConfig
-    from harc_marl.trainer import load_run
+    from harc_marl.runtime.trainer import load_run
     from trainers.common import train
 
     cfg = RunConfig()

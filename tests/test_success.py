@@ -11,10 +11,10 @@ import torch
 import envs
 from envs.real.server import ServerThread
 from envs.real.sim_server import build_server
-from envs.success import HumanSuccess, make_detector
-from harc_marl import checkpoint
-from harc_marl.classifier import SuccessClassifier, SuccessNet, train_classifier
-from harc_marl.metrics import read_jsonl
+from harc_marl.data import checkpoint
+from harc_marl.hil.classifier import SuccessClassifier, SuccessNet, train_classifier
+from harc_marl.hil.success import ClassifierSuccess, HumanSuccess, make_detector
+from harc_marl.runtime.metrics import read_jsonl
 from tests.agent_fixtures import SMALL_RUN_FLAGS
 from trainers import harc as harc_cli
 from trainers import train_classifier as clf_cli
@@ -70,9 +70,7 @@ def test_classifier_learns_and_round_trips_with_weights_only(tmp_path):
 
 
 def test_the_classifier_gives_r_task_and_ends_the_episode(tmp_path):
-    always = envs.make(
-        "tennis_ball_pnp_v0", obs_mode="state", reward="classifier", classifier=rigged(tmp_path / "a.pt", 10)
-    )
+    always = envs.make("tennis_ball_pnp_v0", obs_mode="state", success=ClassifierSuccess(rigged(tmp_path / "a.pt", 10)))
     always.reset(seed=0)
     for _ in range(2):  # success needs 3 positive frames in a row
         _, _, terms, _, _ = always.step({"arm": np.zeros(6, np.float32), **STAY})
@@ -84,9 +82,7 @@ def test_the_classifier_gives_r_task_and_ends_the_episode(tmp_path):
     for _ in range(5):
         _, _, terms, _, _ = always.step({"arm": np.zeros(6, np.float32), "gripper": np.int64(2)})
         assert not terms["arm"]
-    never = envs.make(
-        "tennis_ball_pnp_v0", obs_mode="state", reward="classifier", classifier=rigged(tmp_path / "n.pt", -10)
-    )
+    never = envs.make("tennis_ball_pnp_v0", obs_mode="state", success=ClassifierSuccess(rigged(tmp_path / "n.pt", -10)))
     expert = envs.make_expert(never)
     never.reset(seed=0)
     expert.reset()
@@ -99,7 +95,7 @@ def test_the_classifier_gives_r_task_and_ends_the_episode(tmp_path):
             break
     assert max(truth) == 1.0  # the expert succeeded; the classifier (rigged to say no) did not end the episode
     with pytest.raises(ValueError, match="trained on pot_reset_v0, not tennis_ball_pnp_v0"):
-        envs.make("tennis_ball_pnp_v0", reward="classifier", classifier=rigged(tmp_path / "p.pt", 1, "pot_reset_v0"))
+        envs.make("tennis_ball_pnp_v0", success=ClassifierSuccess(rigged(tmp_path / "p.pt", 1, "pot_reset_v0")))
     with pytest.raises(ValueError, match="needs classifier=<path>"):
         make_detector("classifier")
     with pytest.raises(ValueError, match="only used with reward='classifier'"):
@@ -134,7 +130,7 @@ def test_train_classifier_cli_writes_a_checkpoint_and_its_figures(tmp_path):
     assert nominal["frames"] > 100 and randomized["frames"] > 100 and report["train"]["success_frames"] > 0
     assert 0.0 <= nominal["accuracy"] <= 1.0 and 0.5 <= report["threshold"] <= 0.99
     assert torch.load(out, weights_only=True)["threshold"] == report["threshold"]  # the CLI's file loads safely
-    env = envs.make("tennis_ball_pnp_v0", obs_mode="state", reward="classifier", classifier=str(out))
+    env = envs.make("tennis_ball_pnp_v0", obs_mode="state", success=ClassifierSuccess(str(out)))
     env.reset(seed=5)
     env.step({"arm": np.zeros(6, np.float32), **STAY})  # the classifier runs on the env's side camera
 

@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from harc_marl.teleop import (
+from harc_marl.hil.teleop import (
     CLOSE,
     OPEN,
     STAY,

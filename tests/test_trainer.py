@@ -8,13 +8,13 @@ import pytest
 import torch
 
 import envs
-from harc_marl import checkpoint
 from harc_marl.config import OperatorConfig
-from harc_marl.demos import DemoWriter, load_demos, read_header
-from harc_marl.loop import InProcessTransport, Learner
-from harc_marl.operator import ScriptedOperator, with_task_defaults
-from harc_marl.replay import MixedSampler, ReplayBuffer
-from harc_marl.trainer import OUTCOMES, episode_outcome
+from harc_marl.data import checkpoint
+from harc_marl.data.demos import DemoWriter, load_demos, read_header
+from harc_marl.data.replay import MixedSampler, ReplayBuffer
+from harc_marl.hil.operator import ScriptedOperator, with_task_defaults
+from harc_marl.runtime.loop import InProcessTransport, Learner
+from harc_marl.runtime.trainer import OUTCOMES, episode_outcome
 from tests.agent_fixtures import SMALL_RUN_FLAGS, STATE_SPEC, tiny_core
 from trainers import harc as harc_cli
 from trainers.common import record_demos
@@ -114,7 +114,7 @@ def test_cli_smoke_run_writes_a_complete_run_directory(tmp_path):
     assert ck["buffers"]["policy"] == "policy_buffer_000000300.npz"
     with pytest.raises(SystemExit, match="already holds a run"):
         _run(run, "--steps", "10")
-    from harc_marl.report import curve, plot_runs, read_metrics
+    from harc_marl.runtime.report import curve, plot_runs, read_metrics
 
     png = plot_runs({"harc": [run, run]}, tmp_path / "curves.png")
     assert png.stat().st_size > 10_000
@@ -199,9 +199,9 @@ def test_demo_file_checks(tmp_path, demo_file):
 
 
 def test_nan_loss_stops_training_and_keeps_the_last_checkpoint(tmp_path, demo_file, monkeypatch):
-    from harc_marl.agents import independent as harc_losses
+    from harc_marl.agents import harc as harc_losses
 
-    original = harc_losses.IndependentHARC.critic_loss
+    original = harc_losses.HARC.critic_loss
     calls = {"n": 0}
 
     def poisoned(self, core, b):
@@ -211,7 +211,7 @@ def test_nan_loss_stops_training_and_keeps_the_last_checkpoint(tmp_path, demo_fi
             losses["critic_arm_task"] = losses["critic_arm_task"] * float("nan")
         return losses, metrics
 
-    monkeypatch.setattr(harc_losses.IndependentHARC, "critic_loss", poisoned)
+    monkeypatch.setattr(harc_losses.HARC, "critic_loss", poisoned)
     run = tmp_path / "nan"
     with pytest.raises(SystemExit, match=r"stopped at env step \d+.*critic step 40.*intact"):
         _run(
@@ -515,7 +515,10 @@ def test_env_options_reach_the_env_and_the_demos(tmp_path, demo_file):
     assert read_header(tmp_path / "b" / "demos.npz")["obs_spec"]["proprio"][0] == [17]
     env = json.loads((tmp_path / "b" / "config.json").read_text())["env"]
     assert env["gripper_command_in_proprio"] is False and env["proprio_noise_std"] == 0.01
-    assert read_header(tmp_path / "b" / "demos.npz")["env_options"] == env  # stored whole in the demos
+    recorded = read_header(tmp_path / "b" / "demos.npz")["env_options"]  # the env's arguments, stored whole
+    assert recorded == {
+        k: v for k, v in env.items() if k not in ("reward", "classifier")
+    }  # r_task's source: not the env's
 
 
 def test_operator_success_measures_what_the_rule_alone_achieves(capsys):
@@ -579,8 +582,8 @@ def test_episode_outcomes_follow_the_stage_milestones():
 
 def test_gripper_collect_greedy_acts_on_the_argmax_while_collecting():
     """`gripper_collect="greedy"`: the actor's training-time gripper action is argmax p (HIL-SERL's way)."""
-    from harc_marl.agents.core import Policy
-    from harc_marl.loop import ActorWorker
+    from harc_marl.agents.policy import Policy
+    from harc_marl.runtime.loop import ActorWorker
     from tests.agent_fixtures import tiny_config
 
     class Env:
@@ -642,8 +645,8 @@ def test_screen_harc_runs_variants_in_one_pool_and_writes_one_table(tmp_path, ca
     argv = ["--variants", "base,arm0_resid", "--seeds", "0", "--steps", "60", "--eval-every", "0"]
     argv += ["--eval-episodes", "1", "--num-demos", "1", "--jobs", "1", "--out", str(out), *tiny]
     results = screen.main(argv)
-    assert set(results) == {"base", "arm0_resid"} and set(results["base"]) == {"hilserl", "harc"}
-    row = results["arm0_resid"]["harc"]["tennis_ball_pnp_v0"][0]
+    assert set(results) == {"base", "arm0_resid"} and set(results["base"]) == {"hilserl", "harc_joint"}
+    row = results["arm0_resid"]["harc_joint"]["tennis_ball_pnp_v0"][0]  # issue #11's joint critic, folder `harc`
     assert row["finished"] and row["q_grasp_plus_phi"] is not None and sum(row["outcomes"].values()) == 1
     cfg = json.loads((out / "arm0_resid" / "tennis_ball_pnp_v0" / "harc" / "s0" / "config.json").read_text())
     assert cfg["agent"]["grasp_head"] == "residual" and cfg["agent"]["arm_grasp_value_coef"] == 0.0

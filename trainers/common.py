@@ -14,25 +14,17 @@ from pathlib import Path
 
 import envs
 from envs.interfaces import BackendError
-from harc_marl import checkpoint
 from harc_marl.agents.core import resolve_device
-from harc_marl.config import (
-    METHOD_TABLE,
-    AgentConfig,
-    EnvConfig,
-    OperatorConfig,
-    RunConfig,
-    TrainConfig,
-    apply_presets,
-    methods_of,
-    preset_conflicts,
-    validate,
-)
-from harc_marl.demos import DemoWriter, read_header
-from harc_marl.loop import joint_obs, transition_fields
-from harc_marl.rollout import run_episode
-from harc_marl.teleop import DeviceUnavailable
-from harc_marl.trainer import RunInterrupted, Trainer, spec_from_env
+from harc_marl.agents.methods import METHOD_TABLE, apply_presets, method_info, methods_of, preset_conflicts
+from harc_marl.cli import Parser
+from harc_marl.config import AgentConfig, EnvConfig, OperatorConfig, RunConfig, TrainConfig, validate
+from harc_marl.data import checkpoint
+from harc_marl.data.demos import DemoWriter, read_header
+from harc_marl.hil.success import make_detector
+from harc_marl.hil.teleop import DEVICES, DeviceUnavailable, require_device_package
+from harc_marl.runtime.loop import joint_obs, transition_fields
+from harc_marl.runtime.rollout import run_episode
+from harc_marl.runtime.trainer import RunInterrupted, Trainer, spec_from_env
 
 RUN_LOGS = ("metrics.jsonl", "tb", "eval.json")  # what a run writes besides its checkpoint
 
@@ -54,10 +46,17 @@ def add_dataclass_flags(parser: argparse.ArgumentParser, cls, title: str, skip: 
             group.add_argument(flag, type=type(f.default), **kw)
 
 
+def as_flag_message(err: Exception) -> str:
+    """A config error as the CLI user sees it: a message that starts with a field's name names its flag
+    (`seed must be ...` -> `--seed must be ...`)."""
+    text = str(err)
+    name = text.split(" ", 1)[0]
+    fields = {f.name for c in (TrainConfig, EnvConfig, AgentConfig, OperatorConfig) for f in dataclasses.fields(c)}
+    return "--" + name.replace("_", "-") + text[len(name) :] if name in fields else text
+
+
 def build_parser(prog: str, description: str, method_choices: tuple[str, ...]) -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog=prog, description=description, formatter_class=argparse.ArgumentDefaultsHelpFormatter
-    )
+    p = Parser(prog=prog, description=description, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--resume", action="store_true", help="continue the run in --out exactly from its checkpoint")
     p.add_argument(
         "--overwrite", action="store_true", help="start over in an --out that holds logs of a run without a checkpoint"
@@ -119,17 +118,33 @@ def default_run_dir(cfg: RunConfig) -> Path:
     return Path(t.out) if t.out else Path("runs") / f"{t.env}-{cfg.agent.method}-{cfg.env.obs_mode}-s{t.seed}"
 
 
+# EnvConfig fields that say where r_task comes from: the trainers turn them into a success detector
+REWARD_FIELDS = ("reward", "classifier")
+
+
 def env_kwargs(cfg: RunConfig) -> dict:
-    """The env's constructor arguments of a run: its `EnvConfig`, field by field."""
-    return dataclasses.asdict(cfg.env)
+    """The env's constructor arguments of a run: its `EnvConfig` field by field, less the reward source
+    (`success_detector` builds that)."""
+    return {k: v for k, v in dataclasses.asdict(cfg.env).items() if k not in REWARD_FIELDS}
+
+
+def success_detector(cfg: RunConfig, for_eval: bool = False):
+    """r_task's source for the env (docs/design.md §6): None (the world's ground truth), the success
+    classifier or the human key; evaluations in the sim judge by ground truth whatever trains."""
+    if for_eval and cfg.env.backend == "sim":
+        return None
+    return make_detector(cfg.env.reward, cfg.env.classifier)
+
+
+VIDEO_RENDER_SIZE = (240, 320)  # the third-person camera of evaluation videos (--eval-video)
 
 
 def make_env(cfg: RunConfig, for_eval: bool = False):
-    """The run's env; evaluations in the sim judge success by ground truth, whatever gives r_task in training."""
+    """The run's env, with its success detector; an evaluation env renders when videos are asked for."""
     kwargs = env_kwargs(cfg)
-    if for_eval and kwargs["backend"] == "sim":
-        kwargs.update(reward="sim", classifier="")
-    return envs.make(cfg.train.env, **kwargs)
+    if for_eval and cfg.train.eval_video:
+        kwargs.update(render_mode="rgb_array", render_size=VIDEO_RENDER_SIZE)
+    return envs.make(cfg.train.env, success=success_detector(cfg, for_eval), **kwargs)
 
 
 def record_demos(
@@ -140,11 +155,14 @@ def record_demos(
     seed: int = 0,
     max_attempts: int | None = None,
     verbose: bool = True,
+    success=None,
 ) -> Path:
     """Record `episodes` successful scripted-expert episodes into a `harc-demos` file; `env_options` are
-    the env's constructor arguments (an `EnvConfig` as a dict; default: EnvConfig's defaults)."""
-    options = {**dataclasses.asdict(EnvConfig()), **(env_options or {})}
-    env = envs.make(env_id, **options)
+    the env's constructor arguments (an `EnvConfig` as a dict less its reward source; default: EnvConfig's
+    defaults); `success` the success detector (None: the world's ground truth)."""
+    defaults = {k: v for k, v in dataclasses.asdict(EnvConfig()).items() if k not in REWARD_FIELDS}
+    options = {**defaults, **(env_options or {})}
+    env = envs.make(env_id, success=success, **options)
     expert = envs.make_expert(env)
     spec, obs_spec = spec_from_env(env)
     writer = DemoWriter(env_id, options, obs_spec, spec.arm_keys, spec.gripper_keys)
@@ -194,6 +212,34 @@ RESUME_OVERRIDABLE = {
     "device",
     "out",
 }
+
+
+def check_resumable(run_dir: Path, prog: str) -> None:
+    """--resume needs a readable checkpoint; a damaged one names the previous checkpoint to fall back to."""
+    path, prev = run_dir / "checkpoint.pt", checkpoint.previous(run_dir / "checkpoint.pt")
+    try:
+        checkpoint.load_run_checkpoint(path)
+        return
+    except ValueError as err:
+        problem = str(err)
+    hint = f"pass --overwrite to start over in {run_dir}"
+    if prev.exists():
+        try:
+            step = checkpoint.load_run_checkpoint(prev)["env_step"]
+            hint = f"the previous checkpoint (env step {step}) is {prev}: `mv {prev} {path}` and --resume again, " + (
+                f"or {hint}"
+            )
+        except ValueError:
+            pass
+    raise SystemExit(f"{prog}: error: --resume: {problem}; {hint}")
+
+
+def readable_checkpoint(path: Path) -> bool:
+    try:
+        checkpoint.load_run_checkpoint(path)
+        return True
+    except ValueError:
+        return False
 
 
 def saved_config(run_dir: Path, prog: str) -> dict:
@@ -266,14 +312,20 @@ def train(
         envs.registry.task_class(cfg.train.env)
         resolve_device(cfg.train.device)
         check_demo_capacity(cfg)
-    except ValueError as err:
-        raise SystemExit(f"{prog}: error: {err}") from err
+        if cfg.train.operator in DEVICES:
+            require_device_package(cfg.train.operator)
+    except (ValueError, DeviceUnavailable) as err:
+        where = f"--operator {cfg.train.operator}: " if isinstance(err, DeviceUnavailable) else ""
+        raise SystemExit(f"{prog}: error: {where}{as_flag_message(err)}") from err
     run_dir = default_run_dir(cfg)
     cfg.train.out = str(run_dir)
-    if resume and not (run_dir / "checkpoint.pt").exists():
-        raise SystemExit(f"{prog}: error: --resume needs a checkpoint in {run_dir}")
+    if resume:
+        check_resumable(run_dir, prog)
     if not resume and (run_dir / "checkpoint.pt").exists():
-        raise SystemExit(f"{prog}: error: {run_dir} already holds a run; pass --resume or another --out")
+        if not (overwrite and not readable_checkpoint(run_dir / "checkpoint.pt")):
+            raise SystemExit(f"{prog}: error: {run_dir} already holds a run; pass --resume or another --out")
+        for name in ("checkpoint.pt", "checkpoint.prev.pt"):  # a damaged run, started over on request
+            (run_dir / name).unlink(missing_ok=True)
     earlier = [n for n in RUN_LOGS if (run_dir / n).exists()]
     if not resume and earlier:
         if not overwrite:
@@ -286,7 +338,10 @@ def train(
     if resume:
         cfg = resume_config(run_dir, cfg, set(explicit), prog, method_choices)
         cfg.train.out = str(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:  # an existing file, a read-only or virtual file system
+        raise SystemExit(f"{prog}: error: --out {run_dir}: cannot make the run folder ({err.strerror})") from err
     demo_path = Path(cfg.train.demos) if cfg.train.demos else run_dir / "demos.npz"
     if not resume and cfg.train.demos:
         try:
@@ -296,7 +351,14 @@ def train(
     use_demos = None if resume or (not cfg.train.demos and cfg.train.num_demos == 0) else demo_path
     try:
         if not resume and not cfg.train.demos and not demo_path.exists() and cfg.train.num_demos > 0:
-            record_demos(cfg.train.env, cfg.train.num_demos, demo_path, env_kwargs(cfg), seed=cfg.train.seed)
+            record_demos(
+                cfg.train.env,
+                cfg.train.num_demos,
+                demo_path,
+                env_kwargs(cfg),
+                seed=cfg.train.seed,
+                success=success_detector(cfg),
+            )
         trainer = Trainer(
             cfg,
             run_dir,
@@ -307,11 +369,20 @@ def train(
             resume=resume,
         )
         result = trainer.run()
+    except KeyboardInterrupt:  # a second Ctrl-C: stopped at once, mid-step; the last checkpoint stands
+        if (run_dir / "checkpoint.pt").exists():
+            step = checkpoint.load_run_checkpoint(run_dir / "checkpoint.pt")["env_step"]
+            print(
+                f"{prog}: stopped at once (second signal); the checkpoint of env step {step} stands. "
+                f"Resume with: {resume_command(cfg, run_dir)}",
+                file=sys.stderr,
+            )
+            raise SystemExit(130) from None
+        raise
     except RunInterrupted as stop:
-        module = "trainers.hilserl" if cfg.agent.method == "hilserl" else "trainers.harc"
         print(
             f"{prog}: interrupted (signal {stop.signum}) after env step {stop.step}; checkpoint written. "
-            f"Resume with: python -m {module} --resume --out {run_dir}",
+            f"Resume with: {resume_command(cfg, run_dir)}",
             file=sys.stderr,
         )
         raise
@@ -328,6 +399,11 @@ def train(
         file=sys.stderr,
     )
     return result
+
+
+def resume_command(cfg: RunConfig, run_dir: Path) -> str:
+    """The command that continues a run: its method's trainer under this interpreter."""
+    return f"{sys.executable} -m trainers.{method_info(cfg.agent.method).cli} --resume --out {run_dir}"
 
 
 def train_or_resume(cfg: RunConfig) -> dict:

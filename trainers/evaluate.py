@@ -5,7 +5,6 @@ Prints success over N episodes with the arm sampled and the gripper greedy, and 
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
@@ -13,9 +12,9 @@ import torch
 
 from harc_marl.agents import Policy
 from harc_marl.agents.core import resolve_device
-from harc_marl.cli import HelpFormatter
+from harc_marl.cli import HelpFormatter, Parser
 from harc_marl.config import RunConfig
-from harc_marl.trainer import CKPT, evaluate, load_run
+from harc_marl.runtime.trainer import CKPT, evaluate, load_run
 from trainers.common import make_env
 
 
@@ -25,13 +24,15 @@ def load_policy(run_dir: Path, device: str = "cpu") -> tuple[Policy, RunConfig]:
 
 
 def main(argv=None) -> dict:
-    p = argparse.ArgumentParser(prog="python -m trainers.evaluate", description=__doc__, formatter_class=HelpFormatter)
+    p = Parser(prog="python -m trainers.evaluate", description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--run", required=True, help="run directory holding checkpoint.pt")
     p.add_argument("--episodes", type=int, default=20, help="evaluation episodes")
     p.add_argument("--seed", type=int, default=20_000, help="first evaluation episode seed")
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="torch device")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (0: torch's default)")
     args = p.parse_args(argv)
+    if args.episodes < 1:
+        p.error(f"--episodes must be >= 1, got {args.episodes}")
     if not (Path(args.run) / CKPT).exists():
         p.error(f"no {CKPT} in {args.run}")
     if args.threads:

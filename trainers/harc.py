@@ -7,7 +7,7 @@ eval.json under runs/<env>-harc-<obs>-s<seed>/. Ablations run with --method.
 
 from __future__ import annotations
 
-from harc_marl.config import methods_of
+from harc_marl.agents.methods import methods_of
 from trainers.common import train_main
 
 

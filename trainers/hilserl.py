@@ -6,7 +6,7 @@ acting differ (one-head arm critic, double-DQN grasp critic on the joint observa
 
 from __future__ import annotations
 
-from harc_marl.config import methods_of
+from harc_marl.agents.methods import methods_of
 from trainers.common import train_main
 
 

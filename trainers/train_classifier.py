@@ -35,8 +35,8 @@ import torch  # noqa: E402
 
 import envs  # noqa: E402
 from envs.registry import task_class  # noqa: E402
-from harc_marl.classifier import SuccessClassifier, train_classifier, window  # noqa: E402
 from harc_marl.cli import HelpFormatter  # noqa: E402
+from harc_marl.hil.classifier import SuccessClassifier, train_classifier, window  # noqa: E402
 
 
 def goal_window(env_id: str, camera: str, frame_size: int, size: int) -> tuple[int, int, int, int]:
@@ -162,8 +162,8 @@ def save_with_report(clf: SuccessClassifier, out: Path, report: dict) -> None:
 
 def frames_from_demos(paths: list[str], camera: str, image_size: int, crop) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per episode of the demo files: (frames after each step, windowed; labels = that step's r_task)."""
-    from harc_marl.demos import read_header
-    from harc_marl.safe_io import open_npz
+    from harc_marl.data.demos import read_header
+    from harc_marl.data.safe_io import open_npz
 
     episodes = []
     for path in paths:
@@ -296,7 +296,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def train_from_demos(args, camera: str, crop, fixed: float | None, out: Path) -> int:
     """The `--demos` path: split the files' episodes 70 / 15 / 15 into training, validation and held-out."""
-    from harc_marl.demos import read_header
+    from harc_marl.data.demos import read_header
 
     paths = args.demos.split(",")
     frame_size = read_header(paths[0])["obs_spec"][camera][0][0]

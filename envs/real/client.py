@@ -15,7 +15,7 @@ import httpx
 import numpy as np
 
 from envs.interfaces import BackendError, Robot, RobotState
-from envs.real.protocol import VERSION, ProtocolError, check_version, pose_body, state_from_json
+from envs.real.protocol import LAYOUT, VERSION, ProtocolError, check_version, pose_body, state_from_json
 from envs.real.safety import SafetyLimits
 
 
@@ -73,6 +73,11 @@ class HttpRobot(Robot):
         health = client.health()
         if health.get("protocol") != VERSION:
             raise RobotError(f"robot server at {client.url} speaks protocol {health.get('protocol')!r}")
+        if health.get("layout") != LAYOUT:
+            raise RobotError(
+                f"robot server at {client.url} declares the layout {health.get('layout')!r}, "
+                f"this client speaks {LAYOUT!r}: update one of them"
+            )
         if health.get("status") == "error":
             raise RobotError(f"robot server at {client.url} reports an error: {health.get('error')}")
         self.health = health

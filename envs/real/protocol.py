@@ -3,7 +3,8 @@
 Every response is a JSON object with `"protocol": 1`. Requests carry `Authorization: Bearer <token>`
 when the server has a token (it must, to bind anything but 127.0.0.1); without it they get 401.
 
-    GET  /health            {"protocol", "robot", "control_hz", "realtime", "sim", "cameras", "status", "error"}
+    GET  /health            {"protocol", "robot", "task", "layout", "control_hz", "realtime", "sim", "cameras",
+                             "status", "error"}
     GET  /state             the state object below
     POST /pose              {"pos": [3], "mat": [9, row-major]}  track the TCP target for one control period
     POST /gripper           {"closed": bool}
@@ -23,7 +24,9 @@ last /pose target. `sim` (the sim server only; a real server may send `objects` 
 truth `success`, `potential`, `progress`, `stage`, `object_in_workspace`, `objects` ([{"pos": [3], "mat": [9]}]),
 `target_pos`. The sim server also answers `GET /sim/expert` (the scripted expert's action on its ground
 truth) and `POST /sim/expert/reset`. Errors: 400 malformed request, 401 no or wrong token, 409 stopped,
-500 the robot failed (the server stops; `error` says why), all as {"protocol": 1, "error": "..."}.
+500 the robot failed (the server stops; `error` says why), 404 no such route or camera, all as
+{"protocol": 1, "error": "..."}. `task` in /health is the env id whose scene the arm serves (the driver
+declares it) and `layout` the fields above (`LAYOUT`): a client for another task or layout refuses to run.
 """
 
 from __future__ import annotations
@@ -34,6 +37,13 @@ from envs.interfaces import RobotState
 
 VERSION = 1
 TOKEN_HEADER = "authorization"
+# what /pose, /gripper and the state object carry, as /health declares it: a client refuses a server that
+# declares another layout (and a server that declares none: it was written for an earlier one)
+LAYOUT = {
+    "pose": ["pos:3", "mat:9 row-major"],
+    "gripper": ["closed:bool"],
+    "state": ["tcp_pos:3", "tcp_mat:9", "tcp_vel:6", "gripper_opening", "gripper_force", "gripper_closed"],
+}
 
 
 class ProtocolError(ValueError):

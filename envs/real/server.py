@@ -26,7 +26,7 @@ from starlette.responses import JSONResponse, Response, StreamingResponse
 from starlette.routing import Route
 
 from envs.interfaces import RobotState
-from envs.real.protocol import VERSION, ProtocolError, parse_pose, state_to_json
+from envs.real.protocol import LAYOUT, VERSION, ProtocolError, parse_pose, state_to_json
 from envs.real.safety import SafetyError, SafetyLimits, Watchdog
 
 logger = logging.getLogger(__name__)
@@ -37,6 +37,7 @@ class ArmDriver(ABC):
     """What a server needs from one arm; the server calls it under one lock, never concurrently."""
 
     name: str = "arm"
+    task: str = ""  # the env id whose scene this arm serves (e.g. "tennis_ball_pnp_v0"): it must be declared
     control_hz: float = 10.0
     realtime: bool = True  # True: the arm moves in real time, the client paces its commands at control_hz
     sim: bool = False  # does `extras()` carry the sim's ground truth?
@@ -150,6 +151,11 @@ class RobotServer:
         extra_routes: list[Route] | None = None,
         lock: threading.RLock | None = None,
     ):
+        if not getattr(driver, "task", ""):
+            raise ValueError(
+                f"driver {type(driver).__name__} declares no task: set its `task` to the env id whose scene it "
+                "serves (e.g. 'tennis_ball_pnp_v0'), so a client training another task is refused"
+            )
         self.driver, self.limits, self.token = driver, limits, token or None
         self.cameras = dict(cameras or {})
         self.lock = lock or threading.RLock()  # around every driver call (the sim's cameras share it)
@@ -167,10 +173,15 @@ class RobotServer:
             Route("/stream/{name}", self.stream, methods=["GET"]),
             *(extra_routes or []),
         ]
-        self.app = Starlette(routes=routes)
+        self.app = Starlette(routes=routes, exception_handlers={404: self._not_found, 405: self._not_found})
         self.app.add_middleware(_TokenMiddleware, server=self)
 
     # ------------------------------------------------------------ helpers
+    async def _not_found(self, request: Request, exc) -> JSONResponse:
+        """An unknown route (or method) answers the protocol's JSON error, not a text page."""
+        status = getattr(exc, "status_code", 404)
+        return self._error(status, f"no route {request.method} {request.url.path} (protocol v{VERSION})")
+
     def _on_watchdog(self) -> None:
         with self.lock:
             if self.held or self.stopped:
@@ -234,6 +245,8 @@ class RobotServer:
             {
                 "protocol": VERSION,
                 "robot": d.name,
+                "task": d.task,
+                "layout": LAYOUT,
                 "control_hz": d.control_hz,
                 "realtime": d.realtime,
                 "sim": d.sim,

@@ -41,7 +41,7 @@ class SimDriver(ArmDriver):
     def __init__(self, env_id: str, realtime: bool = False):
         self.env = envs.make(env_id, obs_mode="state")
         self.world, self.robot = self.env.world, self.env.robot
-        self.name, self.realtime = f"sim:{env_id}", bool(realtime)
+        self.name, self.task, self.realtime = f"sim:{env_id}", env_id, bool(realtime)
         self.control_hz = float(self.robot.control_hz)
         self.expert = envs.make_expert(self.env)
         self.world.begin_episode(np.random.default_rng(0))
@@ -151,15 +151,21 @@ def build_server(
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m envs.real.sim_server", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(
+        prog="python -m envs.real.sim_server",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
     p.add_argument("--env", required=True, choices=envs.ENV_IDS, help="the task to serve")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (not loopback: needs --token)")
-    p.add_argument("--port", type=int, default=8765)
-    p.add_argument("--token", default=os.environ.get("HARC_ROBOT_TOKEN", ""), help="required in every request")
+    p.add_argument("--port", type=int, default=8765, help="TCP port of the robot server")
+    p.add_argument("--token", default=None, help="required in every request (default: $HARC_ROBOT_TOKEN, never shown)")
     p.add_argument("--realtime", action="store_true", help="tell clients to pace at the control rate, as for an arm")
     p.add_argument("--camera-size", type=int, default=64, help="px of the served camera frames")
-    p.add_argument("--camera-fps", type=float, default=30.0)
+    p.add_argument("--camera-fps", type=float, default=30.0, help="frames per second of each camera thread")
     args = p.parse_args(argv)
+    if args.token is None:
+        args.token = os.environ.get("HARC_ROBOT_TOKEN", "")
     server = build_server(args.env, args.token or None, args.realtime, args.camera_size, args.camera_fps)
     try:
         thread = ServerThread(server, args.host, args.port)

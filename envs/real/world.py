@@ -13,7 +13,7 @@ import numpy as np
 
 from envs.interfaces import Camera, World
 from envs.real.cameras import CameraReader, CameraSpec
-from envs.real.client import HttpRobot, RobotClient
+from envs.real.client import HttpRobot, RobotClient, RobotError
 from envs.real.safety import SafetyLimits
 from envs.sim.geometry import mat_to_quat
 from envs.tasks.base import Task, band_potential
@@ -47,6 +47,12 @@ class RealWorld(World):
         self.task = task
         self.client = RobotClient(robot_url, token=token)
         self.robot = HttpRobot(self.client, limits_for(task))
+        served, wanted = self.robot.health.get("task"), f"{task.name}_v0"
+        if served != wanted:
+            raise RobotError(
+                f"the robot server at {self.client.url} serves {served!r}, not {wanted!r}: start it for "
+                f"{wanted} (python -m envs.real.sim_server --env {wanted}, or your driver's task)"
+            )
         self.has_ground_truth = bool(self.robot.health.get("sim"))
         self.has_objects = self.has_ground_truth or "objects" in self.client.request("GET", "/state")
         self._camera_sources = self._parse_cameras(cameras)

@@ -12,8 +12,9 @@ import torch
 from torch import nn
 
 from harc_marl.agents.base import AgentSpec, frozen
+from harc_marl.agents.hybrid import JOINT_CRITIC_ONLY
+from harc_marl.agents.nets import Critic, GripperActor, ObservationEncoder
 from harc_marl.config import AgentConfig, critic_norm
-from harc_marl.nets import Critic, GripperActor, ObservationEncoder
 
 
 class GraspCritic(GripperActor):
@@ -21,7 +22,24 @@ class GraspCritic(GripperActor):
 
 
 class HILSERL:
+    # a DQN gripper that acts greedily on its own critic, one arm head: HARC's choices do not apply
+    ignored_fields = (
+        *JOINT_CRITIC_ONLY,
+        "arm_grasp_value_coef",
+        "grasp_value_coef",
+        "gripper_update_every",
+        "gripper_collect",
+        "gripper_joint_obs",
+        "actor_ensemble_agg",
+        "terminal_potential_zero",
+        "grasp_reward_coef",
+        "target_entropy_d",
+        "critic_trunk",
+    )
     gripper_is_critic = True  # trained by the critic optimizer, Polyak target, acts greedily
+
+    def configure(self, cfg: AgentConfig) -> None:
+        pass
 
     def gripper_input_keys(self, spec: AgentSpec) -> tuple[str, ...]:
         return spec.all_keys  # not decentralized: the grasp critic reads both agents' keys

@@ -21,7 +21,7 @@ class ClassifierSuccess:
     while the gripper is commanded open."""
 
     def __init__(self, path: str, consecutive: int = 3):
-        from harc_marl.classifier import SuccessClassifier  # torch only where a classifier is used
+        from harc_marl.hil.classifier import SuccessClassifier  # torch only where a classifier is used
 
         if consecutive < 1:
             raise ValueError(f"consecutive must be >= 1, got {consecutive}")
@@ -58,7 +58,7 @@ class HumanSuccess:
         self._pressed = threading.Event()
         self._listener = None
         if listen:
-            from harc_marl.teleop import DeviceUnavailable
+            from harc_marl.hil.teleop import DeviceUnavailable
 
             try:
                 from pynput import keyboard

@@ -31,7 +31,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
-import json
 import os
 import threading
 import time
@@ -43,9 +42,10 @@ from pathlib import Path
 
 import torch
 
-from harc_marl.agents.core import AgentSpec, Policy
-from harc_marl.config import AgentConfig
-from harc_marl.loop import ActorWorker
+from harc_marl.agents.core import AgentSpec
+from harc_marl.agents.policy import Policy
+from harc_marl.config import AgentConfig, parse_resources
+from harc_marl.runtime.loop import ActorWorker
 
 INSTALL_HINT = 'pip install "harc-marl[ray]"'
 
@@ -57,22 +57,6 @@ def require_ray():
     except ImportError as err:
         raise SystemExit(f"--actors needs Ray, which is not installed: {INSTALL_HINT}") from err
     return ray
-
-
-def parse_resources(text: str) -> dict[str, float]:
-    """`--actor-resources '{"sim": 1}'` -> {"sim": 1.0}; a clear error for anything else."""
-    if not text:
-        return {}
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as err:
-        raise ValueError(f"actor_resources must be a JSON object like '{{\"sim\": 1}}', got {text!r}") from err
-    if not isinstance(value, dict) or not all(
-        isinstance(k, str) and isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0
-        for k, v in value.items()
-    ):
-        raise ValueError(f"actor_resources must map resource names to positive numbers, got {text!r}")
-    return {k: float(v) for k, v in value.items()}
 
 
 # ---------------------------------------------------------------------- the actor side
@@ -437,7 +421,7 @@ def make_pool(cfg, run_dir, spec: AgentSpec, make_env: Callable, make_expert: Ca
     On a cluster (`--ray-address auto|HOST:PORT`): actors are named after the run directory and detached,
     so a learner restarted with `--resume` reconnects to them; `actor_resources` places them (e.g. on
     the node started with `ray start --resources '{"robot_ur5e": 1}'`)."""
-    from harc_marl.operator import make_operator
+    from harc_marl.hil.operator import make_operator
 
     ray = require_ray()
     t = cfg.train

@@ -45,7 +45,7 @@ class TeleopEvent:
 
 
 class TeleopOperator:
-    """The operator interface of `harc_marl.operator` over a device's events."""
+    """The operator interface of `harc_marl.hil.operator` over a device's events."""
 
     def __init__(self, device, deadzone: float = 0.05, scale: float = 1.0, hold: bool = False):
         if not 0.0 <= deadzone < 1.0:
@@ -277,6 +277,24 @@ class SpaceMouseDevice:
 
 
 DEVICES = {"keyboard": KeyboardDevice, "gamepad": GamepadDevice, "spacemouse": SpaceMouseDevice}
+
+
+DEVICE_PACKAGES = {
+    "keyboard": ("pynput", "keyboard"),
+    "gamepad": ("pygame", "gamepad"),
+    "spacemouse": ("pyspacemouse", "spacemouse"),
+}
+
+
+def require_device_package(kind: str) -> None:
+    """Refuse a device whose package is not installed, before anything is recorded (DeviceUnavailable)."""
+    import importlib.util
+
+    if kind not in DEVICES:
+        raise ValueError(f"unknown teleop device {kind!r}; known: {', '.join(DEVICES)}")
+    module, extra = DEVICE_PACKAGES[kind]
+    if importlib.util.find_spec(module) is None:
+        raise DeviceUnavailable(f'{kind} teleop needs {module}: pip install "harc-marl[{extra}]"')
 
 
 def open_device(kind: str):

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harc_marl.safe_io import open_npz
+from harc_marl.data.safe_io import open_npz
 
 FORMAT = "harc-replay"
 VERSION = 1

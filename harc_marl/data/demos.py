@@ -4,7 +4,7 @@ One `.npz` (loaded with `allow_pickle=False`) holding:
 - `header`: UTF-8 JSON as uint8 — format, version, env_id, env_options (the env's constructor arguments), obs_spec
   {key: [shape, dtype]}, arm_keys, gripper_keys, episodes, transitions;
 - `frame/<key>`: every observation of every episode, episode after episode (T + 1 frames each);
-- `field/<name>`: per-transition arrays of `harc_marl.replay.FIELDS`, episodes concatenated;
+- `field/<name>`: per-transition arrays of `harc_marl.data.replay.FIELDS`, episodes concatenated;
 - `episode_lengths`: int64, transitions per episode.
 """
 
@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from harc_marl.replay import FIELDS, ReplayBuffer
-from harc_marl.safe_io import open_npz
+from harc_marl.data.replay import FIELDS, ReplayBuffer
+from harc_marl.data.safe_io import open_npz
 
 FORMAT, VERSION = "harc-demos", 1
 

@@ -207,11 +207,11 @@ def with_task_defaults(cfg: OperatorConfig, defaults: dict) -> OperatorConfig:
 
 def make_operator(kind: str, cfg: OperatorConfig, make_expert, env):
     """The run's operator for `env`: `scripted` (the task's expert behind `ScriptedOperator`), `none`, or a
-    teleop device (`keyboard`, `gamepad`, `spacemouse`: `harc_marl.teleop`, DESIGN §6)."""
+    teleop device (`keyboard`, `gamepad`, `spacemouse`: `harc_marl.hil.teleop`, DESIGN §6)."""
     if kind == "scripted":
         return ScriptedOperator(make_expert(env), cfg, max_steps=getattr(env, "max_cycles", None))
     if kind == "none":
         return NoOperator()
-    from harc_marl.teleop import TeleopOperator, open_device
+    from harc_marl.hil.teleop import TeleopOperator, open_device
 
     return TeleopOperator(open_device(kind))

@@ -12,8 +12,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from harc_marl import checkpoint
-from harc_marl.nets import SmallCNN, SpatialEmbedding
+from harc_marl.agents.nets import SmallCNN, SpatialEmbedding
+from harc_marl.data import checkpoint
 
 FORMAT = "harc-success-classifier"
 
@@ -140,7 +140,7 @@ def train_classifier(
     log=print,
 ) -> SuccessNet:
     """Fit a `SuccessNet` with a class-balanced BCE loss (successes are the rarer frames) and random shifts."""
-    from harc_marl.augment import random_shift
+    from harc_marl.agents.augment import random_shift
 
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)

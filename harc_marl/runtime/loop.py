@@ -12,8 +12,9 @@ from typing import Protocol
 
 import numpy as np
 
-from harc_marl.agents.core import AgentCore, Policy
-from harc_marl.replay import MixedSampler, ReplayBuffer
+from harc_marl.agents.core import AgentCore
+from harc_marl.agents.policy import Policy
+from harc_marl.data.replay import MixedSampler, ReplayBuffer
 
 logger = logging.getLogger(__name__)
 

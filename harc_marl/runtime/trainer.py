@@ -11,6 +11,7 @@ import dataclasses
 import json
 import shutil
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -20,16 +21,17 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from harc_marl import checkpoint
-from harc_marl.agents.core import AgentCore, AgentSpec, NonFiniteLossError, Policy, resolve_device, to_torch
+from harc_marl.agents.core import AgentCore, AgentSpec, NonFiniteLossError, resolve_device, to_torch
+from harc_marl.agents.policy import Policy
 from harc_marl.config import RunConfig, validate
-from harc_marl.demos import load_demos
-from harc_marl.loop import ActorWorker, InProcessTransport, Learner
-from harc_marl.metrics import MetricMeans, MetricsLogger, RunningAverage, expert_episodes, truncate_jsonl
-from harc_marl.operator import make_operator, with_task_defaults
-from harc_marl.replay import MixedSampler, ReplayBuffer
-from harc_marl.rollout import run_episode
-from harc_marl.safe_io import open_npz
+from harc_marl.data import checkpoint
+from harc_marl.data.demos import load_demos
+from harc_marl.data.replay import MixedSampler, ReplayBuffer
+from harc_marl.data.safe_io import open_npz
+from harc_marl.hil.operator import make_operator, with_task_defaults
+from harc_marl.runtime.loop import ActorWorker, InProcessTransport, Learner
+from harc_marl.runtime.metrics import MetricMeans, MetricsLogger, RunningAverage, expert_episodes, truncate_jsonl
+from harc_marl.runtime.rollout import run_episode
 
 CKPT = "checkpoint.pt"
 
@@ -64,8 +66,24 @@ def spec_from_env(env) -> tuple[AgentSpec, dict]:
     return spec, obs_spec
 
 
-def evaluate(policy: Policy, env, episodes: int, seed: int, deterministic_arm: bool = False) -> dict:
-    """Success over `episodes` episodes without interventions; arm sampled (or its mean), gripper greedy (§5)."""
+class EvaluationStopped(Exception):  # noqa: N818 - a stop request, not an error
+    """A stop signal came during an evaluation: it ends after the current step, unlogged."""
+
+
+def evaluate(
+    policy: Policy,
+    env,
+    episodes: int,
+    seed: int,
+    deterministic_arm: bool = False,
+    stop=None,
+    progress=None,
+    videos: int = 0,
+) -> dict:
+    """Success over `episodes` episodes without interventions; arm sampled (or its mean), gripper greedy (§5).
+    `videos`: the first that many episodes' frames (render camera beside wrist) in the result's `videos`."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
     successes, steps = 0, []
     outcomes = dict.fromkeys(OUTCOMES, 0)
     saved = policy.generator.get_state()
@@ -76,12 +94,24 @@ def evaluate(policy: Policy, env, episodes: int, seed: int, deterministic_arm: b
         return {"arm": a_c, "gripper": a_d}
 
     stages: list[float] = []
+    clips: list[list[np.ndarray]] = []
+    recorder = None
 
     def reached(obs: dict, info: dict, *_) -> None:  # on reset and after each step: the stage reached
         stages.append(float(info.get("stage", 0.0)))
+        if recorder is not None:
+            recorder.capture()
+        if stop is not None and stop.signal is not None:
+            raise EvaluationStopped
 
     for i in range(episodes):
         stages.clear()
+        if i < videos:
+            from harc_marl.runtime.video import EpisodeFrames
+
+            recorder = EpisodeFrames(env)
+        else:
+            recorder = None
         info, n = run_episode(
             env, act, seed=seed + i, on_reset=reached, on_step=lambda obs, _a, _r, _te, _tr, info: reached(obs, info)
         )
@@ -89,13 +119,21 @@ def evaluate(policy: Policy, env, episodes: int, seed: int, deterministic_arm: b
         successes += int(success)
         outcomes[episode_outcome(max(stages), success)] += 1
         steps.append(n)
+        if recorder is not None:
+            recorder.close()
+            clips.append(recorder.frames)
+        if progress is not None:
+            progress(i + 1, episodes)
     policy.generator.set_state(saved)
-    return {
+    out = {
         "success_rate": successes / episodes,
         "episodes": episodes,
         "mean_steps": float(np.mean(steps)),
         **{f"outcome/{k}": v for k, v in outcomes.items()},
     }
+    if videos:
+        out["videos"] = clips
+    return out
 
 
 OUTCOMES = ("never_grasped", "grasped_not_placed", "placed_not_finished", "success")
@@ -137,7 +175,9 @@ class RunInterrupted(SystemExit):
 
 
 class StopSignals:
-    """Within the block, SIGINT and SIGTERM only set `signal`; the loop stops after its current step."""
+    """Within the block, SIGINT and SIGTERM only set `signal`; the loop (or an evaluation) stops after its
+    current step and writes a checkpoint. A second signal stops at once (KeyboardInterrupt), the last
+    checkpoint written is then the one to resume from."""
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -146,6 +186,8 @@ class StopSignals:
         self._old: dict = {}
 
     def _handle(self, signum, frame) -> None:
+        if self.signal is not None:
+            raise KeyboardInterrupt
         self.signal = signum
 
     def __enter__(self) -> StopSignals:
@@ -210,9 +252,10 @@ class Trainer:
         self.env_step = 0
         self.episodes_done = 0
         self.pool, self._pool_state = None, None
+        self._previous_buffers: dict[str, str] = {}  # the buffer files of the last checkpoint written
         self._elapsed_base, self._t0 = 0.0, time.perf_counter()  # wall seconds of training, across resumes
         if t.actors:  # DESIGN §9: Ray actor processes collect, this process learns
-            from harc_marl.distributed import make_pool
+            from harc_marl.runtime.distributed import make_pool
 
             self.pool = make_pool(cfg, self.run_dir, self.spec, make_env, make_expert)
 
@@ -243,15 +286,18 @@ class Trainer:
             "episodes_done": self.episodes_done,
             "elapsed_s": self.elapsed(),
         }
-        checkpoint.save(self.run_dir / CKPT, payload)
+        checkpoint.save(self.run_dir / CKPT, payload, keep_previous=True)
         if self.pool is not None:
             self.pool.mark_durable()
+        keep = {*files.values(), *self._previous_buffers.values()}  # this checkpoint's and the previous one's
         for old in [*self.run_dir.glob("demo_buffer_*.npz"), *self.run_dir.glob("policy_buffer_*.npz")]:
-            if old.name not in files.values():
+            if old.name not in keep:
                 old.unlink()
+        self._previous_buffers = files
 
     def load_checkpoint(self) -> None:
         ck = checkpoint.load_run_checkpoint(self.run_dir / CKPT, map_location=self.device)
+        self._previous_buffers = dict(ck["buffers"])
         if AgentSpec.from_dict(ck["spec"]) != self.spec:
             raise ValueError("checkpoint was made for different observation shapes than this env's")
         self.demo_buf = ReplayBuffer.load(self.run_dir / ck["buffers"]["demo"])
@@ -290,6 +336,7 @@ class Trainer:
         kept: list[dict] = []
         if self.resume:
             self.load_checkpoint()
+            self.say(f"resuming {self.run_dir} from env step {self.env_step} of {t.steps}")
             if t.steps < self.env_step:
                 raise ValueError(
                     f"--steps {t.steps} is below the checkpoint's step {self.env_step}: pass --steps >= {self.env_step}"
@@ -300,6 +347,7 @@ class Trainer:
             shutil.rmtree(self.run_dir / "tb", ignore_errors=True)  # rebuilt below from the kept records
         (self.run_dir / "config.json").write_text(json.dumps(self.cfg.to_dict(), indent=2))
         logger = MetricsLogger(self.run_dir)
+        self._logger = logger
         for r in kept:
             logger.log_tensorboard(r["kind"], r["step"], {k: v for k, v in r.items() if k not in ("kind", "step")})
         evaluated = {r["step"] for r in kept if r["kind"] == "eval"}
@@ -308,6 +356,7 @@ class Trainer:
             if self.env_step // t.eval_every > last // t.eval_every:
                 logger.log("eval", self.env_step, self._evaluate())
         with StopSignals() as stop:
+            self._stop = stop
             return self._train(logger, stop)
 
     def _train(self, logger: MetricsLogger, stop: StopSignals) -> dict:
@@ -324,6 +373,7 @@ class Trainer:
                 dynamic_ncols=True,
             )
         self._means = MetricMeans()
+        self._bar = bar
         self._t0 = time.perf_counter()
         self._t_log, self._it_log = time.perf_counter(), self.core.iterations
         try:
@@ -341,10 +391,14 @@ class Trainer:
         finally:
             if bar is not None:
                 bar.close()
+            self._bar = None
             if self.pool is not None:
                 self.pool.shutdown()
         self.save_checkpoint()
-        result = self._evaluate()
+        try:
+            result = self._evaluate()
+        except EvaluationStopped:  # the checkpoint above is the end of training; --resume redoes this evaluation
+            self._interrupt(logger, stop, checkpoint=False)
         logger.log("eval", self.env_step, result)
         result.update(
             env=t.env,
@@ -383,7 +437,7 @@ class Trainer:
     def _loop_actors(self, logger: MetricsLogger, stop: StopSignals, bar) -> None:
         """`--actors N` (DESIGN §9): Ray actors collect; this process files whole episodes and updates,
         at most one learner iteration per stored env step (as in-process), never waiting on an actor."""
-        from harc_marl.distributed import ActorFailedError
+        from harc_marl.runtime.distributed import ActorFailedError
 
         t, pool = self.cfg.train, self.pool
         pool.start(self.core.actor_weights(), self.core.iterations, self._pool_state)
@@ -474,12 +528,16 @@ class Trainer:
         if crossed(t.checkpoint_every):
             self.save_checkpoint()
         if crossed(t.eval_every) and step < t.steps:
-            logger.log("eval", step, self._evaluate())
+            try:
+                logger.log("eval", step, self._evaluate())
+            except EvaluationStopped:  # --resume redoes the evaluation that was due
+                self._interrupt(logger, stop)
         if stop.signal is not None and self.pool is None:
             self._interrupt(logger, stop)
 
-    def _interrupt(self, logger: MetricsLogger, stop: StopSignals) -> None:
-        self.save_checkpoint()
+    def _interrupt(self, logger: MetricsLogger, stop: StopSignals, checkpoint: bool = True) -> None:
+        if checkpoint:
+            self.save_checkpoint()
         logger.log("interrupted", self.env_step, {"signal": stop.signal})
         logger.close()
         raise RunInterrupted(self.env_step, stop.signal, self.run_dir)
@@ -529,14 +587,52 @@ class Trainer:
             self.env.agents = []
         return result
 
+    def _write_videos(self, clips: list, fps: float) -> None:
+        """The evaluation's first episodes as mp4 under videos/ and as TensorBoard videos (eval/video_<i>)."""
+        from harc_marl.runtime.video import add_tensorboard_video, write_mp4
+
+        for i, frames in enumerate(clips):
+            write_mp4(self.run_dir / "videos" / f"eval_{self.env_step:09d}_ep{i}.mp4", frames, fps)
+            tb = getattr(getattr(self, "_logger", None), "_tb", None)
+            if tb is not None:
+                add_tensorboard_video(tb, f"eval/video_{i}", frames, self.env_step, fps)
+
+    def say(self, message: str) -> None:
+        """A progress line: above the progress bar, or on stderr when there is none."""
+        bar = getattr(self, "_bar", None)
+        if bar is not None:
+            bar.write(message, file=sys.stderr)
+        else:
+            print(message, file=sys.stderr, flush=True)
+
     def _evaluate_on(self, env, t) -> dict:
+        n, bar, stop = t.eval_episodes, getattr(self, "_bar", None), getattr(self, "_stop", None)
+        self.say(f"env step {self.env_step}: evaluating {n} episodes with the arm sampled, {n} with its mean")
+
+        def progress(part: int):
+            def show(done: int, total: int) -> None:
+                if bar is not None:
+                    bar.set_description_str(f"evaluating {part * total + done}/{2 * total}")
+
+            return show
+
         try:
-            sampled = evaluate(self.policy_for_eval(), env, t.eval_episodes, seed=10_000 + t.seed * 1000)
+            seed = 10_000 + t.seed * 1000
+            sampled = evaluate(
+                self.policy_for_eval(), env, n, seed=seed, stop=stop, progress=progress(0), videos=t.eval_video
+            )
+            self._write_videos(sampled.pop("videos", []), getattr(getattr(env, "robot", None), "control_hz", 10.0))
             det = evaluate(
-                self.policy_for_eval(), env, t.eval_episodes, seed=10_000 + t.seed * 1000, deterministic_arm=True
+                self.policy_for_eval(), env, n, seed=seed, deterministic_arm=True, stop=stop, progress=progress(1)
             )
         finally:
             env.close()
+            if bar is not None:
+                bar.set_description_str(f"{self.cfg.agent.method} {t.env}")
+        self.say(
+            f"env step {self.env_step}: eval success {sampled['success_rate']:.2f} "
+            f"(deterministic arm {det['success_rate']:.2f})"
+        )
         return {
             "elapsed_s": self.elapsed(),
             "success_rate": sampled["success_rate"],

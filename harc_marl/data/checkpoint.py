@@ -36,8 +36,15 @@ def from_saveable(obj):
     return obj
 
 
-def save(path: str | os.PathLike, payload: dict) -> None:
-    """torch.save to a temp file in the same folder, fsync, then rename over `path`."""
+def previous(path: str | os.PathLike) -> Path:
+    """Where `save(..., keep_previous=True)` keeps the checkpoint it replaced: checkpoint.prev.pt."""
+    path = Path(path)
+    return path.with_name(path.stem + ".prev" + path.suffix)
+
+
+def save(path: str | os.PathLike, payload: dict, keep_previous: bool = False) -> None:
+    """torch.save to a temp file in the same folder, fsync, then rename over `path`; with `keep_previous`
+    the file it replaces becomes `previous(path)` (a fallback if the new one is ever damaged)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
@@ -45,6 +52,8 @@ def save(path: str | os.PathLike, payload: dict) -> None:
         torch.save(payload, f)
         f.flush()
         os.fsync(f.fileno())
+    if keep_previous and path.exists():
+        os.replace(path, previous(path))
     os.replace(tmp, path)
 
 

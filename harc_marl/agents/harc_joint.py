@@ -1,0 +1,164 @@
+"""The paper's centralized critic: one two-head critic on the joint action (DESIGN §3.2, §3.3), the
+`harc_joint` and `harc_paper` methods (`decomposed=False`: `harc_joint_no_hra`, one head on r_task + r_grasp).
+
+Q^k_i(s, a_c, d) for heads k (task, grasp), members i, all three gripper actions d at once. Its open
+choices are config flags: `arm_grasp_value_coef` (lambda_g in the arm's objective, apart from the
+gripper's `grasp_value_coef`), `grasp_head` (direct, or -Phi(s) + a learned residual), `arm_objective`
+(under the gripper's p, or at the batch's executed a_d), `gripper_objective` (at a fresh a_c or the
+executed one), `critic_gripper_input` (three outputs, or a_d one-hot as an input), `next_gripper_value`
+(the expectation under p', the greedy action on p' or on the target critic, or the data's next a_d),
+`gripper_entropy_backup`, `critic_trunk`.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F  # noqa: N812
+from torch import nn
+
+from harc_marl.agents.base import AgentSpec, frozen
+from harc_marl.agents.hybrid import JOINT_CRITIC_ONLY, HybridActors
+from harc_marl.agents.nets import Critic, ObservationEncoder
+from harc_marl.config import AgentConfig, critic_norm
+
+
+class JointHARC(HybridActors):
+    """One critic over the joint action, both actors climb it (DESIGN §3.2, §3.3)."""
+
+    own_choices = JOINT_CRITIC_ONLY
+
+    def build_critics(self, spec: AgentSpec, cfg: AgentConfig, enc: ObservationEncoder) -> nn.ModuleDict:
+        masks = None
+        if cfg.grasp_head_input == "wrist" and self.decomposed:
+            mask = torch.cat([torch.full((enc.dims[k],), float(k in spec.gripper_keys)) for k in spec.all_keys])
+            masks = {"grasp": mask}
+        n_d = spec.num_gripper_actions
+        as_input = cfg.critic_gripper_input == "input"
+        critic = Critic(
+            enc.dim(spec.all_keys),
+            spec.action_dim + (n_d if as_input else 0),
+            self.heads,
+            cfg.ensemble_size,
+            cfg.hidden_dim,
+            1 if as_input else n_d,
+            critic_norm(cfg),
+            masks,
+            shared_trunk=cfg.critic_trunk == "shared",
+        )
+        return nn.ModuleDict({"critic": critic})
+
+    def q_values(self, core, critic: nn.Module, z: torch.Tensor, a_c: torch.Tensor, phi: torch.Tensor):
+        """Q^k_i(s, a_c, d) for every head k, member i and gripper action d: (H, E, B, 3).
+
+        `critic_gripper_input="input"` evaluates the critic once per d on [z, a_c, onehot(d)];
+        `grasp_head="residual"` adds -Phi(s) to the grasp head's output (its fixed point built in)."""
+        cfg, n_d = core.cfg, core.spec.num_gripper_actions
+        if cfg.critic_gripper_input == "input":
+            batch = z.shape[0]
+            onehot = torch.eye(n_d, device=z.device, dtype=z.dtype).expand(batch, n_d, n_d)
+            zz = z.unsqueeze(1).expand(batch, n_d, z.shape[-1]).reshape(batch * n_d, -1)
+            aa = torch.cat([a_c.unsqueeze(1).expand(batch, n_d, a_c.shape[-1]), onehot], -1).reshape(batch * n_d, -1)
+            q = critic(zz, aa).reshape(len(self.heads), cfg.ensemble_size, batch, n_d)
+        else:
+            q = critic(z, a_c)
+        if cfg.grasp_head == "residual" and self.decomposed:
+            q = torch.cat([q[:1], q[1:] - phi[None, None, :, None]])
+        return q
+
+    def critic_loss(self, core, b: dict):
+        cfg, keys = core.cfg, core.spec.all_keys
+        with torch.no_grad():
+            a_next, logp_next, p_next, logp_d_next, z_next = self._next_state(core, b)
+            q_next = self.q_values(core, core.target_critics["critic"], z_next, a_next, b["next_potential"])
+            q_next = core.target_min(q_next)  # m^k(d): (H, B, 3)
+            alpha_c, alpha_d = core.alpha_c(), core.alpha_d()
+            mask = core.bootstrap_mask(b)
+            weights, entropy = self.next_gripper_weights(core, p_next, logp_d_next, q_next, b)
+            entropy_term = alpha_d * entropy if cfg.gripper_entropy_backup else torch.zeros_like(entropy)
+            v_first = (weights * q_next[0]).sum(-1) + entropy_term
+            if cfg.entropy_backup:
+                v_first = v_first - alpha_c * logp_next
+            r_grasp = core.grasp_reward(b)
+            if self.decomposed:
+                v_grasp = (weights * q_next[1]).sum(-1)
+                targets = torch.stack([b["r_task"] + cfg.gamma * mask * v_first, r_grasp + cfg.gamma * mask * v_grasp])
+            else:
+                targets = (b["r_task"] + r_grasp + cfg.gamma * mask * v_first)[None]
+        z = core.cat(core.encode(b["obs"]), keys)
+        q_all = self.q_values(core, core.critics["critic"], z, b["a_c"], b["potential"])  # (H, E, B, 3)
+        index = b["a_d"].long()[None, None, :, None].expand(*q_all.shape[:3], 1)
+        q = q_all.gather(-1, index).squeeze(-1)  # (H, E, B)
+        per_head = ((q - targets[:, None]) ** 2).mean(dim=(1, 2))
+        losses = {f"critic_{h}": per_head[i] for i, h in enumerate(self.heads)}
+        metrics = {f"q/{h}": q[i].mean().detach() for i, h in enumerate(self.heads)}
+        metrics.update({f"target/{h}": targets[i].mean() for i, h in enumerate(self.heads)})
+        metrics["diag/gripper_entropy_in_target"] = (cfg.gamma * mask * entropy_term).mean()
+        metrics.update(self.partner_swap(b, p_next, q_next[0]))
+        if self.decomposed:  # the grasp head's exact value is <= -Phi(s) (DESIGN §3.3): how far it breaks that
+            excess = q[1].detach().mean(0) + b["potential"]
+            metrics["bound/q_grasp_plus_phi"] = excess.mean()
+            metrics["bound/q_grasp_plus_phi_above_0"] = (excess > 0).float().mean()
+        return losses, metrics
+
+    @staticmethod
+    def next_gripper_weights(core, p_next, logp_d_next, q_next, b: dict):
+        """How V(s') weighs the next gripper actions, and the entropy term the task head backs up.
+
+        `expected` (DESIGN §3.2): p'(d) and H(p'); `policy_greedy`: one-hot argmax p'; `critic_greedy`:
+        one-hot argmax_d of m^task(d) + lambda_g m^grasp(d) (a greedy backup has no entropy term);
+        `data`: the gripper action the data executed at s' (MADDPG's partner from the buffer), no entropy
+        term, falling back to `expected` where the stored episode ends at s'."""
+        choice = core.cfg.next_gripper_value
+        entropy = -(p_next * logp_d_next).sum(-1)
+        if choice == "expected":
+            return p_next, entropy
+        if choice == "data":
+            has = b["has_next"][:, None]
+            data = F.one_hot(b["next_a_d"].long(), p_next.shape[-1]).to(p_next.dtype)
+            return has * data + (1 - has) * p_next, (1 - has[:, 0]) * entropy
+        if choice == "policy_greedy":
+            best = p_next.argmax(-1)
+        else:
+            mix = q_next[0] + core.cfg.grasp_value_coef * q_next[1] if q_next.shape[0] > 1 else q_next[0]
+            best = mix.argmax(-1)
+        return F.one_hot(best, p_next.shape[-1]).to(p_next.dtype), torch.zeros_like(p_next[:, 0])
+
+    def task_value(self, core, obs: dict) -> torch.Tensor:
+        """V_task(s) = sum_d p(d) mean_i Q^task_i(s, mu_c(s), d) at the arm's mean action (B,): a probe (§5)."""
+        feats, z, a_c = core.mean_arm_action(obs)
+        p = F.softmax(core.gripper(core.cat(feats, self.gripper_input_keys(core.spec))), dim=-1)
+        q = self.q_values(core, core.critics["critic"], z, a_c, torch.zeros_like(z[:, 0]))
+        return (p * q[0].mean(dim=0)).sum(-1)
+
+    def gripper_values(self, core, feats: dict) -> torch.Tensor:
+        """The values the gripper actor climbs, Q_mix(s, mu_c(s), d) at the arm's mean action (B, 3)."""
+        z = core.cat(feats, core.spec.all_keys)
+        a_c, _ = core.arm_actor.sample(core.cat(feats, core.spec.arm_keys), deterministic=True)
+        return self.q_mix(core, self.q_values(core, core.critics["critic"], z, a_c, torch.zeros_like(z[:, 0])))
+
+    def arm_head_values(self, core, feats: dict, a_c: torch.Tensor) -> torch.Tensor:
+        """Each head's value of the arm action a_c, the ensemble mean, under the gripper's p (H, B)."""
+        z = core.cat(feats, core.spec.all_keys)
+        q = self.q_values(core, core.critics["critic"], z, a_c, torch.zeros_like(z[:, 0])).mean(dim=1)
+        return (self.gripper_probs(core, feats)[None] * q).sum(-1)
+
+    def actor_losses(self, core, b: dict):
+        with torch.no_grad():
+            feats = core.encode(b["obs"])  # stop-grad features: actors never train the encoder
+        z = core.cat(feats, core.spec.all_keys)
+        a_c, logp_c, p, logp_d = self._policies(core, feats)
+        with frozen(core.critics):
+            q = self.q_values(core, core.critics["critic"], z, a_c, b["potential"])
+        q_arm = self.q_mix(core, q, core.cfg.arm_grasp_value_coef)
+        if core.cfg.gripper_objective == "executed":  # MADDPG: the partner's action from the batch
+            with torch.no_grad():
+                q = self.q_values(core, core.critics["critic"], z, b["a_c"], b["potential"])
+        q_gripper = self.q_mix(core, q)
+        return self.hybrid_actor_losses(core, logp_c, p, logp_d, self.arm_value(core, q_arm, p, b), q_gripper)
+
+    @staticmethod
+    def arm_value(core, q_arm: torch.Tensor, p: torch.Tensor, b: dict) -> torch.Tensor:
+        """What the arm climbs (B,): sum_d sg(p(d)) Q_mix(d) (DESIGN §3.3), or Q_mix at the batch's a_d."""
+        if core.cfg.arm_objective == "executed":
+            return q_arm.gather(-1, b["a_d"].long()[:, None]).squeeze(-1)
+        return (p.detach() * q_arm).sum(-1)

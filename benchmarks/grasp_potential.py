@@ -22,12 +22,12 @@ import argparse
 import numpy as np
 
 import envs
+from envs.interfaces import CLOSE, OPEN, STAY
 from envs.sim.geometry import euler_xyz_to_mat, rotation_error, yaw_mat
 from harc_marl.cli import HelpFormatter
 from harc_marl.runtime.rollout import run_episode
 
 FAKE_TARGET, REAL_TARGET = 0.1, 0.9
-OPEN, STAY, CLOSE = 0, 1, 2
 
 
 def _action(env, pos, mat, gripper: int) -> dict:

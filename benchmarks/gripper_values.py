@@ -28,14 +28,13 @@ import torch
 import torch.nn.functional as F  # noqa: N812
 
 import envs
+from envs.interfaces import CLOSE, OPEN, STAY
 from harc_marl.agents import AgentCore
 from harc_marl.cli import HelpFormatter
 from harc_marl.config import RunConfig
 from harc_marl.runtime.rollout import run_episode
 from harc_marl.runtime.trainer import load_run
 from trainers.common import make_env
-
-OPEN, STAY, CLOSE = 0, 1, 2
 
 
 def load_core(run_dir: Path) -> tuple[AgentCore, RunConfig]:

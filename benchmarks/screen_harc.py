@@ -133,6 +133,9 @@ VARIANTS: dict[str, Variant] = {
         ("harc",), ("--utd", "4", "--actor-update-every", "8"), "UTD 4, actors as often as at UTD 2", True
     ),
     "p_layernorm": Variant(("harc",), ("--critic-norm", "layer"), "LayerNorm in the critics", True),
+    "p_trunk": Variant(
+        ("harc",), ("--critic-trunk", "shared"), "both heads of a critic on one trunk (the paper)", True
+    ),
     "p_floor": Variant(
         ("harc",), ("--success-floor", "0.5", "--floor-patience", "5"), "operator: patience 5 below 50 % success", True
     ),

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+OPEN, STAY, CLOSE = 0, 1, 2  # the gripper agent's Discrete(3) actions (docs/design.md §2.2)
+
 
 class BackendError(RuntimeError):
     """The robot or a camera failed or cannot be reached (the message names which, and why)."""

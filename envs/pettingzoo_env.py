@@ -17,7 +17,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from envs.interfaces import World
+from envs.interfaces import CLOSE, OPEN, STAY, World
 from envs.sim.geometry import euler_xyz_to_mat, mat_to_euler_xyz, rot6d
 
 if TYPE_CHECKING:
@@ -26,7 +26,6 @@ if TYPE_CHECKING:
 logger = logging.getLogger(__name__)
 
 ARM, GRIPPER = "arm", "gripper"
-OPEN, STAY, CLOSE = 0, 1, 2
 OBS_MODES = ("pixels", "state")
 RENDER_MODES = ("human", "rgb_array")
 HOME_MAT = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # tool z pointing down

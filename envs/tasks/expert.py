@@ -8,9 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from envs.interfaces import CLOSE, OPEN, STAY
 from envs.sim.geometry import rotation_error, yaw_mat
-
-OPEN, STAY, CLOSE = 0, 1, 2
 
 
 class PickPlaceExpert:

@@ -12,6 +12,8 @@ import numpy as np
 import torch
 from torch import nn
 
+OPEN, STAY, CLOSE = 0, 1, 2  # the gripper's three commands, as the env's Discrete(3) (docs/design.md §2.2)
+
 
 @dataclass(frozen=True)
 class AgentSpec:

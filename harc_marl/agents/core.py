@@ -14,7 +14,7 @@ import torch
 from torch import nn
 
 from harc_marl.agents.augment import random_shift
-from harc_marl.agents.base import AgentSpec, NonFiniteLossError, frozen, resolve_device, to_torch
+from harc_marl.agents.base import CLOSE, OPEN, AgentSpec, NonFiniteLossError, frozen, resolve_device, to_torch
 from harc_marl.agents.methods import make_method
 from harc_marl.agents.nets import ObservationEncoder, Temperature
 from harc_marl.agents.policy import build_actor_side
@@ -152,8 +152,6 @@ class AgentCore(nn.Module):
         self.actor_steps += 1
         return {**{f"loss/{k}": v.detach() for k, v in losses.items()}, **metrics}
 
-    OPEN, CLOSE = 0, 2  # gripper actions (DESIGN §2.2)
-
     def diagnostics(self, b: dict) -> dict:
         """Cheap probes of one batch (DESIGN §5), no random draws: the gripper's probability of flipping its
         commanded state and the data's flip rate, and the grasp head's pull on the arm vs the task head's."""
@@ -162,7 +160,7 @@ class AgentCore(nn.Module):
             out = {"diag/flip_rate_data": (b["switch_penalty"] != 0).float().mean()}
             if self.spec.gripper_command:
                 closed = b["obs"]["proprio"][:, -1] > 0.5
-                flip = torch.where(closed, self.OPEN, self.CLOSE).long()[:, None]
+                flip = torch.where(closed, OPEN, CLOSE).long()[:, None]
                 out["diag/flip_prob"] = self.method.gripper_probs(self, feats).gather(-1, flip).mean()
         out.update(self.method.action_gradients(self, feats))
         return out

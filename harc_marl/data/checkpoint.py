@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from harc_marl.data.safe_io import write_atomic
+
 _ND = "__ndarray__"
 
 
@@ -47,14 +49,9 @@ def save(path: str | os.PathLike, payload: dict, keep_previous: bool = False) ->
     the file it replaces becomes `previous(path)` (a fallback if the new one is ever damaged)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        torch.save(payload, f)
-        f.flush()
-        os.fsync(f.fileno())
     if keep_previous and path.exists():
-        os.replace(path, previous(path))
-    os.replace(tmp, path)
+        os.replace(path, previous(path))  # a crash before the next line leaves the previous one to resume from
+    write_atomic(path, lambda f: torch.save(payload, f))
 
 
 def load(path: str | os.PathLike, map_location="cpu") -> dict:

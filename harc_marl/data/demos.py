@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from harc_marl.data.replay import FIELDS, ReplayBuffer
-from harc_marl.data.safe_io import open_npz
+from harc_marl.data.safe_io import open_npz, write_atomic
 
 FORMAT, VERSION = "harc-demos", 1
 
@@ -62,10 +62,7 @@ class DemoWriter:
         arrays.update({f"field/{k}": np.stack(v) for k, v in self.fields.items()})
         arrays["episode_lengths"] = np.asarray(self.lengths, np.int64)
         arrays["header"] = np.frombuffer(json.dumps(header).encode(), np.uint8)
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "wb") as f:
-            np.savez_compressed(f, **arrays)
-        os.replace(tmp, path)
+        write_atomic(path, lambda f: np.savez_compressed(f, **arrays))
 
 
 def read_header(path: str | os.PathLike) -> dict:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harc_marl.data.safe_io import open_npz
+from harc_marl.data.safe_io import open_npz, write_atomic
 
 FORMAT = "harc-replay"
 VERSION = 1
@@ -163,7 +163,6 @@ class ReplayBuffer:
     def save(self, path: str | os.PathLike) -> None:
         """Write atomically (temp file + rename) as .npz with a JSON header."""
         path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
         # before the rings wrap, only their filled prefix is written
         nf = min(self.frames_written, self.frame_capacity)
         nt = self.capacity if self.frames_written > self.frame_capacity or self.head < self.size else self.head
@@ -171,9 +170,7 @@ class ReplayBuffer:
         arrays.update({f"data/{k}": v[:nt] for k, v in self.data.items()})
         arrays["obs_idx"], arrays["next_idx"] = self.obs_idx[:nt], self.next_idx[:nt]
         arrays["header"] = np.frombuffer(json.dumps(self._header()).encode(), np.uint8)
-        with open(tmp, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
+        write_atomic(path, lambda f: np.savez(f, **arrays))
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> ReplayBuffer:

@@ -1,6 +1,6 @@
-"""Reading the run's files (demos, buffers) so that a damaged or foreign file is one clear error naming it.
-
-Every archive is opened with `allow_pickle=False`: nothing here ever unpickles data (DESIGN §3.5).
+"""The run's files, written and read safely (DESIGN §3.5): every file is written through one atomic writer
+(a temp file beside it, fsync, rename), and read so that a damaged or foreign file is one clear error
+naming it. Every archive is opened with `allow_pickle=False`: nothing here ever unpickles data.
 """
 
 from __future__ import annotations
@@ -9,13 +9,32 @@ import json
 import os
 import zipfile
 import zlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
 # what a truncated or corrupted .npz raises while its members are read
 _DAMAGE = (KeyError, EOFError, OSError, zipfile.BadZipFile, zlib.error, json.JSONDecodeError, UnicodeDecodeError)
+
+
+def write_atomic(path: str | os.PathLike, write: Callable[[BinaryIO], object]) -> Path:
+    """`write(f)` into a temp file beside `path`, fsync, then rename over `path`: a reader sees the old
+    file or the new one, never half of one."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        write(f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return path
+
+
+def write_json_atomic(path: str | os.PathLike, value) -> Path:
+    return write_atomic(path, lambda f: f.write(json.dumps(value, indent=2).encode()))
 
 
 @contextmanager

@@ -20,9 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
+from harc_marl.agents.base import CLOSE, OPEN, STAY
+
 AXES = ("x", "y", "z", "roll", "pitch", "yaw")
 BUTTONS = ("takeover", "close", "open")
-OPEN, STAY, CLOSE = 0, 1, 2
 
 
 class DeviceUnavailable(RuntimeError):  # noqa: N818 - reads as the message it carries

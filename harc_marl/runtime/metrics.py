@@ -7,6 +7,8 @@ import math
 from collections import deque
 from pathlib import Path
 
+from harc_marl.data.safe_io import write_atomic
+
 
 class RunningAverage:
     """Mean of the last `window` values (20-episode running averages of DESIGN §5)."""
@@ -121,7 +123,5 @@ def truncate_jsonl(path: Path, max_step: int) -> list[dict]:
     if not path.exists():
         return []
     kept = [r for r in read_jsonl(path) if r["step"] <= max_step]
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text("".join(json.dumps(r) + "\n" for r in kept))
-    tmp.replace(path)
+    write_atomic(path, lambda f: f.write("".join(json.dumps(r) + "\n" for r in kept).encode()))
     return kept

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import warnings
 from pathlib import Path
 
 import numpy as np
+
+from harc_marl.runtime.metrics import read_jsonl
 
 CURVES = (
     ("avg20/success", "success (20-ep avg)"),
@@ -16,8 +17,8 @@ CURVES = (
 
 
 def read_metrics(run_dir: Path) -> list[dict]:
-    path = Path(run_dir) / "metrics.jsonl"
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    """A run's metrics.jsonl (a torn last line dropped, as everywhere: `metrics.read_jsonl`)."""
+    return read_jsonl(Path(run_dir) / "metrics.jsonl")
 
 
 def curve(records: list[dict], key: str, grid: np.ndarray) -> np.ndarray:

@@ -8,7 +8,6 @@ learner iteration once `training_starts` steps are collected, deterministically 
 from __future__ import annotations
 
 import dataclasses
-import json
 import shutil
 import signal
 import sys
@@ -21,25 +20,20 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
+from harc_marl.agents.base import CLOSE, STAY
 from harc_marl.agents.core import AgentCore, AgentSpec, NonFiniteLossError, resolve_device, to_torch
 from harc_marl.agents.policy import Policy
 from harc_marl.config import RunConfig, validate
 from harc_marl.data import checkpoint
 from harc_marl.data.demos import load_demos
 from harc_marl.data.replay import MixedSampler, ReplayBuffer
-from harc_marl.data.safe_io import open_npz
+from harc_marl.data.safe_io import open_npz, write_json_atomic
 from harc_marl.hil.operator import make_operator, with_task_defaults
 from harc_marl.runtime.loop import ActorWorker, InProcessTransport, Learner
 from harc_marl.runtime.metrics import MetricMeans, MetricsLogger, RunningAverage, expert_episodes, truncate_jsonl
 from harc_marl.runtime.rollout import run_episode
 
 CKPT = "checkpoint.pt"
-
-
-def write_json_atomic(path: Path, value: dict) -> None:
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(value, indent=2))
-    tmp.replace(path)
 
 
 def buffer_files(env_step: int) -> dict[str, str]:
@@ -345,7 +339,7 @@ class Trainer:
                 raise ValueError(f"the run has finished its {t.steps} steps: pass a larger --steps to continue it")
             kept = truncate_jsonl(self.run_dir / "metrics.jsonl", self.env_step)
             shutil.rmtree(self.run_dir / "tb", ignore_errors=True)  # rebuilt below from the kept records
-        (self.run_dir / "config.json").write_text(json.dumps(self.cfg.to_dict(), indent=2))
+        write_json_atomic(self.run_dir / "config.json", self.cfg.to_dict())
         logger = MetricsLogger(self.run_dir)
         self._logger = logger
         for r in kept:
@@ -415,7 +409,7 @@ class Trainer:
         if self.pool is not None:
             result["actors"] = self.pool.report()
             write_json_atomic(self.run_dir / "actors.json", {"env_step": self.env_step, **result["actors"]})
-        (self.run_dir / "eval.json").write_text(json.dumps(result, indent=2))
+        write_json_atomic(self.run_dir / "eval.json", result)
         logger.close()
         return result
 
@@ -553,12 +547,10 @@ class Trainer:
         with torch.no_grad():
             return float(self.core.method.task_value(self.core, obs).mean())
 
-    CLOSE, STAY = 2, 1
-
     def grasp_indices(self) -> list[int]:
         """Demo-buffer indices of the demonstrations' grasps: `close` executed while the gripper was open."""
         tr = self.demo_buf.transitions()
-        grasp = (tr["a_d"] == self.CLOSE) & (tr["switch_penalty"] != 0)
+        grasp = (tr["a_d"] == CLOSE) & (tr["switch_penalty"] != 0)
         return [int(i) for i in np.flatnonzero(grasp)]
 
     def grasp_advantage(self) -> dict:
@@ -568,7 +560,7 @@ class Trainer:
         obs = to_torch({"obs": self.demo_buf.gather(idx)["obs"]}, self.device)["obs"]
         with torch.no_grad():
             q = self.core.method.gripper_values(self.core, self.core.encode(obs))
-        adv = (q[:, self.CLOSE] - q[:, self.STAY]).cpu().numpy()
+        adv = (q[:, CLOSE] - q[:, STAY]).cpu().numpy()
         signs = adv > 0
         out = {"value/grasp_advantage": float(adv.mean()), "value/grasp_advantage_positive": float(signs.mean())}
         if self._grasp_signs is not None and len(self._grasp_signs) == len(signs):

@@ -31,6 +31,17 @@ PIXEL_SPEC = AgentSpec(
 )
 
 
+def load_script(path) -> object:
+    """Import a script of benchmarks/ or scripts/ (folders of scripts, not packages) by its path."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(Path(path).stem, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def tiny_config(**kw) -> AgentConfig:
     base = dict(
         hidden_dim=8, vector_features=4, image_features=8, batch_size=6, init_alpha_c=0.3, init_alpha_d=0.2, drq_pad=0

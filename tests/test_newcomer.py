@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import envs
-from tests.agent_fixtures import SMALL_RUN_FLAGS
+from tests.agent_fixtures import SMALL_RUN_FLAGS, load_script
 from trainers import evaluate as evaluate_cli
 from trainers import harc as harc_cli
 from trainers import record_demos as record_cli
@@ -185,11 +185,7 @@ def test_eval_video_writes_mp4s_of_render_beside_wrist_and_tensorboard_videos(tm
 
 
 def test_eval_video_cost_benchmark_prints_both_side_by_side(capsys):
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("eval_video_cost", ROOT / "benchmarks" / "eval_video_cost.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = load_script(ROOT / "benchmarks" / "eval_video_cost.py")
     result = bench.main(["--episodes", "1"])
     assert result["per_step"]["video"] > result["per_step"]["plain"] > 0
     assert "video costs" in capsys.readouterr().out

@@ -11,7 +11,7 @@ import torch
 from harc_marl.agents import AgentCore
 from harc_marl.agents.methods import apply_presets, make_method
 from harc_marl.config import CONFIG_VERSION, AgentConfig, RunConfig, validate
-from tests.agent_fixtures import STATE_SPEC, random_obs, tiny_config
+from tests.agent_fixtures import STATE_SPEC, load_script, random_obs, tiny_config
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMITTED = sorted((ROOT / "docs" / "results").rglob("config.json"))
@@ -63,12 +63,7 @@ def test_current_configs_round_trip_and_newer_ones_are_refused():
 
 
 def test_gripper_value_probe_includes_minus_phi_of_a_residual_grasp_head():
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("gripper_values", ROOT / "benchmarks" / "gripper_values.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    query = module.query
+    query = load_script(ROOT / "benchmarks" / "gripper_values.py").query
     torch.manual_seed(0)
     core = AgentCore(STATE_SPEC, tiny_config(method="harc_joint", grasp_head="residual")).eval()
     flat = random_obs(STATE_SPEC, 1, np.random.default_rng(0))

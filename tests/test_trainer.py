@@ -15,7 +15,7 @@ from harc_marl.data.replay import MixedSampler, ReplayBuffer
 from harc_marl.hil.operator import ScriptedOperator, with_task_defaults
 from harc_marl.runtime.loop import InProcessTransport, Learner
 from harc_marl.runtime.trainer import OUTCOMES, episode_outcome
-from tests.agent_fixtures import SMALL_RUN_FLAGS, STATE_SPEC, tiny_core
+from tests.agent_fixtures import SMALL_RUN_FLAGS, STATE_SPEC, load_script, tiny_core
 from trainers import harc as harc_cli
 from trainers.common import record_demos
 
@@ -24,12 +24,7 @@ SMALL = SMALL_RUN_FLAGS
 
 def _benchmark(name: str):
     """Import benchmarks/<name>.py (a script folder, not a package)."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location(name, Path("benchmarks") / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(Path("benchmarks") / f"{name}.py")
 
 
 def _run(tmp: Path, *extra: str) -> dict:

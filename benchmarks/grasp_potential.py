@@ -22,8 +22,8 @@ import argparse
 import numpy as np
 
 import envs
+from envs.geometry import euler_xyz_to_mat, rotation_error, yaw_mat
 from envs.interfaces import CLOSE, OPEN, STAY
-from envs.sim.geometry import euler_xyz_to_mat, rotation_error, yaw_mat
 from harc_marl.cli import HelpFormatter
 from harc_marl.runtime.rollout import run_episode
 

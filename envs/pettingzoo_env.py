@@ -17,8 +17,9 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from envs.geometry import euler_xyz_to_mat, mat_to_euler_xyz, rot6d
 from envs.interfaces import CLOSE, OPEN, STAY, World
-from envs.sim.geometry import euler_xyz_to_mat, mat_to_euler_xyz, rot6d
+from envs.options import RENDER_MODES, check_options
 
 if TYPE_CHECKING:
     from envs.tasks.base import Task
@@ -26,8 +27,6 @@ if TYPE_CHECKING:
 logger = logging.getLogger(__name__)
 
 ARM, GRIPPER = "arm", "gripper"
-OBS_MODES = ("pixels", "state")
-RENDER_MODES = ("human", "rgb_array")
 HOME_MAT = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # tool z pointing down
 
 
@@ -40,8 +39,8 @@ class HarcParallelEnv(ParallelEnv):
         self,
         task: Task,
         world: World | None = None,
-        obs_mode: str = "pixels",
-        image_size: int = 128,
+        obs_mode: str = "state",
+        image_size: int = 64,
         visual_randomization: bool = False,
         image_noise_std: float = 0.0,
         max_cycles: int | None = None,
@@ -55,47 +54,21 @@ class HarcParallelEnv(ParallelEnv):
         success=None,
         success_steps: int = 1,
     ):
-        if obs_mode not in OBS_MODES:
-            raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {obs_mode!r}")
-        if isinstance(image_size, bool) or not isinstance(image_size, (int, np.integer)) or not 16 <= image_size <= 480:
-            raise ValueError(f"image_size must be an int in [16, 480], got {image_size!r}")
-        if not isinstance(visual_randomization, (bool, np.bool_)):
-            raise ValueError(f"visual_randomization must be a bool, got {visual_randomization!r}")
-        for name, value in (
-            ("image_noise_std", image_noise_std),
-            ("proprio_noise_std", proprio_noise_std),
-            ("state_noise_std", state_noise_std),
-        ):
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, (int, float, np.number))
-                or not np.isfinite(value)
-                or value < 0
-            ):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        if max_cycles is not None and (
-            isinstance(max_cycles, bool) or not isinstance(max_cycles, (int, np.integer)) or max_cycles < 1
-        ):
-            raise ValueError(f"max_cycles must be a positive int, got {max_cycles!r}")
-        if isinstance(success_steps, bool) or not isinstance(success_steps, (int, np.integer)) or success_steps < 1:
-            raise ValueError(f"success_steps must be an int >= 1, got {success_steps!r}")
-        if (
-            not isinstance(render_size, (tuple, list))
-            or len(render_size) != 2
-            or not all(
-                isinstance(v, (int, np.integer)) and not isinstance(v, bool) and 16 <= v <= 4096 for v in render_size
-            )
-        ):
-            raise ValueError(f"render_size must be (height, width), ints in [16, 4096], got {render_size!r}")
-        if render_mode is not None and render_mode not in RENDER_MODES:
-            raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
-        if not 0.0 < shaping_gamma <= 1.0:
-            raise ValueError(f"shaping_gamma must be in (0, 1], got {shaping_gamma!r}")
-        if not np.isfinite(switch_penalty) or switch_penalty > 0:
-            raise ValueError(f"switch_penalty must be a finite number <= 0, got {switch_penalty!r}")
-        if not isinstance(gripper_command_in_proprio, (bool, np.bool_)):
-            raise ValueError(f"gripper_command_in_proprio must be a bool, got {gripper_command_in_proprio!r}")
-
+        check_options(
+            obs_mode=obs_mode,
+            image_size=image_size,
+            visual_randomization=visual_randomization,
+            image_noise_std=image_noise_std,
+            max_cycles=max_cycles,
+            render_mode=render_mode,
+            shaping_gamma=shaping_gamma,
+            switch_penalty=switch_penalty,
+            render_size=render_size,
+            gripper_command_in_proprio=gripper_command_in_proprio,
+            proprio_noise_std=proprio_noise_std,
+            state_noise_std=state_noise_std,
+            success_steps=success_steps,
+        )
         self.task = task
         cfg = task.config
         self.obs_mode, self.image_size = obs_mode, int(image_size)

@@ -8,6 +8,7 @@ from collections.abc import Callable
 
 from pettingzoo.utils import parallel_to_aec, wrappers
 
+from envs.options import check_options
 from envs.pettingzoo_env import HarcParallelEnv
 from envs.tasks.base import Task
 
@@ -19,7 +20,6 @@ _TASKS: dict[str, str] = {
     "block_relocation_v0": "envs.tasks.block_relocation:BlockRelocation",
 }
 ENV_IDS: tuple[str, ...] = tuple(_TASKS)
-BACKENDS = ("sim", "real")
 
 
 def task_class(env_id: str) -> type[Task]:
@@ -59,18 +59,12 @@ def make(
     to $HARC_ROBOT_TOKEN."""
     task_cls = task_class(env_id)
     cameras = parse_cameras(cameras)
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}; available backends: {', '.join(BACKENDS)}")
+    vr = kwargs.get("visual_randomization", False)
+    check_options(
+        backend=backend, robot_url=robot_url, cameras=cameras, visual_randomization=vr
+    )  # the env checks the rest
     if backend == "sim":
-        if robot_url or cameras:
-            raise ValueError("robot_url and cameras are options of backend='real'")
         return HarcParallelEnv(task_cls(), **kwargs)
-    if not robot_url:
-        raise ValueError(
-            "backend='real' needs robot_url (e.g. http://127.0.0.1:8765 of `python -m envs.real.sim_server`)"
-        )
-    if kwargs.get("visual_randomization"):
-        raise ValueError("visual_randomization is a sim option; the real backend's visuals are the real ones")
     from envs.real.world import RealWorld
 
     task = task_cls()

@@ -11,11 +11,35 @@ from dataclasses import dataclass, field
 from typing import Any
 
 
-def _f(default: Any, help: str, choices: tuple | None = None):  # noqa: A002 - mirrors argparse
+def _f(default: Any, help: str, choices: tuple | None = None, limits: str = ""):  # noqa: A002 - mirrors argparse
+    """A config field: its `help` line, its `choices`, and its `limits` as an interval, e.g. "[0, 1]", "(0, inf)"
+    or "[1, inf)" (brackets closed, parentheses open); `validate` checks both for every field."""
     meta = {"help": help}
     if choices is not None:
         meta["choices"] = choices
+    if limits:
+        meta["limits"] = _interval(limits)
     return field(default=default, metadata=meta)
+
+
+def _interval(text: str) -> tuple[float, float, bool, bool]:
+    """ "[0, 1)" -> (0, 1, True, False): low, high, and whether each end is included."""
+    lo, hi = (float(v) for v in text[1:-1].split(","))
+    return lo, hi, text[0] == "[", text[-1] == "]"
+
+
+def _within(value: float, limits: tuple[float, float, bool, bool]) -> bool:
+    lo, hi, lo_in, hi_in = limits
+    return (lo <= value if lo_in else lo < value) and (value <= hi if hi_in else value < hi)
+
+
+def _interval_text(limits: tuple[float, float, bool, bool]) -> str:
+    """(0, inf, True, False) -> ">= 0"; (0, 1, True, True) -> "in [0, 1]"."""
+    lo, hi, lo_in, hi_in = limits
+    num = lambda v: "2**32" if v == 2**32 else f"{v:g}"  # noqa: E731
+    if hi == float("inf"):
+        return f"{'>=' if lo_in else '>'} {num(lo)}"
+    return f"in {'[' if lo_in else '('}{num(lo)}, {num(hi)}{']' if hi_in else ')'}"
 
 
 # The methods by name (the table of their loss classes, labels and presets is harc_marl.agents.methods)
@@ -32,31 +56,37 @@ class AgentConfig:
     """Networks, losses and the update schedule (DESIGN §3.1-3.4, Table I)."""
 
     method: str = _f("harc", "which losses: HARC or a baseline/ablation", METHODS)
-    gamma: float = _f(0.97, "discount")
-    ensemble_size: int = _f(2, "critic ensemble members E per head")
-    diagnostics_every: int = _f(50, "critic steps between the learner's diagnostics (0: never; DESIGN §5)")
-    target_subset: int = _f(
-        0, "the critic target's min over this many members drawn at random each critic step (REDQ; 0: all E)"
+    gamma: float = _f(0.97, "discount", limits="(0, 1)")
+    ensemble_size: int = _f(2, "critic ensemble members E per head", limits="[1, inf)")
+    diagnostics_every: int = _f(
+        50, "critic steps between the learner's diagnostics (0: never; DESIGN §5)", limits="[0, inf)"
     )
-    hidden_dim: int = _f(256, "width of the two hidden layers of critic, heads and actors")
+    target_subset: int = _f(
+        0,
+        "the critic target's min over this many members drawn at random each critic step (REDQ; 0: all E)",
+        limits="[0, inf)",
+    )
+    hidden_dim: int = _f(256, "width of the two hidden layers of critic, heads and actors", limits="[1, inf)")
     image_encoder: str = _f("small_cnn", "image encoder", ("small_cnn", "resnet10"))
-    image_features: int = _f(256, "image encoder output size")
-    vector_features: int = _f(64, "proprio / privileged-state encoder output size")
+    image_features: int = _f(256, "image encoder output size", limits="[1, inf)")
+    vector_features: int = _f(64, "proprio / privileged-state encoder output size", limits="[1, inf)")
     norm: str = _f("rms", "normalization in encoders and MLPs", ("rms", "layer"))
     critic_norm: str = _f(
         "same", "normalization in the critics' MLPs (same: as norm)", ("same", "rms", "layer", "none")
     )
-    batch_size: int = _f(256, "transitions per critic step")
-    demo_fraction: float = _f(0.5, "share of each batch drawn from the demo buffer (RLPD 50/50)")
-    utd: int = _f(2, "critic steps per learner iteration (update-to-data ratio)")
-    actor_update_every: int = _f(4, "actors and temperatures update every N-th critic step (2 = HIL-SERL)")
-    tau: float = _f(0.005, "Polyak rate of the target critic, after every critic step")
-    critic_lr: float = _f(3e-4, "Adam learning rate of critic and encoder")
-    actor_lr: float = _f(3e-4, "Adam learning rate of the arm actor")
-    gripper_lr: float = _f(3e-4, "Adam learning rate of the gripper actor")
-    temperature_lr: float = _f(3e-4, "Adam learning rate of both temperatures")
-    init_alpha_c: float = _f(0.01, "initial arm temperature alpha_c")
-    init_alpha_d: float = _f(0.01, "initial gripper temperature alpha_d")
+    batch_size: int = _f(256, "transitions per critic step", limits="[1, inf)")
+    demo_fraction: float = _f(0.5, "share of each batch drawn from the demo buffer (RLPD 50/50)", limits="[0, 1]")
+    utd: int = _f(2, "critic steps per learner iteration (update-to-data ratio)", limits="[1, inf)")
+    actor_update_every: int = _f(
+        4, "actors and temperatures update every N-th critic step (2 = HIL-SERL)", limits="[1, inf)"
+    )
+    tau: float = _f(0.005, "Polyak rate of the target critic, after every critic step", limits="(0, 1]")
+    critic_lr: float = _f(3e-4, "Adam learning rate of critic and encoder", limits="(0, inf)")
+    actor_lr: float = _f(3e-4, "Adam learning rate of the arm actor", limits="(0, inf)")
+    gripper_lr: float = _f(3e-4, "Adam learning rate of the gripper actor", limits="(0, inf)")
+    temperature_lr: float = _f(3e-4, "Adam learning rate of both temperatures", limits="(0, inf)")
+    init_alpha_c: float = _f(0.01, "initial arm temperature alpha_c", limits="(0, inf)")
+    init_alpha_d: float = _f(0.01, "initial gripper temperature alpha_d", limits="(0, inf)")
     target_entropy_c: float = _f(-3.0, "arm target entropy Hbar_c (nats)")
     target_entropy_d: float = _f(0.1, "gripper target entropy Hbar_d (nats; max ln 3)")
     grasp_value_coef: float = _f(0.0, "lambda_g: weight of the grasp head in the gripper's Q_mix (paper: 1)")
@@ -82,7 +112,9 @@ class AgentConfig:
     critic_trunk: str = _f(
         "separate", "each head its own MLP, or all heads of a member on one trunk (the paper)", ("separate", "shared")
     )
-    gripper_update_every: int = _f(0, "gripper actor and alpha_d update every N-th critic step (0: with the arm)")
+    gripper_update_every: int = _f(
+        0, "gripper actor and alpha_d update every N-th critic step (0: with the arm)", limits="[0, inf)"
+    )
     gripper_collect: str = _f(
         "sample", "the gripper samples or acts greedily while collecting data", ("sample", "greedy")
     )
@@ -95,7 +127,7 @@ class AgentConfig:
     bootstrap_truncation: bool = _f(True, "bootstrap through time-limit truncation (False: HIL-SERL)")
     log_std_min: float = _f(-11.5129, "arm actor log-std lower clip (std 1e-5)")
     log_std_max: float = _f(1.6094, "arm actor log-std upper clip (std 5)")
-    drq_pad: int = _f(4, "DrQ random-shift padding in pixels (0 disables)")
+    drq_pad: int = _f(4, "DrQ random-shift padding in pixels (0 disables)", limits="[0, inf)")
     fused_adam: bool = _f(True, "fused Adam kernels (the same update rule in one kernel per step)")
     compile: bool = _f(False, "torch.compile the critic and actor MLPs (about 1.1x on 2 CPU cores after ~20 s)")
     bf16_autocast: bool = _f(False, "bfloat16 autocast + channels-last for the conv encoders (fast on AMX CPUs, GPUs)")
@@ -105,19 +137,29 @@ class AgentConfig:
 class OperatorConfig:
     """The scripted operator's stuck rule (DESIGN §2.4)."""
 
-    patience: int = _f(0, "take over when progress has not improved for this many steps (0: the task's default)")
-    takeover: int = _f(0, "most steps one takeover lasts; exact length with --release steps (0: the task's default)")
+    patience: int = _f(
+        0, "take over when progress has not improved for this many steps (0: the task's default)", limits="[0, inf)"
+    )
+    takeover: int = _f(
+        0, "most steps one takeover lasts; exact length with --release steps (0: the task's default)", limits="[0, inf)"
+    )
     release: str = _f(
         "stage", "hand back at the next new stage (stage) or after takeover steps (steps)", ("stage", "steps")
     )
     min_improvement: float = _f(0.01, "progress must rise by this much to count as an improvement")
-    loss_patience: int = _f(3, "release=stage: take over once the stage has stayed below its best for this many steps")
-    budget: int = _f(-1, "max intervened steps per episode (-1: unlimited)")
-    deadline: int = _f(0, "take over for the rest of an episode once at most this many steps remain (0: never)")
-    success_floor: float = _f(
-        0.0, "while fewer of the last 20 episodes succeeded than this share, wait only floor_patience steps"
+    loss_patience: int = _f(
+        3, "release=stage: take over once the stage has stayed below its best for this many steps", limits="[1, inf)"
     )
-    floor_patience: int = _f(0, "the stuck patience below success_floor (0: the task's patience)")
+    budget: int = _f(-1, "max intervened steps per episode (-1: unlimited)", limits="[-1, inf)")
+    deadline: int = _f(
+        0, "take over for the rest of an episode once at most this many steps remain (0: never)", limits="[0, inf)"
+    )
+    success_floor: float = _f(
+        0.0,
+        "while fewer of the last 20 episodes succeeded than this share, wait only floor_patience steps",
+        limits="[0, 1]",
+    )
+    floor_patience: int = _f(0, "the stuck patience below success_floor (0: the task's patience)", limits="[0, inf)")
 
 
 @dataclass
@@ -125,8 +167,8 @@ class TrainConfig:
     """A training run: env, budget, data, logging (DESIGN §3.5, §5)."""
 
     env: str = _f("tennis_ball_pnp_v0", "env id")
-    steps: int = _f(30000, "env steps of training")
-    seed: int = _f(0, "seed of env, networks, sampling")
+    steps: int = _f(30000, "env steps of training", limits="[0, inf)")
+    seed: int = _f(0, "seed of env, networks, sampling", limits="[0, 4294967296)")
     device: str = _f("auto", "torch device", ("auto", "cpu", "cuda"))
     operator: str = _f(
         "scripted",
@@ -135,28 +177,38 @@ class TrainConfig:
     )
     out: str = _f("", "run directory (default runs/<env>-<method>-<obs_mode>-s<seed>)")
     demos: str = _f("", "demo file; empty: record num_demos expert episodes into the run directory")
-    num_demos: int = _f(20, "expert demonstrations to record when no demo file is given")
-    buffer_capacity: int = _f(100_000, "transitions per buffer (demo and policy)")
-    training_starts: int = _f(100, "env steps before the first learner iteration")
-    sync_every: int = _f(10, "learner iterations between weight syncs to the actor")
-    log_every: int = _f(1000, "env steps between learner-metric log lines (0: none)")
-    eval_every: int = _f(5000, "env steps between evaluations (0: only at the end)")
-    eval_episodes: int = _f(20, "episodes per evaluation (no interventions)")
+    num_demos: int = _f(20, "expert demonstrations to record when no demo file is given", limits="[0, inf)")
+    buffer_capacity: int = _f(100_000, "transitions per buffer (demo and policy)", limits="[1, inf)")
+    training_starts: int = _f(100, "env steps before the first learner iteration", limits="[0, inf)")
+    sync_every: int = _f(10, "learner iterations between weight syncs to the actor", limits="[1, inf)")
+    log_every: int = _f(1000, "env steps between learner-metric log lines (0: none)", limits="[0, inf)")
+    eval_every: int = _f(5000, "env steps between evaluations (0: only at the end)", limits="[0, inf)")
+    eval_episodes: int = _f(20, "episodes per evaluation (no interventions)", limits="[1, inf)")
     eval_video: int = _f(
-        0, "the first N episodes of each evaluation as mp4 (render camera beside wrist) in videos/ and TensorBoard"
+        0,
+        "the first N episodes of each evaluation as mp4 (render camera beside wrist) in videos/ and TensorBoard",
+        limits="[0, inf)",
     )
-    checkpoint_every: int = _f(5000, "env steps between checkpoints (0: only at the end)")
+    checkpoint_every: int = _f(5000, "env steps between checkpoints (0: only at the end)", limits="[0, inf)")
     threads: int = _f(
-        1, "torch CPU threads (0: torch's default, which slows down sharply when other processes are busy)"
+        1,
+        "torch CPU threads (0: torch's default, which slows down sharply when other processes are busy)",
+        limits="[0, inf)",
     )
     progress: bool = _f(True, "show a progress bar")
     # DESIGN §9: several actors on Ray (0: one actor in this process, the deterministic default)
-    actors: int = _f(0, "actor processes on Ray (0: the in-process actor); needs harc-marl[ray]")
+    actors: int = _f(0, "actor processes on Ray (0: the in-process actor); needs harc-marl[ray]", limits="[0, inf)")
     ray_address: str = _f("", "Ray cluster to join (auto, HOST:PORT); empty: start Ray in this process")
     actor_resources: str = _f("", "Ray resources per actor as JSON, e.g. '{\"sim\": 1}'")
-    actor_chunk: int = _f(20, "env steps per message from an actor to the learner (fewer at episode ends)")
-    actor_deadline: float = _f(30.0, "seconds without a poll answer or an env step before an actor is replaced")
-    actor_rate: float = _f(0.0, "env steps per second per actor (0: as fast as it can; 10: a 10 Hz robot)")
+    actor_chunk: int = _f(
+        20, "env steps per message from an actor to the learner (fewer at episode ends)", limits="[1, inf)"
+    )
+    actor_deadline: float = _f(
+        30.0, "seconds without a poll answer or an env step before an actor is replaced", limits="(0, inf)"
+    )
+    actor_rate: float = _f(
+        0.0, "env steps per second per actor (0: as fast as it can; 10: a 10 Hz robot)", limits="[0, inf)"
+    )
 
 
 @dataclass
@@ -285,60 +337,18 @@ def validate(cfg: RunConfig) -> None:
             if isinstance(f.default, (int, float)) and not isinstance(f.default, bool):
                 if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value:
                     raise ValueError(f"{f.name} must be a number, got {value!r}")
-    a, t, o, e = cfg.agent, cfg.train, cfg.operator, cfg.env
-    positive = {
-        "ensemble_size": a.ensemble_size,
-        "hidden_dim": a.hidden_dim,
-        "batch_size": a.batch_size,
-        "utd": a.utd,
-        "actor_update_every": a.actor_update_every,
-        "image_features": a.image_features,
-        "vector_features": a.vector_features,
-        "buffer_capacity": t.buffer_capacity,
-        "sync_every": t.sync_every,
-        "actor_chunk": t.actor_chunk,
-        "loss_patience": o.loss_patience,
-        "success_steps": e.success_steps,
-        "eval_episodes": t.eval_episodes,
-    }
-    for name, value in positive.items():
-        if value < 1:
-            raise ValueError(f"{name} must be >= 1, got {value}")
-    for name in (
-        "steps",
-        "training_starts",
-        "num_demos",
-        "log_every",
-        "eval_every",
-        "checkpoint_every",
-        "threads",
-        "actors",
-        "actor_rate",
-        "drq_pad",
-        "eval_video",
-        "gripper_update_every",
-        "diagnostics_every",
-        "patience",
-        "takeover",
-        "deadline",
-        "floor_patience",
-    ):
-        section = next(x for x in (a, t, o) if hasattr(x, name))
-        if getattr(section, name) < 0:
-            raise ValueError(f"{name} must be >= 0, got {getattr(section, name)}")
-    if not 0 <= t.seed < 2**32:
-        raise ValueError(f"seed must be an int in [0, 2**32), got {t.seed}")
-    if o.budget < -1:
-        raise ValueError(f"budget must be >= 0, or -1 for no limit, got {o.budget}")
-    if t.actor_deadline <= 0:
-        raise ValueError(f"actor_deadline must be > 0 seconds, got {t.actor_deadline}")
+                if isinstance(f.default, int) and not isinstance(value, int):
+                    raise ValueError(f"{f.name} must be an int, got {value!r}")
+            limits = f.metadata.get("limits")
+            if limits is not None and not _within(value, limits):
+                raise ValueError(f"{f.name} must be {_interval_text(limits)}, got {value!r}")
+    # the rules between fields
+    a, t, e = cfg.agent, cfg.train, cfg.env
     if t.actor_resources:
         parse_resources(t.actor_resources)
     if (t.ray_address or t.actor_resources) and not t.actors:
         raise ValueError("ray_address and actor_resources need actors >= 1 (--actors N)")
-    if e.backend == "real":  # DESIGN §6: one robot server is one robot
-        if not e.robot_url:
-            raise ValueError("backend real needs robot_url (--robot-url http://HOST:PORT)")
+    if e.backend == "real":  # DESIGN §6: one robot server is one robot (the env's own options: envs.check_options)
         if t.actors > 1:
             raise ValueError(
                 f"actors {t.actors} with backend real: every actor would drive the one robot at {e.robot_url}; "
@@ -349,31 +359,13 @@ def validate(cfg: RunConfig) -> None:
                 "backend real with --actors 1: an evaluation during training would move the robot the actor "
                 "is driving; use --eval-every 0 (the final evaluation runs after the actor stopped)"
             )
-    elif e.robot_url or e.cameras:
-        raise ValueError("robot_url and cameras are options of backend real (--backend real)")
     if (e.reward == "classifier") != bool(e.classifier):
         raise ValueError(
             "reward classifier and classifier=<checkpoint> go together (--reward classifier --classifier P)"
         )
-    if not 16 <= e.image_size <= 480:
-        raise ValueError(f"image_size must be in [16, 480], got {e.image_size}")
-    if not 0.0 <= o.success_floor <= 1.0:
-        raise ValueError(f"success_floor must be in [0, 1], got {o.success_floor}")
     if a.critic_trunk == "shared" and a.grasp_head_input != "all":
         raise ValueError("critic_trunk shared gives every head the same features: grasp_head_input must be 'all'")
-    if not 0 <= a.target_subset <= a.ensemble_size:
+    if a.target_subset > a.ensemble_size:
         raise ValueError(f"target_subset must be in [0, ensemble_size={a.ensemble_size}], got {a.target_subset}")
-    if not 0.0 <= a.demo_fraction <= 1.0:
-        raise ValueError(f"demo_fraction must be in [0, 1], got {a.demo_fraction}")
-    if not 0.0 < a.gamma < 1.0:
-        raise ValueError(f"gamma must be in (0, 1), got {a.gamma}")
-    if not 0.0 < a.tau <= 1.0:
-        raise ValueError(f"tau must be in (0, 1], got {a.tau}")
-    for name in ("proprio_noise_std", "state_noise_std", "image_noise_std"):
-        if getattr(e, name) < 0:
-            raise ValueError(f"{name} must be >= 0, got {getattr(e, name)}")
-    for name in ("critic_lr", "actor_lr", "gripper_lr", "temperature_lr", "init_alpha_c", "init_alpha_d"):
-        if getattr(a, name) <= 0:
-            raise ValueError(f"{name} must be > 0, got {getattr(a, name)}")
     if a.log_std_min >= a.log_std_max:
         raise ValueError("log_std_min must be below log_std_max")

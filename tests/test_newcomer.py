@@ -24,9 +24,9 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.mark.parametrize(
     "flags, message",
     [
-        (["--seed", "-1"], "--seed must be an int in"),
-        (["--seed", "99999999999999999999"], "--seed must be an int in"),
-        (["--budget", "-5"], "--budget must be >= 0, or -1"),
+        (["--seed", "-1"], "--seed must be in .0, 2..32."),
+        (["--seed", "99999999999999999999"], "--seed must be in .0, 2..32."),
+        (["--budget", "-5"], "--budget must be >= -1"),
         (["--log-every", "-1"], "--log-every must be >= 0"),
         (["--target-subset", "3"], "--target-subset must be in"),
     ],

@@ -28,7 +28,7 @@ def test_aec_api(env_id, obs_mode):
 
 def test_state(env_id):
     module = importlib.import_module(f"envs.{env_id}")
-    state_test(module.env(**SMALL), module.parallel_env(**SMALL), num_cycles=10)
+    state_test(module.env(obs_mode="pixels", **SMALL), module.parallel_env(obs_mode="pixels", **SMALL), num_cycles=10)
 
 
 def test_render(env_id):
@@ -68,7 +68,7 @@ def test_unknown_backend():
 
 
 def test_observation_split_and_spaces(env_id):
-    env = envs.make(env_id, **SMALL)
+    env = envs.make(env_id, obs_mode="pixels", **SMALL)
     obs, infos = env.reset(seed=0)
     scene_cams = env.scene_camera_keys
     assert scene_cams and "wrist" not in scene_cams

@@ -1,6 +1,8 @@
 """Run configs of every version load as the runs were made (config.json's `version`), and the
 gripper-value probe reads a residual grasp head with its -Phi(s) term."""
 
+import dataclasses
+import inspect
 import json
 from pathlib import Path
 
@@ -8,10 +10,13 @@ import numpy as np
 import pytest
 import torch
 
+import envs
+from envs.pettingzoo_env import HarcParallelEnv
 from harc_marl.agents import AgentCore
 from harc_marl.agents.methods import apply_presets, make_method
-from harc_marl.config import CONFIG_VERSION, AgentConfig, RunConfig, validate
+from harc_marl.config import CONFIG_VERSION, AgentConfig, EnvConfig, RunConfig, validate
 from tests.agent_fixtures import STATE_SPEC, load_script, random_obs, tiny_config
+from trainers.common import REWARD_FIELDS
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMITTED = sorted((ROOT / "docs" / "results").rglob("config.json"))
@@ -72,3 +77,44 @@ def test_gripper_value_probe_includes_minus_phi_of_a_residual_grasp_head():
     q0, q7 = query(core, obs, a_c, 0.0), query(core, obs, a_c, 0.7)
     np.testing.assert_allclose(q7["Q_grasp"], q0["Q_grasp"] - 0.7, atol=1e-6)
     np.testing.assert_allclose(q7["Q_task"], q0["Q_task"])
+
+
+def _outside(f) -> list:
+    """Values just outside a field's limits (its metadata), of the field's type."""
+    lo, hi, lo_in, hi_in = f.metadata["limits"]
+    step = 1 if isinstance(f.default, int) else 1e-3
+    out = []
+    if lo != float("-inf"):
+        out.append(type(f.default)(lo - step if lo_in else lo))
+    if hi != float("inf"):
+        out.append(type(f.default)(hi + step if hi_in else hi) if isinstance(f.default, int) else hi + step)
+    return out
+
+
+def test_every_field_limit_is_checked_and_names_its_field():
+    checked = 0
+    for section in ("agent", "train", "operator", "env"):
+        for f in dataclasses.fields(getattr(RunConfig(), section)):
+            if "limits" not in f.metadata:
+                continue
+            validate(RunConfig())  # the defaults lie inside
+            for value in _outside(f):
+                cfg = RunConfig()
+                setattr(getattr(cfg, section), f.name, value)
+                with pytest.raises(ValueError, match=f"^{f.name} must be "):
+                    validate(cfg)
+                checked += 1
+    assert checked >= 50
+
+
+def test_the_env_and_envconfig_share_one_set_of_defaults():
+    """`envs.make(id)` and `python -m trainers.harc --env id` build the same env (docs/design.md §2.2)."""
+    env_params = inspect.signature(HarcParallelEnv.__init__).parameters
+    make_params = inspect.signature(envs.make).parameters
+    for f in dataclasses.fields(EnvConfig):
+        if f.name in env_params:
+            assert env_params[f.name].default == f.default, f.name
+        elif f.name in make_params:
+            assert (make_params[f.name].default or "") == f.default, f.name
+        else:
+            assert f.name in REWARD_FIELDS, f"EnvConfig.{f.name} is not an argument of the env"

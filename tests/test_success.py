@@ -168,7 +168,7 @@ def test_real_backend_settings_are_checked_before_anything_starts(tmp_path, caps
         (["--backend", "real"], "needs robot_url"),
         ([*url, "--actors", "2"], "every actor would drive the one robot"),
         ([*url, "--actors", "1"], "use --eval-every 0"),
-        (["--robot-url", "http://x:1"], "options of backend real"),
+        (["--robot-url", "http://x:1"], "options of backend"),
         (["--reward", "classifier"], "go together"),
     ):
         with pytest.raises(SystemExit) as stop:

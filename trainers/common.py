@@ -310,6 +310,8 @@ def train(
     try:  # every check before a folder is made or a demo recorded
         validate(cfg)
         envs.registry.task_class(cfg.train.env)
+        options = env_kwargs(cfg)
+        envs.check_options(**{**options, "cameras": envs.registry.parse_cameras(options["cameras"])})
         resolve_device(cfg.train.device)
         check_demo_capacity(cfg)
         if cfg.train.operator in DEVICES:

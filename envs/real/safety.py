@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from envs.sim.geometry import axis_angle_to_mat, rotation_error
+from envs.geometry import axis_angle_to_mat, rotation_error
 
 
 class SafetyError(RuntimeError):

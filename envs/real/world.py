@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from envs.geometry import mat_to_quat
 from envs.interfaces import Camera, World
 from envs.real.cameras import CameraReader, CameraSpec
 from envs.real.client import HttpRobot, RobotClient, RobotError
 from envs.real.safety import SafetyLimits
-from envs.sim.geometry import mat_to_quat
 from envs.tasks.base import Task, band_potential
 
 SERVER_CAMERAS = "server"

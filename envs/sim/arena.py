@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 from dm_control import mjcf
 
-from envs.sim.geometry import look_at_xyaxes
+from envs.geometry import look_at_xyaxes
 
 # Collision groups (contype / conaffinity bit masks): the arm's links touch the world and the props
 # but not each other; fingers and props touch everything.

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from dm_control import mjcf
 
+from envs.geometry import look_at_xyaxes
 from envs.sim.arena import ARM_CONAFFINITY, ARM_CONTYPE
-from envs.sim.geometry import look_at_xyaxes
 
 
 @dataclass(frozen=True)

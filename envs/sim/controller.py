@@ -12,7 +12,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from envs.sim.geometry import wrap_angle
+from envs.geometry import wrap_angle
 
 
 class OperationalSpaceController:

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 from dm_control import mjcf
 
+from envs.geometry import look_at_xyaxes
 from envs.sim.arena import STIFF_SOLIMP, STIFF_SOLREF
-from envs.sim.geometry import look_at_xyaxes
 
 
 @dataclass(frozen=True)

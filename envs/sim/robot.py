@@ -11,10 +11,10 @@ import mujoco
 import numpy as np
 from dm_control import mjcf
 
+from envs.geometry import rotation_error
 from envs.interfaces import Robot, RobotState
 from envs.sim.arms import ArmSpec
 from envs.sim.controller import OperationalSpaceController
-from envs.sim.geometry import rotation_error
 from envs.sim.grippers import GripperSpec
 from envs.sim.rendering import CameraRenderer
 

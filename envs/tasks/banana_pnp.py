@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from envs.geometry import symmetric_yaw
 from envs.sim.arena import CameraSpec, build_arena
 from envs.sim.arms import ur5e_like
-from envs.sim.geometry import symmetric_yaw
 from envs.sim.grippers import compliant_gripper
 from envs.sim.props import banana, flat_marker
 from envs.tasks.base import GraspBand, Task, TaskConfig, add_prop, mount_robot

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from envs.geometry import symmetric_yaw
 from envs.sim.arena import CameraSpec, TableSpec, build_arena
 from envs.sim.arms import humanoid_upper_body
-from envs.sim.geometry import symmetric_yaw
 from envs.sim.grippers import parallel_gripper
 from envs.sim.props import cube, open_box
 from envs.tasks.base import GraspBand, Task, TaskConfig, add_prop, mount_robot

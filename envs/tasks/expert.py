@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from envs.geometry import rotation_error, yaw_mat
 from envs.interfaces import CLOSE, OPEN, STAY
-from envs.sim.geometry import rotation_error, yaw_mat
 
 
 class PickPlaceExpert:

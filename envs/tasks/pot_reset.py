@@ -13,9 +13,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from envs.geometry import symmetric_yaw
 from envs.sim.arena import CameraSpec, build_arena
 from envs.sim.arms import panda_like
-from envs.sim.geometry import symmetric_yaw
 from envs.sim.grippers import compliant_gripper
 from envs.sim.props import flat_marker, pot
 from envs.tasks.base import GraspBand, Task, TaskConfig, add_prop, mount_robot

@@ -1,4 +1,4 @@
-"""Small rotation helpers shared by the sim core, the tasks and the experts (DESIGN §2.2)."""
+"""Rotation maths (plain numpy) shared by the sim, the real backend, the tasks and the experts (docs/design.md §2.2)."""
 
 from __future__ import annotations
 

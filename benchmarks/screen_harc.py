@@ -74,27 +74,30 @@ VARIANTS: dict[str, Variant] = {
     # single changes to HARC
     "arm0_resid": Variant(
         ("harc_joint",),
-        ("--grasp-value-coef", "1", "--arm-grasp-value-coef", "0", "--grasp-head", "residual"),
+        ("--grasp-value-coef", "1", "--arm-grasp-value-coef", "0", "--joint", "grasp_head=residual"),
         "arm lambda_g 0, residual grasp head",
         folders=J,
     ),
     "arm0_input": Variant(
         ("harc_joint",),
-        ("--grasp-value-coef", "1", "--arm-grasp-value-coef", "0", "--critic-gripper-input", "input"),
+        ("--grasp-value-coef", "1", "--arm-grasp-value-coef", "0", "--joint", "critic_gripper_input=input"),
         "arm lambda_g 0, a_d as input",
         folders=J,
     ),
     "arm0_exec_dq": Variant(
         ("harc_joint",),
         (
-            *("--grasp-value-coef", "1", "--arm-grasp-value-coef", "0", "--arm-objective", "executed"),
+            *("--grasp-value-coef", "1", "--arm-grasp-value-coef", "0", "--joint", "arm_objective=executed"),
             *("--gripper-update-every", "1", "--gripper-collect", "greedy"),
         ),
         "arm lambda_g 0, arm at the executed a_d, gripper every critic step and greedy",
         folders=J,
     ),
     "critic_greedy": Variant(
-        ("harc_joint",), (*PAPER_LAMBDA, "--next-gripper-value", "critic_greedy"), "V(s') at the greedy a_d", folders=J
+        ("harc_joint",),
+        (*PAPER_LAMBDA, "--joint", "next_gripper_value=critic_greedy"),
+        "V(s') at the greedy a_d",
+        folders=J,
     ),
     "indep_arm0": Variant(
         ("harc",),
@@ -106,19 +109,19 @@ VARIANTS: dict[str, Variant] = {
     # fixes for the joint critic, from harc_g0 (the step of the path where success drops)
     "g0_exec": Variant(
         ("harc_joint",),
-        (*NO_GRASP_VALUE, "--arm-objective", "executed"),
+        (*NO_GRASP_VALUE, "--joint", "arm_objective=executed"),
         "harc_g0 with the arm at the executed a_d",
         folders=J,
     ),
     "g0_input": Variant(
         ("harc_joint",),
-        (*NO_GRASP_VALUE, "--critic-gripper-input", "input"),
+        (*NO_GRASP_VALUE, "--joint", "critic_gripper_input=input"),
         "harc_g0 with a_d as a critic input",
         folders=J,
     ),
     "g0_cgreedy": Variant(
         ("harc_joint",),
-        (*NO_GRASP_VALUE, "--next-gripper-value", "critic_greedy"),
+        (*NO_GRASP_VALUE, "--joint", "next_gripper_value=critic_greedy"),
         "harc_g0 with V(s') at the greedy a_d",
         folders=J,
     ),
@@ -140,6 +143,31 @@ VARIANTS: dict[str, Variant] = {
         ("harc",), ("--success-floor", "0.5", "--floor-patience", "5"), "operator: patience 5 below 50 % success", True
     ),
     "p_deadline": Variant(("harc",), ("--deadline", "100"), "operator: finishes the last 100 steps", True),
+    # joint-critic forms against the partner mechanism (issue 23, docs/design.md §3.3): the paper's form
+    # (joint critic, lambda_g 1 in both actors) with one change each, then all of them
+    "j_paper": Variant(("harc_joint",), PAPER_LAMBDA, "the paper's joint critic, lambda_g 1"),
+    "j_data": Variant(
+        ("harc_joint",), (*PAPER_LAMBDA, "--joint", "next_gripper_value=data"), "targets at the data's next a_d"
+    ),
+    "j_pgreedy": Variant(
+        ("harc_joint",), (*PAPER_LAMBDA, "--joint", "next_gripper_value=policy_greedy"), "targets at greedy p'"
+    ),
+    "j_gexec": Variant(
+        ("harc_joint",), (*PAPER_LAMBDA, "--joint", "gripper_objective=executed"), "gripper at the executed a_c"
+    ),
+    "j_noent": Variant(
+        ("harc_joint",), (*PAPER_LAMBDA, "--joint", "gripper_entropy_backup=false"), "no alpha_d H(p') in the target"
+    ),
+    "j_trunk": Variant(("harc_joint",), (*PAPER_LAMBDA, "--critic-trunk", "shared"), "heads on one trunk"),
+    "j_all": Variant(
+        ("harc_joint",),
+        (
+            *PAPER_LAMBDA,
+            *("--joint", "next_gripper_value=data", "--joint", "gripper_objective=executed"),
+            *("--joint", "gripper_entropy_backup=false"),
+        ),
+        "data's next a_d, executed a_c, no gripper entropy",
+    ),
 }
 
 

@@ -11,15 +11,19 @@ from dataclasses import dataclass, field
 from typing import Any
 
 
-def _f(default: Any, help: str, choices: tuple | None = None, limits: str = ""):  # noqa: A002 - mirrors argparse
+def _f(default: Any, help: str, choices: tuple | None = None, limits: str = "", advanced: bool = False):  # noqa: A002
     """A config field: its `help` line, its `choices`, and its `limits` as an interval, e.g. "[0, 1]", "(0, inf)"
-    or "[1, inf)" (brackets closed, parentheses open); `validate` checks both for every field."""
-    meta = {"help": help}
+    or "[1, inf)" (brackets closed, parentheses open); `validate` checks both for every field. An `advanced`
+    field's flag is listed by `--help-all` only (tuning knobs a first run never needs)."""
+    meta = {"help": help, "advanced": advanced}
     if choices is not None:
         meta["choices"] = choices
     if limits:
         meta["limits"] = _interval(limits)
     return field(default=default, metadata=meta)
+
+
+option_field = _f  # the same field spec for option dataclasses outside this module (agents/harc_joint.py)
 
 
 def _interval(text: str) -> tuple[float, float, bool, bool]:
@@ -59,7 +63,7 @@ class AgentConfig:
     gamma: float = _f(0.97, "discount", limits="(0, 1)")
     ensemble_size: int = _f(2, "critic ensemble members E per head", limits="[1, inf)")
     diagnostics_every: int = _f(
-        50, "critic steps between the learner's diagnostics (0: never; DESIGN §5)", limits="[0, inf)"
+        50, "critic steps between the learner's diagnostics (0: never; DESIGN §5)", limits="[0, inf)", advanced=True
     )
     target_subset: int = _f(
         0,
@@ -68,8 +72,8 @@ class AgentConfig:
     )
     hidden_dim: int = _f(256, "width of the two hidden layers of critic, heads and actors", limits="[1, inf)")
     image_encoder: str = _f("small_cnn", "image encoder", ("small_cnn", "resnet10"))
-    image_features: int = _f(256, "image encoder output size", limits="[1, inf)")
-    vector_features: int = _f(64, "proprio / privileged-state encoder output size", limits="[1, inf)")
+    image_features: int = _f(256, "image encoder output size", limits="[1, inf)", advanced=True)
+    vector_features: int = _f(64, "proprio / privileged-state encoder output size", limits="[1, inf)", advanced=True)
     norm: str = _f("rms", "normalization in encoders and MLPs", ("rms", "layer"))
     critic_norm: str = _f(
         "same", "normalization in the critics' MLPs (same: as norm)", ("same", "rms", "layer", "none")
@@ -80,57 +84,49 @@ class AgentConfig:
     actor_update_every: int = _f(
         4, "actors and temperatures update every N-th critic step (2 = HIL-SERL)", limits="[1, inf)"
     )
-    tau: float = _f(0.005, "Polyak rate of the target critic, after every critic step", limits="(0, 1]")
-    critic_lr: float = _f(3e-4, "Adam learning rate of critic and encoder", limits="(0, inf)")
-    actor_lr: float = _f(3e-4, "Adam learning rate of the arm actor", limits="(0, inf)")
-    gripper_lr: float = _f(3e-4, "Adam learning rate of the gripper actor", limits="(0, inf)")
-    temperature_lr: float = _f(3e-4, "Adam learning rate of both temperatures", limits="(0, inf)")
-    init_alpha_c: float = _f(0.01, "initial arm temperature alpha_c", limits="(0, inf)")
-    init_alpha_d: float = _f(0.01, "initial gripper temperature alpha_d", limits="(0, inf)")
-    target_entropy_c: float = _f(-3.0, "arm target entropy Hbar_c (nats)")
-    target_entropy_d: float = _f(0.1, "gripper target entropy Hbar_d (nats; max ln 3)")
+    tau: float = _f(0.005, "Polyak rate of the target critic, after every critic step", limits="(0, 1]", advanced=True)
+    critic_lr: float = _f(3e-4, "Adam learning rate of critic and encoder", limits="(0, inf)", advanced=True)
+    actor_lr: float = _f(3e-4, "Adam learning rate of the arm actor", limits="(0, inf)", advanced=True)
+    gripper_lr: float = _f(3e-4, "Adam learning rate of the gripper actor", limits="(0, inf)", advanced=True)
+    temperature_lr: float = _f(3e-4, "Adam learning rate of both temperatures", limits="(0, inf)", advanced=True)
+    init_alpha_c: float = _f(0.01, "initial arm temperature alpha_c", limits="(0, inf)", advanced=True)
+    init_alpha_d: float = _f(0.01, "initial gripper temperature alpha_d", limits="(0, inf)", advanced=True)
+    target_entropy_c: float = _f(-3.0, "arm target entropy Hbar_c (nats)", advanced=True)
+    target_entropy_d: float = _f(0.1, "gripper target entropy Hbar_d (nats; max ln 3)", advanced=True)
     grasp_value_coef: float = _f(0.0, "lambda_g: weight of the grasp head in the gripper's Q_mix (paper: 1)")
     arm_grasp_value_coef: float = _f(0.0, "lambda_g in the arm's Q_mix (paper: 1; DESIGN §3.3)")
-    grasp_head: str = _f("direct", "grasp head: direct, or -Phi(s) + a learned residual", ("direct", "residual"))
-    arm_objective: str = _f(
-        "expected", "the arm climbs Q_mix under the gripper's p, or at the batch's a_d", ("expected", "executed")
-    )
-    critic_gripper_input: str = _f(
-        "outputs", "the critic sees a_d as one output per action, or as a one-hot input", ("outputs", "input")
-    )
-    next_gripper_value: str = _f(
-        "expected",
-        "V(s') under p', at the gripper action greedy on p' or on the target critic, or at the data's next a_d",
-        ("expected", "policy_greedy", "critic_greedy", "data"),
-    )
-    gripper_entropy_backup: bool = _f(True, "alpha_d H(p') in the joint critic's task target (DESIGN §3.2)")
-    gripper_objective: str = _f(
-        "sampled",
-        "the gripper climbs Q_mix at a fresh a_c ~ pi_c or at the batch's executed a_c",
-        ("sampled", "executed"),
+    joint: dict = field(
+        default_factory=dict,
+        metadata={
+            "help": "the joint critic's own options as NAME=VALUE (harc_joint*, harc_paper; docs/design.md §3.3)"
+        },
     )
     critic_trunk: str = _f(
         "separate", "each head its own MLP, or all heads of a member on one trunk (the paper)", ("separate", "shared")
     )
     gripper_update_every: int = _f(
-        0, "gripper actor and alpha_d update every N-th critic step (0: with the arm)", limits="[0, inf)"
+        0, "gripper actor and alpha_d update every N-th critic step (0: with the arm)", limits="[0, inf)", advanced=True
     )
     gripper_collect: str = _f(
-        "sample", "the gripper samples or acts greedily while collecting data", ("sample", "greedy")
+        "sample", "the gripper samples or acts greedily while collecting data", ("sample", "greedy"), advanced=True
     )
-    gripper_joint_obs: bool = _f(False, "the gripper actor reads both agents' observations (HIL-SERL's always does)")
-    grasp_reward_coef: float = _f(1.0, "c_g: r_grasp = c_g (gamma Phi' - Phi) + P")
-    entropy_backup: bool = _f(False, "add the arm's entropy to the critic target (Table I: False)")
-    actor_ensemble_agg: str = _f("mean", "how actors aggregate the ensemble", ("mean", "min"))
-    terminal_potential_zero: bool = _f(False, "treat Phi(s') as 0 on terminal transitions")
-    grasp_head_input: str = _f("all", "features the grasp head sees", ("all", "wrist"))
-    bootstrap_truncation: bool = _f(True, "bootstrap through time-limit truncation (False: HIL-SERL)")
-    log_std_min: float = _f(-11.5129, "arm actor log-std lower clip (std 1e-5)")
-    log_std_max: float = _f(1.6094, "arm actor log-std upper clip (std 5)")
-    drq_pad: int = _f(4, "DrQ random-shift padding in pixels (0 disables)", limits="[0, inf)")
-    fused_adam: bool = _f(True, "fused Adam kernels (the same update rule in one kernel per step)")
-    compile: bool = _f(False, "torch.compile the critic and actor MLPs (about 1.1x on 2 CPU cores after ~20 s)")
-    bf16_autocast: bool = _f(False, "bfloat16 autocast + channels-last for the conv encoders (fast on AMX CPUs, GPUs)")
+    gripper_joint_obs: bool = _f(
+        False, "the gripper actor reads both agents' observations (HIL-SERL's always does)", advanced=True
+    )
+    grasp_reward_coef: float = _f(1.0, "c_g: r_grasp = c_g (gamma Phi' - Phi) + P", advanced=True)
+    actor_ensemble_agg: str = _f("mean", "how actors aggregate the ensemble", ("mean", "min"), advanced=True)
+    terminal_potential_zero: bool = _f(False, "treat Phi(s') as 0 on terminal transitions", advanced=True)
+    bootstrap_truncation: bool = _f(True, "bootstrap through time-limit truncation (False: HIL-SERL)", advanced=True)
+    log_std_min: float = _f(-11.5129, "arm actor log-std lower clip (std 1e-5)", advanced=True)
+    log_std_max: float = _f(1.6094, "arm actor log-std upper clip (std 5)", advanced=True)
+    drq_pad: int = _f(4, "DrQ random-shift padding in pixels (0 disables)", limits="[0, inf)", advanced=True)
+    fused_adam: bool = _f(True, "fused Adam kernels (the same update rule in one kernel per step)", advanced=True)
+    compile: bool = _f(
+        False, "torch.compile the critic and actor MLPs (about 1.1x on 2 CPU cores after ~20 s)", advanced=True
+    )
+    bf16_autocast: bool = _f(
+        False, "bfloat16 autocast + channels-last for the conv encoders (fast on AMX CPUs, GPUs)", advanced=True
+    )
 
 
 @dataclass
@@ -146,9 +142,12 @@ class OperatorConfig:
     release: str = _f(
         "stage", "hand back at the next new stage (stage) or after takeover steps (steps)", ("stage", "steps")
     )
-    min_improvement: float = _f(0.01, "progress must rise by this much to count as an improvement")
+    min_improvement: float = _f(0.01, "progress must rise by this much to count as an improvement", advanced=True)
     loss_patience: int = _f(
-        3, "release=stage: take over once the stage has stayed below its best for this many steps", limits="[1, inf)"
+        3,
+        "release=stage: take over once the stage has stayed below its best for this many steps",
+        limits="[1, inf)",
+        advanced=True,
     )
     budget: int = _f(-1, "max intervened steps per episode (-1: unlimited)", limits="[-1, inf)")
     deadline: int = _f(
@@ -178,9 +177,9 @@ class TrainConfig:
     out: str = _f("", "run directory (default runs/<env>-<method>-<obs_mode>-s<seed>)")
     demos: str = _f("", "demo file; empty: record num_demos expert episodes into the run directory")
     num_demos: int = _f(20, "expert demonstrations to record when no demo file is given", limits="[0, inf)")
-    buffer_capacity: int = _f(100_000, "transitions per buffer (demo and policy)", limits="[1, inf)")
-    training_starts: int = _f(100, "env steps before the first learner iteration", limits="[0, inf)")
-    sync_every: int = _f(10, "learner iterations between weight syncs to the actor", limits="[1, inf)")
+    buffer_capacity: int = _f(100_000, "transitions per buffer (demo and policy)", limits="[1, inf)", advanced=True)
+    training_starts: int = _f(100, "env steps before the first learner iteration", limits="[0, inf)", advanced=True)
+    sync_every: int = _f(10, "learner iterations between weight syncs to the actor", limits="[1, inf)", advanced=True)
     log_every: int = _f(1000, "env steps between learner-metric log lines (0: none)", limits="[0, inf)")
     eval_every: int = _f(5000, "env steps between evaluations (0: only at the end)", limits="[0, inf)")
     eval_episodes: int = _f(20, "episodes per evaluation (no interventions)", limits="[1, inf)")
@@ -189,7 +188,9 @@ class TrainConfig:
         "the first N episodes of each evaluation as mp4 (render camera beside wrist) in videos/ and TensorBoard",
         limits="[0, inf)",
     )
-    checkpoint_every: int = _f(5000, "env steps between checkpoints (0: only at the end)", limits="[0, inf)")
+    checkpoint_every: int = _f(
+        5000, "env steps between checkpoints (0: only at the end)", limits="[0, inf)", advanced=True
+    )
     threads: int = _f(
         1,
         "torch CPU threads (0: torch's default, which slows down sharply when other processes are busy)",
@@ -198,16 +199,25 @@ class TrainConfig:
     progress: bool = _f(True, "show a progress bar")
     # DESIGN §9: several actors on Ray (0: one actor in this process, the deterministic default)
     actors: int = _f(0, "actor processes on Ray (0: the in-process actor); needs harc-marl[ray]", limits="[0, inf)")
-    ray_address: str = _f("", "Ray cluster to join (auto, HOST:PORT); empty: start Ray in this process")
-    actor_resources: str = _f("", "Ray resources per actor as JSON, e.g. '{\"sim\": 1}'")
+    ray_address: str = _f("", "Ray cluster to join (auto, HOST:PORT); empty: start Ray in this process", advanced=True)
+    actor_resources: str = _f("", "Ray resources per actor as JSON, e.g. '{\"sim\": 1}'", advanced=True)
     actor_chunk: int = _f(
-        20, "env steps per message from an actor to the learner (fewer at episode ends)", limits="[1, inf)"
+        20,
+        "env steps per message from an actor to the learner (fewer at episode ends)",
+        limits="[1, inf)",
+        advanced=True,
     )
     actor_deadline: float = _f(
-        30.0, "seconds without a poll answer or an env step before an actor is replaced", limits="(0, inf)"
+        30.0,
+        "seconds without a poll answer or an env step before an actor is replaced",
+        limits="(0, inf)",
+        advanced=True,
     )
     actor_rate: float = _f(
-        0.0, "env steps per second per actor (0: as fast as it can; 10: a 10 Hz robot)", limits="[0, inf)"
+        0.0,
+        "env steps per second per actor (0: as fast as it can; 10: a 10 Hz robot)",
+        limits="[0, inf)",
+        advanced=True,
     )
 
 
@@ -218,10 +228,10 @@ class EnvConfig:
 
     obs_mode: str = _f("state", "observation mode", ("state", "pixels"))
     image_size: int = _f(64, "camera size in pixels mode")
-    gripper_command_in_proprio: bool = _f(True, "the commanded gripper state in proprio (DESIGN §2.2)")
-    proprio_noise_std: float = _f(0.0, "Gaussian noise (std) on the measured proprio entries")
-    state_noise_std: float = _f(0.0, "Gaussian noise (std) on the privileged state features")
-    image_noise_std: float = _f(0.0, "Gaussian pixel noise (std, in 0-255 units)")
+    gripper_command_in_proprio: bool = _f(True, "the commanded gripper state in proprio (DESIGN §2.2)", advanced=True)
+    proprio_noise_std: float = _f(0.0, "Gaussian noise (std) on the measured proprio entries", advanced=True)
+    state_noise_std: float = _f(0.0, "Gaussian noise (std) on the privileged state features", advanced=True)
+    image_noise_std: float = _f(0.0, "Gaussian pixel noise (std, in 0-255 units)", advanced=True)
     visual_randomization: bool = _f(False, "randomize lighting, colours and camera poses per episode")
     success_steps: int = _f(1, "success counts once the task's test has held this many steps in a row (demos too)")
     # DESIGN §6: the backend, and where r_task comes from
@@ -235,8 +245,22 @@ class EnvConfig:
 
 
 # What config.json's `version` means: 1 (no field) the first layouts; 2 adds `version` itself; 3 drops the
-# agent's `critic` field (the method names its critic: harc_joint, harc_joint_no_hra).
-CONFIG_VERSION = 3
+# agent's `critic` field (the method names its critic: harc_joint, harc_joint_no_hra); 4 moves the joint
+# critic's own choices from agent fields into `agent.joint` (agents/harc_joint.py `JointOptions`).
+CONFIG_VERSION = 4
+
+# The agent fields version 4 moved into `agent.joint`, with the defaults they had (a value equal to its
+# default is dropped: the joint dict holds only what differs).
+_V3_JOINT_FIELDS = {
+    "grasp_head": "direct",
+    "arm_objective": "expected",
+    "critic_gripper_input": "outputs",
+    "next_gripper_value": "expected",
+    "gripper_entropy_backup": True,
+    "gripper_objective": "sampled",
+    "entropy_backup": False,
+    "grasp_head_input": "all",
+}
 
 # Version 1 kept env options in `train` under other names (before EnvConfig existed).
 _V1_ENV_FIELDS = {"obs": "obs_mode", "image_size": "image_size", "gripper_command_obs": "gripper_command_in_proprio"}
@@ -300,12 +324,35 @@ class RunConfig:
             env.setdefault("gripper_command_in_proprio", False)  # the first version's default
         if version < 3:
             agent = _migrate_agent(agent)
+        if version < 4:
+            moved = {k: agent.pop(k) for k in _V3_JOINT_FIELDS if k in agent}
+            agent["joint"] = {k: v for k, v in moved.items() if v != _V3_JOINT_FIELDS[k]}
         return cls(
             train=TrainConfig(**train),
             agent=AgentConfig(**agent),
             operator=OperatorConfig(**d["operator"]),
             env=EnvConfig(**env),
         )
+
+
+def parse_assignments(items: list[str] | tuple[str, ...], flag: str) -> dict[str, Any]:
+    """`["grasp_head=residual", "entropy_backup=true"]` -> {"grasp_head": "residual", "entropy_backup": True}:
+    the values of a `--joint NAME=VALUE` flag (true / false are bools, numbers are numbers, the rest text)."""
+    out: dict[str, Any] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not name:
+            raise ValueError(f"{flag} takes NAME=VALUE, got {item!r}")
+        value: Any = text
+        if text.lower() in ("true", "false"):
+            value = text.lower() == "true"
+        else:
+            try:
+                value = json.loads(text) if text[:1].isdigit() or text[:1] in "-." else text
+            except json.JSONDecodeError:
+                value = text
+        out[name.replace("-", "_")] = value
+    return out
 
 
 def parse_resources(text: str) -> dict[str, float]:
@@ -342,6 +389,9 @@ def validate(cfg: RunConfig) -> None:
             limits = f.metadata.get("limits")
             if limits is not None and not _within(value, limits):
                 raise ValueError(f"{f.name} must be {_interval_text(limits)}, got {value!r}")
+    joint = cfg.agent.joint
+    if not isinstance(joint, dict) or not all(isinstance(k, str) for k in joint):
+        raise ValueError(f"joint must be a dict of option names to values, got {joint!r}")
     # the rules between fields
     a, t, e = cfg.agent, cfg.train, cfg.env
     if t.actor_resources:
@@ -363,8 +413,6 @@ def validate(cfg: RunConfig) -> None:
         raise ValueError(
             "reward classifier and classifier=<checkpoint> go together (--reward classifier --classifier P)"
         )
-    if a.critic_trunk == "shared" and a.grasp_head_input != "all":
-        raise ValueError("critic_trunk shared gives every head the same features: grasp_head_input must be 'all'")
     if a.target_subset > a.ensemble_size:
         raise ValueError(f"target_subset must be in [0, ensemble_size={a.ensemble_size}], got {a.target_subset}")
     if a.log_std_min >= a.log_std_max:

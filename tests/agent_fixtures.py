@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import torch
 
 from harc_marl.agents import AgentCore, AgentSpec
+from harc_marl.agents.harc_joint import JointOptions
 from harc_marl.config import AgentConfig
 
 # trainer flags of a tiny, quiet run, shared by the tests that start the trainer
@@ -42,11 +45,18 @@ def load_script(path) -> object:
     return module
 
 
+JOINT_OPTIONS = {f.name for f in dataclasses.fields(JointOptions)}
+
+
 def tiny_config(**kw) -> AgentConfig:
+    """A small AgentConfig; keyword arguments naming a joint-critic option go into its `joint` dict."""
     base = dict(
         hidden_dim=8, vector_features=4, image_features=8, batch_size=6, init_alpha_c=0.3, init_alpha_d=0.2, drq_pad=0
     )
+    joint = {k: kw.pop(k) for k in list(kw) if k in JOINT_OPTIONS}
     base.update(kw)
+    if joint:
+        base["joint"] = {**base.get("joint", {}), **joint}
     return AgentConfig(**base)
 
 

@@ -152,18 +152,18 @@ def test_one_method_table_names_every_method_its_losses_cli_and_label():
 )
 def test_a_choice_a_method_has_no_place_for_is_refused(method, flag, value):
     from harc_marl.agents.methods import METHOD_TABLE, make_method
-    from harc_marl.config import AgentConfig
+    from tests.agent_fixtures import tiny_config
 
     norm = METHOD_TABLE[method].norm or "rms"
     with pytest.raises(ValueError, match=f"{flag}=.* does not apply to method '{method}'"):
-        make_method(AgentConfig(method=method, norm=norm, **{flag: value}))
+        make_method(tiny_config(method=method, norm=norm, **{flag: value}))
 
 
 def test_harc_paper_pins_the_papers_choices_whatever_the_defaults():
     from harc_marl.agents.methods import PAPER_CHOICES, apply_presets, make_method, preset_conflicts
     from harc_marl.config import AgentConfig
 
-    cfg = apply_presets(AgentConfig(method="harc_paper", arm_grasp_value_coef=0.5, grasp_head="residual"))
+    cfg = apply_presets(AgentConfig(method="harc_paper", arm_grasp_value_coef=0.5, joint={"grasp_head": "residual"}))
     assert all(getattr(cfg, k) == v for k, v in PAPER_CHOICES)
     make_method(cfg)
     with pytest.raises(ValueError, match="defined with arm_grasp_value_coef=1.0"):

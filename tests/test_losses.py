@@ -13,11 +13,11 @@ def joint_core(*args, **kw):
     return tiny_core(*args, **{"method": "harc_joint", "grasp_value_coef": 1.0, "arm_grasp_value_coef": 1.0, **kw})
 
 
-def _member_q(critic, z, a_c, head, member, cfg=None, phi=None):
+def _member_q(critic, z, a_c, head, member, opts=None, phi=None):
     """Q-values (B, 3) of one head's member, read from the critic's raw output: one call per gripper
     action with a one-hot input (`critic_gripper_input="input"`), else its three outputs; the residual
     grasp head adds -Phi(s)."""
-    if cfg is not None and cfg.critic_gripper_input == "input":
+    if opts is not None and opts.critic_gripper_input == "input":
         cols = []
         for d in range(3):
             onehot = torch.zeros(z.shape[0], 3)
@@ -26,7 +26,7 @@ def _member_q(critic, z, a_c, head, member, cfg=None, phi=None):
         q = np.stack(cols, -1)
     else:
         q = to_np(critic(z, a_c)[head, member])
-    if cfg is not None and cfg.grasp_head == "residual" and head == 1:
+    if opts is not None and opts.grasp_head == "residual" and head == 1:
         q = q - to_np(phi)[:, None]
     return q
 
@@ -48,7 +48,7 @@ def _member_q(critic, z, a_c, head, member, cfg=None, phi=None):
 )
 def test_harc_critic_loss_matches_independent_computation(flags):
     core = joint_core(**flags)
-    cfg = core.cfg
+    cfg, opts = core.cfg, core.method.options
     b = to_torch(hand_batch(), core.device)
     torch.manual_seed(1)
     losses, _ = core.method.critic_loss(core, b)
@@ -69,22 +69,25 @@ def test_harc_critic_loss_matches_independent_computation(flags):
 
         def m_of(h, j):  # min over members of the target critic at (s'_j, a'_j): (3,)
             return np.min(
-                [_member_q(tcrit, z_next, a_next, h, e, cfg, b["next_potential"])[j] for e in range(cfg.ensemble_size)],
+                [
+                    _member_q(tcrit, z_next, a_next, h, e, opts, b["next_potential"])[j]
+                    for e in range(cfg.ensemble_size)
+                ],
                 axis=0,
             )
 
         for h, head in enumerate(("task", "grasp")):
             total = 0.0
             for i in range(cfg.ensemble_size):
-                q_online = _member_q(crit, z, b["a_c"], h, i, cfg, b["potential"])
+                q_online = _member_q(crit, z, b["a_c"], h, i, opts, b["potential"])
                 for j in range(n):
                     p = softmax(logits[j])
                     logp = np.log(p)
                     m = m_of(h, j)
-                    if cfg.next_gripper_value != "expected":  # a one-hot greedy backup, no entropy term
+                    if opts.next_gripper_value != "expected":  # a one-hot greedy backup, no entropy term
                         score = (
                             p
-                            if cfg.next_gripper_value == "policy_greedy"
+                            if opts.next_gripper_value == "policy_greedy"
                             else m_of(0, j) + cfg.grasp_value_coef * m_of(1, j)
                         )
                         p = np.eye(3)[int(np.argmax(score))]
@@ -93,7 +96,7 @@ def test_harc_critic_loss_matches_independent_computation(flags):
                     mask = 1.0 - term if cfg.bootstrap_truncation else 1.0 - max(term, trunc)
                     if head == "task":
                         v = sum(p[d] * (m[d] - alpha_d * logp[d]) for d in range(3))
-                        if cfg.entropy_backup:
+                        if opts.entropy_backup:
                             v -= alpha_c * logp_next[j]
                         r = float(b["r_task"][j])
                     else:
@@ -124,7 +127,7 @@ def test_harc_critic_loss_matches_independent_computation(flags):
 )
 def test_harc_actor_and_temperature_losses_match_independent_computation(flags):
     core = joint_core(**flags)
-    cfg, spec = core.cfg, core.spec
+    cfg, spec, opts = core.cfg, core.spec, core.method.options
     b = to_torch(hand_batch(), core.device)
     torch.manual_seed(2)
     losses, _ = core.method.actor_losses(core, b)
@@ -137,7 +140,7 @@ def test_harc_actor_and_temperature_losses_match_independent_computation(flags):
         crit = core.critics["critic"]
         q = np.stack(
             [
-                np.stack([_member_q(crit, z, a_c, h, i, cfg, b["potential"]) for i in range(cfg.ensemble_size)])
+                np.stack([_member_q(crit, z, a_c, h, i, opts, b["potential"]) for i in range(cfg.ensemble_size)])
                 for h in range(2)
             ]
         )  # (H, E, B, 3)
@@ -155,7 +158,7 @@ def test_harc_actor_and_temperature_losses_match_independent_computation(flags):
                 heads.append(np.mean(vals) if cfg.actor_ensemble_agg == "mean" else np.min(vals))
             mix[d] = heads[0] + cfg.grasp_value_coef * heads[1]
             arm_mix[d] = heads[0] + cfg.arm_grasp_value_coef * heads[1]
-        if cfg.arm_objective == "executed":
+        if opts.arm_objective == "executed":
             arm += alpha_c * logp_c[j] - arm_mix[int(b["a_d"][j])]
         else:
             arm += alpha_c * logp_c[j] - sum(p[d] * arm_mix[d] for d in range(3))

@@ -1,6 +1,7 @@
 """What a new user hits first (issue: a house a newcomer can live in): every bad flag is refused in one
 line naming the flag before any folder or demo exists, evaluations stop on Ctrl-C, help shows defaults."""
 
+import dataclasses
 import json
 import os
 import signal
@@ -12,6 +13,7 @@ import numpy as np
 import pytest
 
 import envs
+from harc_marl.config import AgentConfig, EnvConfig, OperatorConfig, TrainConfig
 from tests.agent_fixtures import SMALL_RUN_FLAGS, load_script
 from trainers import evaluate as evaluate_cli
 from trainers import harc as harc_cli
@@ -189,3 +191,48 @@ def test_eval_video_cost_benchmark_prints_both_side_by_side(capsys):
     result = bench.main(["--episodes", "1"])
     assert result["per_step"]["video"] > result["per_step"]["plain"] > 0
     assert "video costs" in capsys.readouterr().out
+
+
+def test_help_lists_a_first_runs_flags_and_help_all_every_one(capsys):
+    def options(argv) -> list[str]:
+        with pytest.raises(SystemExit):
+            harc_cli.main(argv)
+        return [line.split()[0] for line in capsys.readouterr().out.splitlines() if line.startswith("  --")]
+
+    short, full = options(["--help"]), options(["--help-all"])
+    assert len(short) <= 60 and "--steps" in short and "--critic-lr" not in short
+    fields = [f for c in (TrainConfig, EnvConfig, AgentConfig, OperatorConfig) for f in dataclasses.fields(c)]
+    assert {"--" + f.name.replace("_", "-") for f in fields} <= {o.rstrip(",") for o in full}
+    with pytest.raises(SystemExit):
+        harc_cli.main(["--help-all"])
+    assert "next_gripper_value {expected, policy_greedy, critic_greedy, data}" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--method", "harc_joint", "--joint", "nope=1"], "unknown joint option 'nope'"),
+        (["--method", "harc_joint", "--joint", "grasp_head=sideways"], "joint option grasp_head must be one of"),
+        (["--method", "harc_joint", "--joint", "grasp_head"], "--joint takes NAME=VALUE"),
+        (["--joint", "grasp_head=residual"], "does not apply to method 'harc': it has no joint critic"),
+    ],
+)
+def test_a_bad_joint_option_is_one_line_before_any_folder(tmp_path, capsys, flags, message):
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit) as stop:
+        harc_cli.main(["--out", str(out), *SMALL_RUN_FLAGS, *flags])
+    assert message in str(stop.value) + capsys.readouterr().err and not out.exists()
+
+
+def test_joint_options_reach_the_config_typed():
+    from trainers.common import build_parser, config_from_args
+
+    parser = build_parser("harc", "", ("harc", "harc_joint"))
+    argv = ["--method", "harc_joint", "--joint", "grasp_head=residual", "--joint", "gripper_entropy_backup=false"]
+    cfg = config_from_args(parser.parse_args(argv))
+    assert cfg.agent.joint == {"grasp_head": "residual", "gripper_entropy_backup": False}
+    from harc_marl.agents.methods import make_method
+
+    options = make_method(cfg.agent).options
+    assert options.grasp_head == "residual" and options.gripper_entropy_backup is False
+    assert options.next_gripper_value == "expected"  # the rest at their defaults

@@ -14,7 +14,7 @@ from harc_marl.agents.methods import METHOD_TABLE, apply_presets, ignored_fields
 from harc_marl.config import OperatorConfig
 from harc_marl.hil.operator import ScriptedOperator
 from harc_marl.runtime.metrics import MetricMeans
-from tests.agent_fixtures import STATE_SPEC, hand_batch, tiny_config
+from tests.agent_fixtures import JOINT_OPTIONS, STATE_SPEC, hand_batch, tiny_config
 
 # an alternative value for every AgentConfig field that shapes the losses
 ALTERNATIVES = {
@@ -63,12 +63,24 @@ def test_every_loss_flag_changes_the_losses_or_is_refused(method):
     reference = _losses(base)
     presets = dict(METHOD_TABLE[method].presets)
     for field, value in ALTERNATIVES.items():
-        if field in presets:
+        if field in presets or (field in JOINT_OPTIONS and "joint" in presets):
             continue  # the method is defined with it
-        cfg = dataclasses.replace(base, **{field: value})
-        if field in ignored_fields(cfg) or field in ignored_fields(base):
+        if field in JOINT_OPTIONS:  # the joint critic's own options: the `joint` dict
+            cfg = dataclasses.replace(base, joint={**base.joint, field: value})
+        else:
+            cfg = dataclasses.replace(base, **{field: value})
+        if (
+            cfg.joint
+            and "joint" in ignored_fields(cfg)
+            or field in ignored_fields(cfg)
+            or field in ignored_fields(base)
+        ):
             with pytest.raises(ValueError, match=field):
                 make_method(cfg)
+            continue
+        if field in ("grasp_head", "grasp_head_input") and METHOD_TABLE[method].kwargs == (("decomposed", False),):
+            with pytest.raises(ValueError, match=f"joint option {field} does not apply"):
+                make_method(cfg)  # one head: no grasp head to choose for
             continue
         changed = _losses(cfg)
         assert changed != reference, f"{method}: {field}={value!r} leaves every loss unchanged"
@@ -206,12 +218,10 @@ def test_partner_swap_compares_the_current_gripper_with_the_data_next_action():
 
 
 def test_data_next_gripper_value_backs_up_the_stored_action():
-    from harc_marl.agents.harc_joint import JointHARC
-
     core = AgentCore(STATE_SPEC, tiny_config(method="harc_joint", next_gripper_value="data"))
     p = torch.full((6, 3), 1 / 3)
     b = to_torch(hand_batch(), core.device)
-    weights, entropy = JointHARC.next_gripper_weights(core, p, p.log(), None, b)
+    weights, entropy = core.method.next_gripper_weights(core, p, p.log(), None, b)
     has = b["has_next"].bool()
     assert torch.equal(weights[has].argmax(-1), b["next_a_d"][has]) and torch.all(weights[has].max(-1).values == 1)
     assert torch.allclose(weights[~has], p[~has]) and torch.all(entropy[has] == 0) and torch.all(entropy[~has] > 0)

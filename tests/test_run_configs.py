@@ -58,6 +58,21 @@ def test_version_1_configs_get_the_values_they_were_run_with():
         make_method(apply_presets(agent))
 
 
+def test_version_3_joint_fields_move_into_the_joint_dict():
+    """Version 4 moved the joint critic's own choices from agent fields into `agent.joint`."""
+    d = RunConfig(agent=AgentConfig(method="harc_joint")).to_dict()
+    d["version"] = 3
+    del d["agent"]["joint"]
+    defaults = {"grasp_head": "direct", "next_gripper_value": "expected", "gripper_entropy_backup": True}
+    d["agent"].update(defaults, arm_objective="executed", entropy_backup=False)
+    agent = RunConfig.from_dict(d).agent
+    assert agent.joint == {"arm_objective": "executed"}  # the defaults are dropped, what differs is kept
+    assert make_method(agent).options.arm_objective == "executed"
+    d["agent"].update(method="harc", arm_objective="expected")
+    assert RunConfig.from_dict(d).agent.joint == {}  # a per-agent run carried only defaults
+    make_method(RunConfig.from_dict(d).agent)
+
+
 def test_current_configs_round_trip_and_newer_ones_are_refused():
     cfg = RunConfig(agent=AgentConfig(grasp_value_coef=0.3, target_subset=2, ensemble_size=4))
     d = cfg.to_dict()
@@ -104,7 +119,7 @@ def test_every_field_limit_is_checked_and_names_its_field():
                 with pytest.raises(ValueError, match=f"^{f.name} must be "):
                     validate(cfg)
                 checked += 1
-    assert checked >= 50
+    assert checked >= 45
 
 
 def test_the_env_and_envconfig_share_one_set_of_defaults():

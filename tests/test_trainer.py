@@ -644,7 +644,7 @@ def test_screen_harc_runs_variants_in_one_pool_and_writes_one_table(tmp_path, ca
     row = results["arm0_resid"]["harc_joint"]["tennis_ball_pnp_v0"][0]  # issue #11's joint critic, folder `harc`
     assert row["finished"] and row["q_grasp_plus_phi"] is not None and sum(row["outcomes"].values()) == 1
     cfg = json.loads((out / "arm0_resid" / "tennis_ball_pnp_v0" / "harc" / "s0" / "config.json").read_text())
-    assert cfg["agent"]["grasp_head"] == "residual" and cfg["agent"]["arm_grasp_value_coef"] == 0.0
+    assert cfg["agent"]["joint"] == {"grasp_head": "residual"} and cfg["agent"]["arm_grasp_value_coef"] == 0.0
     assert len(list((out / "demos" / "tennis_ball_pnp_v0").glob("s0-*.npz"))) == 1  # one demo set for all
     table = (out / "README.md").read_text()
     assert "| base: HIL-SERL; HARC paper-literal | hilserl |" in table and "arm0_resid" in table

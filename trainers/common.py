@@ -15,9 +15,25 @@ from pathlib import Path
 import envs
 from envs.interfaces import BackendError
 from harc_marl.agents.core import resolve_device
-from harc_marl.agents.methods import METHOD_TABLE, apply_presets, method_info, methods_of, preset_conflicts
-from harc_marl.cli import Parser
-from harc_marl.config import AgentConfig, EnvConfig, OperatorConfig, RunConfig, TrainConfig, validate
+from harc_marl.agents.harc_joint import JointOptions
+from harc_marl.agents.methods import (
+    METHOD_TABLE,
+    apply_presets,
+    make_method,
+    method_info,
+    methods_of,
+    preset_conflicts,
+)
+from harc_marl.cli import HelpFormatter, Parser
+from harc_marl.config import (
+    AgentConfig,
+    EnvConfig,
+    OperatorConfig,
+    RunConfig,
+    TrainConfig,
+    parse_assignments,
+    validate,
+)
 from harc_marl.data import checkpoint
 from harc_marl.data.demos import DemoWriter, read_header
 from harc_marl.hil.success import make_detector
@@ -29,13 +45,33 @@ from harc_marl.runtime.trainer import RunInterrupted, Trainer, spec_from_env
 RUN_LOGS = ("metrics.jsonl", "tb", "eval.json")  # what a run writes besides its checkpoint
 
 
-def add_dataclass_flags(parser: argparse.ArgumentParser, cls, title: str, skip: tuple[str, ...] = ()) -> None:
+class AssignAction(argparse.Action):
+    """`--joint NAME=VALUE`, repeatable: the assignments collected into one dict (config.parse_assignments)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        try:
+            parsed = parse_assignments([values], option_string)
+        except ValueError as err:
+            parser.error(str(err))
+        setattr(namespace, self.dest, {**(getattr(namespace, self.dest, None) or {}), **parsed})
+
+
+def add_dataclass_flags(
+    parser: argparse.ArgumentParser, cls, title: str, skip: tuple[str, ...] = (), full: bool = True
+) -> None:
+    """One flag per field of the config dataclass `cls`; without `full`, `advanced` fields are accepted but
+    left out of --help (`--help-all` lists them)."""
     group = parser.add_argument_group(title, cls.__doc__)
     for f in dataclasses.fields(cls):
         if f.name in skip:
             continue
         flag = "--" + f.name.replace("_", "-")
-        kw = {"default": f.default, "help": f.metadata.get("help", ""), "dest": f"{cls.__name__}.{f.name}"}
+        shown = full or not f.metadata.get("advanced")
+        kw = {"help": f.metadata.get("help", "") if shown else argparse.SUPPRESS, "dest": f"{cls.__name__}.{f.name}"}
+        if f.default is dataclasses.MISSING:  # a dict field: NAME=VALUE assignments
+            group.add_argument(flag, action=AssignAction, default={}, metavar="NAME=VALUE", **kw)
+            continue
+        kw["default"] = f.default
         if "choices" in f.metadata:
             kw["choices"] = f.metadata["choices"]
         if "choices" not in f.metadata and not isinstance(f.default, bool):
@@ -44,6 +80,26 @@ def add_dataclass_flags(parser: argparse.ArgumentParser, cls, title: str, skip: 
             group.add_argument(flag, action=argparse.BooleanOptionalAction, **kw)
         else:
             group.add_argument(flag, type=type(f.default), **kw)
+
+
+class HelpAllAction(argparse.Action):
+    """`--help-all`: the help with every flag, the advanced ones and the joint critic's options too."""
+
+    def __init__(self, option_strings, dest, build=None, **kw):
+        self.build = build
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        self.build().print_help()
+        parser.exit(0)
+
+
+def joint_options_help() -> str:
+    lines = ["the joint critic's options (--joint NAME=VALUE; methods harc_joint, harc_joint_no_hra, harc_paper):"]
+    for f in dataclasses.fields(JointOptions):
+        choices = f" {{{', '.join(map(str, f.metadata['choices']))}}}" if "choices" in f.metadata else ""
+        lines.append(f"  {f.name}{choices}: {f.metadata['help']} (default: {f.default})")
+    return "\n".join(lines)
 
 
 def as_flag_message(err: Exception) -> str:
@@ -55,16 +111,28 @@ def as_flag_message(err: Exception) -> str:
     return "--" + name.replace("_", "-") + text[len(name) :] if name in fields else text
 
 
-def build_parser(prog: str, description: str, method_choices: tuple[str, ...]) -> argparse.ArgumentParser:
-    p = Parser(prog=prog, description=description, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+def build_parser(
+    prog: str, description: str, method_choices: tuple[str, ...], full: bool = False
+) -> argparse.ArgumentParser:
+    """The trainer's parser; `--help` lists the flags of a first run, `--help-all` (`full`) every one."""
+    epilog = (
+        joint_options_help() if full else "--help-all lists every flag (the tuning knobs, the joint critic's options)"
+    )
+    p = Parser(prog=prog, description=description, epilog=epilog, formatter_class=HelpFormatter)
     p.add_argument("--resume", action="store_true", help="continue the run in --out exactly from its checkpoint")
     p.add_argument(
         "--overwrite", action="store_true", help="start over in an --out that holds logs of a run without a checkpoint"
     )
-    add_dataclass_flags(p, TrainConfig, "run")
-    add_dataclass_flags(p, EnvConfig, "env (its constructor arguments, DESIGN §2.2)")
-    add_dataclass_flags(p, AgentConfig, "agent (Table I)")
-    add_dataclass_flags(p, OperatorConfig, "operator (DESIGN §2.4)")
+    p.add_argument(
+        "--help-all",
+        action=HelpAllAction,
+        build=lambda: build_parser(prog, description, method_choices, full=True),
+        help="show every flag and exit",
+    )
+    add_dataclass_flags(p, TrainConfig, "run", full=full)
+    add_dataclass_flags(p, EnvConfig, "env (its constructor arguments, DESIGN §2.2)", full=full)
+    add_dataclass_flags(p, AgentConfig, "agent (Table I)", full=full)
+    add_dataclass_flags(p, OperatorConfig, "operator (DESIGN §2.4)", full=full)
     for action in p._actions:
         if action.dest == "AgentConfig.method":
             action.choices = method_choices
@@ -309,6 +377,7 @@ def train(
     method_choices = methods_of(METHOD_TABLE[cfg.agent.method].cli) if cfg.agent.method in METHOD_TABLE else ()
     try:  # every check before a folder is made or a demo recorded
         validate(cfg)
+        make_method(cfg.agent)  # a choice the method has no place for, a bad joint option
         envs.registry.task_class(cfg.train.env)
         options = env_kwargs(cfg)
         envs.check_options(**{**options, "cameras": envs.registry.parse_cameras(options["cameras"])})

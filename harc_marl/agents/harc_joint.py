@@ -1,16 +1,16 @@
 """The paper's centralized critic: one two-head critic on the joint action (DESIGN §3.2, §3.3), the
 `harc_joint` and `harc_paper` methods (`decomposed=False`: `harc_joint_no_hra`, one head on r_task + r_grasp).
 
-Q^k_i(s, a_c, d) for heads k (task, grasp), members i, all three gripper actions d at once. Its open
-choices are config flags: `arm_grasp_value_coef` (lambda_g in the arm's objective, apart from the
-gripper's `grasp_value_coef`), `grasp_head` (direct, or -Phi(s) + a learned residual), `arm_objective`
-(under the gripper's p, or at the batch's executed a_d), `gripper_objective` (at a fresh a_c or the
-executed one), `critic_gripper_input` (three outputs, or a_d one-hot as an input), `next_gripper_value`
-(the expectation under p', the greedy action on p' or on the target critic, or the data's next a_d),
-`gripper_entropy_backup`, `critic_trunk`.
+Q^k_i(s, a_c, d) for heads k (task, grasp), members i, all three gripper actions d at once. Beside the
+shared fields it reads (`grasp_value_coef`, `arm_grasp_value_coef`: lambda_g in each actor's objective;
+`critic_trunk`), its open choices are its own options, `JointOptions` (`--joint NAME=VALUE`), which no
+other method carries.
 """
 
 from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F  # noqa: N812
@@ -19,7 +19,59 @@ from torch import nn
 from harc_marl.agents.base import AgentSpec, frozen
 from harc_marl.agents.hybrid import JOINT_CRITIC_ONLY, HybridActors
 from harc_marl.agents.nets import Critic, ObservationEncoder
-from harc_marl.config import AgentConfig, critic_norm
+from harc_marl.config import AgentConfig, critic_norm, option_field
+
+
+@dataclass(frozen=True)
+class JointOptions:
+    """The joint critic's own choices (DESIGN §3.3): `AgentConfig.joint` holds the ones that differ from
+    these defaults, the CLI sets them with `--joint NAME=VALUE` (repeatable)."""
+
+    grasp_head: str = option_field(
+        "direct", "grasp head: direct, or -Phi(s) + a learned residual", ("direct", "residual")
+    )
+    arm_objective: str = option_field(
+        "expected", "the arm climbs Q_mix under the gripper's p, or at the batch's a_d", ("expected", "executed")
+    )
+    gripper_objective: str = option_field(
+        "sampled",
+        "the gripper climbs Q_mix at a fresh a_c ~ pi_c or at the batch's executed a_c",
+        ("sampled", "executed"),
+    )
+    critic_gripper_input: str = option_field(
+        "outputs", "the critic sees a_d as one output per action, or as a one-hot input", ("outputs", "input")
+    )
+    next_gripper_value: str = option_field(
+        "expected",
+        "V(s') under p', at the gripper action greedy on p' or on the target critic, or at the data's next a_d",
+        ("expected", "policy_greedy", "critic_greedy", "data"),
+    )
+    gripper_entropy_backup: bool = option_field(True, "alpha_d H(p') in the task head's target (DESIGN §3.2)")
+    entropy_backup: bool = option_field(False, "the arm's entropy in the task head's target (Table I: False)")
+    grasp_head_input: str = option_field("all", "features the grasp head sees", ("all", "wrist"))
+
+    @classmethod
+    def of(cls, agent: AgentConfig, decomposed: bool = True) -> JointOptions:
+        """`agent.joint` as options; an unknown name, a value outside its choices or of the wrong type, or a
+        grasp-head option on one head raises ValueError naming it."""
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        for name, value in agent.joint.items():
+            f = fields.get(name)
+            if f is None:
+                raise ValueError(f"unknown joint option {name!r}; the joint critic's options: {', '.join(fields)}")
+            choices = f.metadata.get("choices")
+            if choices is not None and value not in choices:
+                raise ValueError(f"joint option {name} must be one of {choices}, got {value!r}")
+            if isinstance(f.default, bool) and not isinstance(value, bool):
+                raise ValueError(f"joint option {name} must be true or false, got {value!r}")
+            if not decomposed and name in ("grasp_head", "grasp_head_input"):
+                raise ValueError(
+                    f"joint option {name} does not apply to method {agent.method!r} (one head, no grasp head)"
+                )
+        options = cls(**agent.joint)
+        if agent.critic_trunk == "shared" and options.grasp_head_input != "all":
+            raise ValueError("critic_trunk shared gives every head the same features: grasp_head_input must be 'all'")
+        return options
 
 
 class JointHARC(HybridActors):
@@ -27,13 +79,17 @@ class JointHARC(HybridActors):
 
     own_choices = JOINT_CRITIC_ONLY
 
+    def configure(self, cfg: AgentConfig) -> None:
+        super().configure(cfg)
+        self.options = JointOptions.of(cfg, self.decomposed)
+
     def build_critics(self, spec: AgentSpec, cfg: AgentConfig, enc: ObservationEncoder) -> nn.ModuleDict:
         masks = None
-        if cfg.grasp_head_input == "wrist" and self.decomposed:
+        if self.options.grasp_head_input == "wrist" and self.decomposed:
             mask = torch.cat([torch.full((enc.dims[k],), float(k in spec.gripper_keys)) for k in spec.all_keys])
             masks = {"grasp": mask}
         n_d = spec.num_gripper_actions
-        as_input = cfg.critic_gripper_input == "input"
+        as_input = self.options.critic_gripper_input == "input"
         critic = Critic(
             enc.dim(spec.all_keys),
             spec.action_dim + (n_d if as_input else 0),
@@ -53,7 +109,7 @@ class JointHARC(HybridActors):
         `critic_gripper_input="input"` evaluates the critic once per d on [z, a_c, onehot(d)];
         `grasp_head="residual"` adds -Phi(s) to the grasp head's output (its fixed point built in)."""
         cfg, n_d = core.cfg, core.spec.num_gripper_actions
-        if cfg.critic_gripper_input == "input":
+        if self.options.critic_gripper_input == "input":
             batch = z.shape[0]
             onehot = torch.eye(n_d, device=z.device, dtype=z.dtype).expand(batch, n_d, n_d)
             zz = z.unsqueeze(1).expand(batch, n_d, z.shape[-1]).reshape(batch * n_d, -1)
@@ -61,7 +117,7 @@ class JointHARC(HybridActors):
             q = critic(zz, aa).reshape(len(self.heads), cfg.ensemble_size, batch, n_d)
         else:
             q = critic(z, a_c)
-        if cfg.grasp_head == "residual" and self.decomposed:
+        if self.options.grasp_head == "residual" and self.decomposed:
             q = torch.cat([q[:1], q[1:] - phi[None, None, :, None]])
         return q
 
@@ -74,9 +130,9 @@ class JointHARC(HybridActors):
             alpha_c, alpha_d = core.alpha_c(), core.alpha_d()
             mask = core.bootstrap_mask(b)
             weights, entropy = self.next_gripper_weights(core, p_next, logp_d_next, q_next, b)
-            entropy_term = alpha_d * entropy if cfg.gripper_entropy_backup else torch.zeros_like(entropy)
+            entropy_term = alpha_d * entropy if self.options.gripper_entropy_backup else torch.zeros_like(entropy)
             v_first = (weights * q_next[0]).sum(-1) + entropy_term
-            if cfg.entropy_backup:
+            if self.options.entropy_backup:
                 v_first = v_first - alpha_c * logp_next
             r_grasp = core.grasp_reward(b)
             if self.decomposed:
@@ -100,15 +156,14 @@ class JointHARC(HybridActors):
             metrics["bound/q_grasp_plus_phi_above_0"] = (excess > 0).float().mean()
         return losses, metrics
 
-    @staticmethod
-    def next_gripper_weights(core, p_next, logp_d_next, q_next, b: dict):
+    def next_gripper_weights(self, core, p_next, logp_d_next, q_next, b: dict):
         """How V(s') weighs the next gripper actions, and the entropy term the task head backs up.
 
         `expected` (DESIGN §3.2): p'(d) and H(p'); `policy_greedy`: one-hot argmax p'; `critic_greedy`:
         one-hot argmax_d of m^task(d) + lambda_g m^grasp(d) (a greedy backup has no entropy term);
         `data`: the gripper action the data executed at s' (MADDPG's partner from the buffer), no entropy
         term, falling back to `expected` where the stored episode ends at s'."""
-        choice = core.cfg.next_gripper_value
+        choice = self.options.next_gripper_value
         entropy = -(p_next * logp_d_next).sum(-1)
         if choice == "expected":
             return p_next, entropy
@@ -150,15 +205,14 @@ class JointHARC(HybridActors):
         with frozen(core.critics):
             q = self.q_values(core, core.critics["critic"], z, a_c, b["potential"])
         q_arm = self.q_mix(core, q, core.cfg.arm_grasp_value_coef)
-        if core.cfg.gripper_objective == "executed":  # MADDPG: the partner's action from the batch
+        if self.options.gripper_objective == "executed":  # MADDPG: the partner's action from the batch
             with torch.no_grad():
                 q = self.q_values(core, core.critics["critic"], z, b["a_c"], b["potential"])
         q_gripper = self.q_mix(core, q)
         return self.hybrid_actor_losses(core, logp_c, p, logp_d, self.arm_value(core, q_arm, p, b), q_gripper)
 
-    @staticmethod
-    def arm_value(core, q_arm: torch.Tensor, p: torch.Tensor, b: dict) -> torch.Tensor:
+    def arm_value(self, core, q_arm: torch.Tensor, p: torch.Tensor, b: dict) -> torch.Tensor:
         """What the arm climbs (B,): sum_d sg(p(d)) Q_mix(d) (DESIGN §3.3), or Q_mix at the batch's a_d."""
-        if core.cfg.arm_objective == "executed":
+        if self.options.arm_objective == "executed":
             return q_arm.gather(-1, b["a_d"].long()[:, None]).squeeze(-1)
         return (p.detach() * q_arm).sum(-1)

@@ -16,17 +16,8 @@ from harc_marl.config import AgentConfig
 
 # Fields a loss set has no place for (a non-default value is an error, never silently ignored):
 # the joint critic's own choices under per-agent critics, the grasp head's under one head (docs/design.md §3.3)
-JOINT_CRITIC_ONLY = (
-    "grasp_head",
-    "critic_gripper_input",
-    "next_gripper_value",
-    "arm_objective",
-    "gripper_objective",
-    "entropy_backup",
-    "grasp_head_input",
-    "gripper_entropy_backup",
-)
-ONE_HEAD_IGNORES = ("grasp_head", "grasp_value_coef", "arm_grasp_value_coef", "grasp_head_input", "critic_trunk")
+JOINT_CRITIC_ONLY = ("joint",)  # the joint critic's own options (harc_joint.JointOptions)
+ONE_HEAD_IGNORES = ("grasp_value_coef", "arm_grasp_value_coef", "critic_trunk")
 
 
 class HybridActors:

@@ -41,12 +41,7 @@ class MethodInfo:
 PAPER_CHOICES: tuple[tuple[str, Any], ...] = (
     ("grasp_value_coef", 1.0),
     ("arm_grasp_value_coef", 1.0),
-    ("grasp_head", "direct"),
-    ("arm_objective", "expected"),
-    ("gripper_objective", "sampled"),
-    ("critic_gripper_input", "outputs"),
-    ("next_gripper_value", "expected"),
-    ("gripper_entropy_backup", True),
+    ("joint", {}),  # every joint option at its default: JointOptions() is the paper's form
     ("critic_trunk", "separate"),
     ("gripper_update_every", 0),
     ("gripper_collect", "sample"),
@@ -112,6 +107,9 @@ def make_method(cfg: AgentConfig):
     method.configure(cfg)
     defaults = AgentConfig()
     for flag in method.ignored_fields:  # a choice the method has no place for is an error
+        if flag == "joint" and cfg.joint:
+            given = ", ".join(f"{k}={v!r}" for k, v in cfg.joint.items())
+            raise ValueError(f"{given} (joint options) does not apply to method {cfg.method!r}: it has no joint critic")
         if getattr(cfg, flag) != getattr(defaults, flag):
             raise ValueError(f"{flag}={getattr(cfg, flag)!r} does not apply to method {cfg.method!r}")
     return method

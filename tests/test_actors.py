@@ -260,6 +260,7 @@ def test_a_killed_or_hung_actor_is_replaced_and_training_goes_on(tmp_path, fault
     assert counts["events"][0]["pid"] == victim and counts["per_actor"][0]["pid"] != victim
     restarts = [r for r in read_jsonl(out / "metrics.jsonl") if r["kind"] == "actor_restart"]
     assert restarts and restarts[0]["actor"] == 0
+    assert f"actor 0 (pid {victim}) " in err and "; replaced by a new one" in err  # said in the trainer's words
 
 
 @pytest.mark.ray

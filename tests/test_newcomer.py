@@ -236,3 +236,10 @@ def test_joint_options_reach_the_config_typed():
     options = make_method(cfg.agent).options
     assert options.grasp_head == "residual" and options.gripper_entropy_backup is False
     assert options.next_gripper_value == "expected"  # the rest at their defaults
+
+
+def test_recording_demos_says_how_far_it_is(tmp_path, capsys):
+    record_demos("tennis_ball_pnp_v0", 2, tmp_path / "d.npz", seed=0, progress_every=0.0)
+    out = capsys.readouterr().out
+    assert "recording demos: 0 of 2 (0 tries" in out and "recording demos: 1 of 2" in out
+    assert "recorded 2 successful expert episodes" in out

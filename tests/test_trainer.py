@@ -679,3 +679,23 @@ def test_learner_throughput_times_the_screened_settings_beside_the_default(capsy
     assert (ens4.ensemble_size, ens4.target_subset, ens4.method) == (4, 2, "harc")
     with pytest.raises(SystemExit):
         bench.main(["--modes", "state", "--variants", "p_nothing"])
+
+
+def test_a_plot_without_data_says_so(tmp_path):
+    import matplotlib
+
+    from harc_marl.runtime.report import plot_runs
+
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (empty / "metrics.jsonl").write_text("")  # a run that has logged nothing yet
+    episodes_only = tmp_path / "young"
+    episodes_only.mkdir()
+    row = {"kind": "episode", "step": 50, "success": 0.0, "avg20/success": 0.0}
+    row.update({"avg20/intervention_rate": 0.5, "avg20/return": -1.0, "avg20/episode_steps": 50})
+    (episodes_only / "metrics.jsonl").write_text(json.dumps(row) + "\n")
+    with matplotlib.rc_context({"svg.fonttype": "none"}):  # text stays text in the SVG
+        nothing = plot_runs({"harc": [empty]}, tmp_path / "nothing.svg").read_text()
+        young = plot_runs({"harc": [episodes_only, empty]}, tmp_path / "young.svg").read_text()
+    assert nothing.count("no episode yet") == 3 and "no evaluation yet" in nothing
+    assert "no episode yet" not in young and "no evaluation yet" in young

@@ -10,6 +10,7 @@ import json
 import multiprocessing
 import shutil
 import sys
+import time
 from pathlib import Path
 
 import envs
@@ -224,10 +225,12 @@ def record_demos(
     max_attempts: int | None = None,
     verbose: bool = True,
     success=None,
+    progress_every: float = 5.0,
 ) -> Path:
     """Record `episodes` successful scripted-expert episodes into a `harc-demos` file; `env_options` are
     the env's constructor arguments (an `EnvConfig` as a dict less its reward source; default: EnvConfig's
-    defaults); `success` the success detector (None: the world's ground truth)."""
+    defaults); `success` the success detector (None: the world's ground truth). With `verbose`, a progress
+    line every `progress_every` seconds (a 10 Hz robot records 20 demos in ~2 minutes)."""
     defaults = {k: v for k, v in dataclasses.asdict(EnvConfig()).items() if k not in REWARD_FIELDS}
     options = {**defaults, **(env_options or {})}
     env = envs.make(env_id, success=success, **options)
@@ -247,7 +250,11 @@ def record_demos(
         observations.append(joint_obs(obs))
         transitions.append(transition_fields(action, info, terminated, truncated, intervened=False))
 
+    started = said = time.monotonic()
     while len(writer.lengths) < episodes:
+        if verbose and time.monotonic() - said >= progress_every:
+            said = time.monotonic()
+            print(f"recording demos: {len(writer.lengths)} of {episodes} ({attempts} tries, {said - started:.0f} s)")
         if attempts >= max_attempts:
             raise RuntimeError(
                 f"only {len(writer.lengths)} of {episodes} expert episodes succeeded in {attempts} tries"

@@ -51,29 +51,36 @@ def _plot(plt, groups: dict[str, list[Path]], out: Path, title: str, points: int
     from matplotlib.ticker import MaxNLocator
 
     fig, axes = plt.subplots(1, len(CURVES) + 1, figsize=(4.2 * (len(CURVES) + 1), 3.4))
+    for ax, (_, name) in zip(axes, CURVES, strict=False):
+        ax.set_title(name)
+        ax.set_xlabel("env steps")
+    axes[-1].set_title("eval success (20 ep, no interventions)")
+    axes[-1].set_xlabel("env steps")
+    axes[-1].set_ylim(-0.05, 1.05)
     for gi, (label, runs) in enumerate(groups.items()):
         color = f"C{gi}"
-        recs = [read_metrics(r) for r in runs]
-        max_step = max(r[-1]["step"] for r in recs)
-        grid = np.linspace(0, max_step, points)
-        for ax, (key, name) in zip(axes, CURVES, strict=False):
-            ys = np.stack([curve(r, key, grid) for r in recs])
+        recs = [r for r in (read_metrics(run) for run in runs) if r]  # a run that logged nothing yet adds nothing
+        episodes = [r for r in recs if any(x["kind"] == "episode" for x in r)]
+        if episodes:
+            grid = np.linspace(0, max(r[-1]["step"] for r in episodes), points)
+            for ax, (key, _) in zip(axes, CURVES, strict=False):
+                ys = np.stack([curve(r, key, grid) for r in episodes])
+                mean, std = np.nanmean(ys, 0), np.nanstd(ys, 0)
+                ax.plot(grid, mean, color=color, label=f"{label} (n={len(episodes)})")
+                ax.fill_between(grid, mean - std, mean + std, color=color, alpha=0.2)
+        evs = [e for e in (eval_points(r) for r in recs) if len(e[0])]
+        if evs:
+            steps = sorted(set(np.concatenate([e[0] for e in evs]).tolist()))
+            ys = np.array([[e[1][list(e[0]).index(s)] if s in e[0] else np.nan for s in steps] for e in evs])
             mean, std = np.nanmean(ys, 0), np.nanstd(ys, 0)
-            ax.plot(grid, mean, color=color, label=f"{label} (n={len(runs)})")
-            ax.fill_between(grid, mean - std, mean + std, color=color, alpha=0.2)
-            ax.set_title(name)
-            ax.set_xlabel("env steps")
-        evs = [eval_points(r) for r in recs]
-        steps = sorted(set(np.concatenate([e[0] for e in evs]).tolist()))
-        ys = np.array([[e[1][list(e[0]).index(s)] if s in e[0] else np.nan for s in steps] for e in evs])
-        mean, std = np.nanmean(ys, 0), np.nanstd(ys, 0)
-        axes[-1].errorbar(steps, mean, yerr=std, color=color, marker="o", capsize=3, label=label)
-        axes[-1].set_title("eval success (20 ep, no interventions)")
-        axes[-1].set_xlabel("env steps")
-        axes[-1].set_ylim(-0.05, 1.05)
+            axes[-1].errorbar(steps, mean, yerr=std, color=color, marker="o", capsize=3, label=label)
     for ax in axes:
         ax.xaxis.set_major_locator(MaxNLocator(5))  # step labels of 5 digits would overlap
-    axes[0].legend(fontsize=8)
+        if not ax.has_data():  # say so, not an empty frame
+            what = "no evaluation yet" if ax is axes[-1] else "no episode yet"
+            ax.text(0.5, 0.5, what, ha="center", va="center", transform=ax.transAxes, color="0.4")
+    if axes[0].has_data():
+        axes[0].legend(fontsize=8)
     if title:
         fig.suptitle(title)
     fig.tight_layout()

@@ -447,6 +447,10 @@ class Trainer:
                 raise SystemExit(f"training stopped at env step {self.env_step}: {err}") from err
             for event in pool.events:
                 logger.log("actor_restart", self.env_step, event)
+                pid = f" (pid {event['pid']})" if event["pid"] is not None else ""
+                self.say(
+                    f"env step {self.env_step}: actor {event['actor']}{pid} {event['reason']}; replaced by a new one"
+                )
             pool.events.clear()
             for ep in episodes:
                 if self.env_step >= t.steps:  # the budget is spent: later episodes are not stored

@@ -145,7 +145,7 @@ def test_resume_without_config_json_uses_the_checkpoints_copy(finished_run, tmp_
 @pytest.mark.parametrize(
     "flags, message",
     [
-        (["--image-size", "5"], "--image-size must be in \\[16, 480\\]"),
+        (["--image-size", "5"], "--image-size must be an int in \\[16, 480\\]"),
         (["--buffer-capacity", "100"], "--buffer-capacity 100 cannot hold 1 demonstrations"),
         (["--device", "cuda"], "cuda"),
         (["--env", "nope_v0"], "invalid choice: 'nope_v0'"),

@@ -145,6 +145,21 @@ class ReplayBuffer:
         """All stored transitions, oldest first."""
         return self.gather((self.head - self.size + np.arange(self.size)) % self.capacity)
 
+    def episodes(self) -> list[tuple[dict, dict]]:
+        """The stored transitions as episodes, oldest first: ({key: T + 1 frames}, {field: T values}); a
+        stored episode ends where the next transition does not start at its last observation (the oldest
+        may begin mid-way: the buffer is a FIFO; the newest may still be running)."""
+        if not self.size:
+            return []
+        t = self.transitions()
+        out, start = [], 0
+        for end in np.flatnonzero(t["has_next"] == 0):
+            span = slice(start, end + 1)
+            frames = {k: np.concatenate([t["obs"][k][span], t["next_obs"][k][end : end + 1]]) for k in self.obs_spec}
+            out.append((frames, {k: t[k][span] for k in FIELDS}))
+            start = end + 1
+        return out
+
     # ------------------------------------------------------------------ save / load
     def _header(self) -> dict:
         return {

@@ -212,6 +212,11 @@ class Learner:
             n += 1
         return n
 
+    def use_buffers(self, demo: ReplayBuffer, policy: ReplayBuffer) -> None:
+        """File into and sample from these buffers from now on (a checkpoint's, on resume)."""
+        self.demo, self.policy = demo, policy
+        self.sampler.demo, self.sampler.policy = demo, policy
+
     def publish(self) -> None:
         self.transport.publish(self.core.actor_weights(), self.core.iterations)
 

@@ -27,8 +27,10 @@ from harc_marl.config import RunConfig, validate
 from harc_marl.data import checkpoint
 from harc_marl.data.demos import load_demos
 from harc_marl.data.replay import MixedSampler, ReplayBuffer
-from harc_marl.data.safe_io import open_npz, write_json_atomic
+from harc_marl.data.safe_io import write_json_atomic
 from harc_marl.hil.operator import make_operator, with_task_defaults
+from harc_marl.runtime.collectors import InProcessCollector, RayCollector
+from harc_marl.runtime.distributed import ActorFailedError
 from harc_marl.runtime.loop import ActorWorker, InProcessTransport, Learner
 from harc_marl.runtime.metrics import MetricMeans, MetricsLogger, RunningAverage, expert_episodes, truncate_jsonl
 from harc_marl.runtime.rollout import run_episode
@@ -224,8 +226,7 @@ class Trainer:
         self.demo_episodes = int(self.demo_header["episodes"]) if self.demo_header else 0
         self.demo_starts: list[int] = []  # buffer indices of the demos' first transitions (value probe, §5)
         if demo_path is not None and not resume:
-            with open_npz(demo_path, "harc-demos file") as z:
-                lengths = z["episode_lengths"]
+            lengths = self.demo_header["episode_lengths"]
             self.demo_starts = [int(i) for i in np.concatenate([[0], np.cumsum(lengths)[:-1]])]
         self.demo_grasps = self.grasp_indices() if demo_path is not None and not resume else []
         self._grasp_signs: np.ndarray | None = None  # sign of Q(close) - Q(stay) there at the last log
@@ -245,13 +246,14 @@ class Trainer:
         self.averages = {k: RunningAverage(20) for k in ("success", "intervention_rate", "episode_steps")}
         self.env_step = 0
         self.episodes_done = 0
-        self.pool, self._pool_state = None, None
         self._previous_buffers: dict[str, str] = {}  # the buffer files of the last checkpoint written
         self._elapsed_base, self._t0 = 0.0, time.perf_counter()  # wall seconds of training, across resumes
+        self.collector = InProcessCollector(self.actor, self.learner)
         if t.actors:  # DESIGN §9: Ray actor processes collect, this process learns
             from harc_marl.runtime.distributed import make_pool
 
-            self.pool = make_pool(cfg, self.run_dir, self.spec, make_env, make_expert)
+            pool = make_pool(cfg, self.run_dir, self.spec, make_env, make_expert)
+            self.collector = RayCollector(pool, self.learner, self.run_dir)
 
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self) -> None:
@@ -266,9 +268,7 @@ class Trainer:
             "config": self.cfg.to_dict(),
             "spec": self.spec.to_dict(),
             "core": self.core.training_state(),
-            # with --actors the actors' episodes restart on resume; the pool records what they may resend
-            "actor": None if self.pool else checkpoint.to_saveable(self.actor.state_dict()),
-            "actors": self.pool.state_dict() if self.pool else None,
+            **self.collector.state_dict(),  # "actor" (in-process) or "actors" (the Ray pool)
             "learner": checkpoint.to_saveable(self.learner.state_dict()),
             "averages": {k: v.state_dict() for k, v in self.averages.items()},
             "torch_rng": torch.get_rng_state(),
@@ -281,8 +281,7 @@ class Trainer:
             "elapsed_s": self.elapsed(),
         }
         checkpoint.save(self.run_dir / CKPT, payload, keep_previous=True)
-        if self.pool is not None:
-            self.pool.mark_durable()
+        self.collector.mark_durable()
         keep = {*files.values(), *self._previous_buffers.values()}  # this checkpoint's and the previous one's
         for old in [*self.run_dir.glob("demo_buffer_*.npz"), *self.run_dir.glob("policy_buffer_*.npz")]:
             if old.name not in keep:
@@ -296,14 +295,9 @@ class Trainer:
             raise ValueError("checkpoint was made for different observation shapes than this env's")
         self.demo_buf = ReplayBuffer.load(self.run_dir / ck["buffers"]["demo"])
         self.policy_buf = ReplayBuffer.load(self.run_dir / ck["buffers"]["policy"])
-        self.learner.demo, self.learner.policy = self.demo_buf, self.policy_buf
-        self.learner.sampler.demo, self.learner.sampler.policy = self.demo_buf, self.policy_buf
+        self.learner.use_buffers(self.demo_buf, self.policy_buf)
         self.core.load_training_state(ck["core"])
-        if ck["actor"] is not None:  # None: written with --actors; the in-process actor starts an episode
-            self.actor.load_state_dict(checkpoint.from_saveable(ck["actor"]))
-        self._pool_state = ck.get("actors")
-        if self.pool is not None and self._pool_state:
-            self.pool.load_counts(self._pool_state)
+        self.collector.load_state_dict(ck)
         self.learner.load_state_dict(checkpoint.from_saveable(ck["learner"]))
         for k, v in ck["averages"].items():
             self.averages[k].load_state_dict(v)
@@ -371,10 +365,7 @@ class Trainer:
         self._t0 = time.perf_counter()
         self._t_log, self._it_log = time.perf_counter(), self.core.iterations
         try:
-            if t.actors:
-                self._loop_actors(logger, stop, bar)
-            else:
-                self._loop_in_process(logger, stop, bar)
+            self._loop(logger, stop, bar)
         except NonFiniteLossError as err:
             logger.log("error", self.env_step, {"message": str(err)})
             logger.close()
@@ -386,8 +377,7 @@ class Trainer:
             if bar is not None:
                 bar.close()
             self._bar = None
-            if self.pool is not None:
-                self.pool.shutdown()
+            self.collector.shutdown()
         self.save_checkpoint()
         try:
             result = self._evaluate()
@@ -406,76 +396,62 @@ class Trainer:
                 self.demo_transitions, self.learner.intervened_transitions, self.demo_episodes
             ),
         )
-        if self.pool is not None:
-            result["actors"] = self.pool.report()
-            write_json_atomic(self.run_dir / "actors.json", {"env_step": self.env_step, **result["actors"]})
+        report = self.collector.report()
+        if report is not None:
+            result["actors"] = report
+            write_json_atomic(self.run_dir / "actors.json", {"env_step": self.env_step, **report})
         write_json_atomic(self.run_dir / "eval.json", result)
         logger.close()
         return result
 
-    def _loop_in_process(self, logger: MetricsLogger, stop: StopSignals, bar) -> None:
-        """The default schedule: one actor step, then one learner iteration (deterministic, DESIGN §3.5)."""
-        t = self.cfg.train
+    def _loop(self, logger: MetricsLogger, stop: StopSignals, bar) -> None:
+        """The one schedule over any collector (DESIGN §3.5, §9): store what a round brought, at most one
+        learner iteration per stored env step (in-process: exactly one after each step, deterministic),
+        log, checkpoint and evaluate at their periods; a stop signal ends the run after the round."""
+        t, collector = self.cfg.train, self.collector
+        collector.start(self.core.actor_weights(), self.core.iterations)
         while self.env_step < t.steps:
-            summary = self.actor.step()
-            self.learner.ingest()
-            self.env_step += 1
-            if self.env_step > t.training_starts:
-                self._add_learner_metrics(self.learner.iterate())
-            if summary is not None:
-                self._log_episode(logger, summary, bar)
-            self._after_steps(logger, self.env_step - 1, stop)
-            if bar is not None:
-                bar.update(1)
-
-    def _loop_actors(self, logger: MetricsLogger, stop: StopSignals, bar) -> None:
-        """`--actors N` (DESIGN §9): Ray actors collect; this process files whole episodes and updates,
-        at most one learner iteration per stored env step (as in-process), never waiting on an actor."""
-        from harc_marl.runtime.distributed import ActorFailedError
-
-        t, pool = self.cfg.train, self.pool
-        pool.start(self.core.actor_weights(), self.core.iterations, self._pool_state)
-        status_at = 0.0
-        while self.env_step < t.steps:
-            if time.monotonic() - status_at > 1.0:  # actors.json: which process is which actor, for people and tests
-                write_json_atomic(self.run_dir / "actors.json", {"env_step": self.env_step, **pool.report()})
-                status_at = time.monotonic()
+            collector.heartbeat(self.env_step)
             try:
-                episodes = pool.collect(wait=0.0)
+                items = collector.collect()
             except ActorFailedError as err:
                 logger.log("error", self.env_step, {"message": str(err)})
                 raise SystemExit(f"training stopped at env step {self.env_step}: {err}") from err
-            for event in pool.events:
-                logger.log("actor_restart", self.env_step, event)
-                pid = f" (pid {event['pid']})" if event["pid"] is not None else ""
-                self.say(
-                    f"env step {self.env_step}: actor {event['actor']}{pid} {event['reason']}; replaced by a new one"
-                )
-            pool.events.clear()
-            for ep in episodes:
+            self._report_restarts(logger)
+            stored = iterated = False
+            for item in items:
                 if self.env_step >= t.steps:  # the budget is spent: later episodes are not stored
-                    pool.counts["beyond_budget_episodes"] = pool.counts.get("beyond_budget_episodes", 0) + 1
+                    collector.skip()
                     continue
                 before = self.env_step
-                for m in ep.messages:
-                    self.learner.transport.send(m)
-                self.env_step += self.learner.ingest()
-                lag = [self.core.iterations - v for v in ep.versions]
-                summary = {**ep.summary, "actor": ep.actor, "policy_lag_mean": sum(lag) / len(lag)}
-                self._log_episode(logger, summary, bar)
+                self.env_step += collector.store(item)
+                stored = True
+                iterated = self._iterate_if_due() or iterated
+                if item.summary is not None:
+                    self._log_episode(logger, collector.summary(item, self.core.iterations), bar)
                 self._after_steps(logger, before, stop)
                 if bar is not None:
                     bar.update(self.env_step - before)
-            due = self.env_step - t.training_starts - self.core.iterations
-            if due > 0:  # one iteration between polls: a poll costs ~1 ms, an iteration 10-100x that
-                self._add_learner_metrics(self.learner.iterate())
-            latest = self.learner.transport.latest(pool.version)
-            if latest is not None:
-                pool.publish(*latest)
-            if due <= 0 and not episodes:
-                time.sleep(0.002)  # waiting for data
+            if not stored:  # between polls: a poll costs ~1 ms, an iteration 10-100x that
+                iterated = self._iterate_if_due()
+            collector.after_round(stored, iterated)
             if stop.signal is not None:
                 self._interrupt(logger, stop)
+
+    def _iterate_if_due(self) -> bool:
+        """One learner iteration if fewer have run than env steps stored past `training_starts`."""
+        if self.env_step - self.cfg.train.training_starts - self.core.iterations <= 0:
+            return False
+        self._add_learner_metrics(self.learner.iterate())
+        return True
+
+    def _report_restarts(self, logger: MetricsLogger) -> None:
+        for event in self.collector.events:
+            logger.log("actor_restart", self.env_step, event)
+            pid = f" (pid {event['pid']})" if event["pid"] is not None else ""
+            what = f"actor {event['actor']}{pid} {event['reason']}"
+            self.say(f"env step {self.env_step}: {what}; replaced by a new one")
+        self.collector.events.clear()
 
     def _add_learner_metrics(self, m: dict) -> None:
         self._means.add(m)
@@ -517,8 +493,8 @@ class Trainer:
                 values["value/demo_start_task"] = self.demo_start_value()
             if self.demo_grasps:
                 values.update(self.grasp_advantage())
-            if self.pool is not None:
-                values.update({f"actors/{k}": v for k, v in self.pool.counts.items()})
+            if t.actors:
+                values.update({f"actors/{k}": v for k, v in self.collector.counts.items()})
                 values["actors/updates_per_env_step"] = self.core.iterations / max(step - t.training_starts, 1)
             logger.log("learner", step, values)
             self._means.reset()
@@ -530,8 +506,6 @@ class Trainer:
                 logger.log("eval", step, self._evaluate())
             except EvaluationStopped:  # --resume redoes the evaluation that was due
                 self._interrupt(logger, stop)
-        if stop.signal is not None and self.pool is None:
-            self._interrupt(logger, stop)
 
     def _interrupt(self, logger: MetricsLogger, stop: StopSignals, checkpoint: bool = True) -> None:
         if checkpoint:

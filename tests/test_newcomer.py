@@ -243,3 +243,32 @@ def test_recording_demos_says_how_far_it_is(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "recording demos: 0 of 2 (0 tries" in out and "recording demos: 1 of 2" in out
     assert "recorded 2 successful expert episodes" in out
+
+
+class _DoubleInterruptEnv(_InterruptingEnv):
+    """A training env that sends two SIGINTs at once at its `at`-th step (Ctrl-C pressed twice)."""
+
+    def step(self, action):
+        self._n += 1
+        if self._n == self._at:
+            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGINT)
+        return self._env.step(action)
+
+
+def test_two_signals_before_the_first_checkpoint_say_there_is_nothing_to_resume(tmp_path, monkeypatch, capsys):
+    import trainers.common as common
+
+    make = common.make_env
+    monkeypatch.setattr(
+        common,
+        "make_env",
+        lambda cfg, for_eval=False: make(cfg, for_eval) if for_eval else _DoubleInterruptEnv(make(cfg), 30),
+    )
+    run = tmp_path / "run"
+    flags = [*SMALL_RUN_FLAGS, "--num-demos", "1", "--training-starts", "10", "--eval-every", "0"]
+    with pytest.raises(SystemExit) as stop:
+        harc_cli.main(["--out", str(run), "--steps", "200", "--checkpoint-every", "0", *flags])
+    err = capsys.readouterr().err
+    assert stop.value.code == 130 and "before the first checkpoint" in err and "--overwrite" in err
+    assert "before training started" not in err

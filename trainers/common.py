@@ -427,6 +427,7 @@ def train(
         except (OSError, ValueError) as err:
             raise SystemExit(f"{prog}: error: --demos: {err}") from err
     use_demos = None if resume or (not cfg.train.demos and cfg.train.num_demos == 0) else demo_path
+    trainer = None
     try:
         if not resume and not cfg.train.demos and not demo_path.exists() and cfg.train.num_demos > 0:
             record_demos(
@@ -448,6 +449,15 @@ def train(
         )
         result = trainer.run()
     except KeyboardInterrupt:  # a second Ctrl-C: stopped at once, mid-step; the last checkpoint stands
+        started = trainer is not None and trainer.env_step > 0
+        if started and not (run_dir / "checkpoint.pt").exists():
+            print(
+                f"{prog}: stopped at once (second signal) at env step {trainer.env_step}, before the first "
+                f"checkpoint (every {cfg.train.checkpoint_every} steps): nothing to resume from; start over "
+                "with --overwrite",
+                file=sys.stderr,
+            )
+            raise SystemExit(130) from None
         if (run_dir / "checkpoint.pt").exists():
             step = checkpoint.load_run_checkpoint(run_dir / "checkpoint.pt")["env_step"]
             print(

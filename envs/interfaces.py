@@ -97,6 +97,11 @@ class World(ABC):
     def potential(self) -> float:
         """Phi(s), the grasp potential (docs/design.md §2.3)."""
 
+    def held_reading(self) -> float:
+        """The grasp potential from the gripper's own readings alone (opening in an object's band, force or
+        closure), what a real robot reports: its `potential()`; the sim overrides it (no contact test)."""
+        return self.potential()
+
     @abstractmethod
     def progress(self) -> float:
         """A scalar that rises as the task advances (the operator's stuck rule, docs/design.md §2.4)."""

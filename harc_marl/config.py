@@ -242,12 +242,19 @@ class EnvConfig:
         "sim", "r_task from ground truth, the success classifier or a human key", ("sim", "classifier", "human")
     )
     classifier: str = _f("", "success classifier checkpoint (reward classifier; python -m trainers.train_classifier)")
+    confirm_window: int = _f(
+        20,
+        "reward classifier: a success also needs the gripper's own grasp reading positive within this many steps "
+        "before (0: the picture alone)",
+        limits="[0, inf)",
+    )
 
 
 # What config.json's `version` means: 1 (no field) the first layouts; 2 adds `version` itself; 3 drops the
 # agent's `critic` field (the method names its critic: harc_joint, harc_joint_no_hra); 4 moves the joint
-# critic's own choices from agent fields into `agent.joint` (agents/harc_joint.py `JointOptions`).
-CONFIG_VERSION = 4
+# critic's own choices from agent fields into `agent.joint` (agents/harc_joint.py `JointOptions`); 5 adds the
+# classifier's `confirm_window` (older runs ran without it: 0).
+CONFIG_VERSION = 5
 
 # The agent fields version 4 moved into `agent.joint`, with the defaults they had (a value equal to its
 # default is dropped: the joint dict holds only what differs).
@@ -324,6 +331,8 @@ class RunConfig:
             env.setdefault("gripper_command_in_proprio", False)  # the first version's default
         if version < 3:
             agent = _migrate_agent(agent)
+        if version < 5:
+            env.setdefault("confirm_window", 0)
         if version < 4:
             moved = {k: agent.pop(k) for k in _V3_JOINT_FIELDS if k in agent}
             agent["joint"] = {k: v for k, v in moved.items() if v != _V3_JOINT_FIELDS[k]}

@@ -133,3 +133,19 @@ def test_the_env_and_envconfig_share_one_set_of_defaults():
             assert (make_params[f.name].default or "") == f.default, f.name
         else:
             assert f.name in REWARD_FIELDS, f"EnvConfig.{f.name} is not an argument of the env"
+
+
+def test_runs_before_version_5_ran_the_classifier_without_confirmation(tmp_path):
+    d = RunConfig().to_dict()
+    d["version"] = 4
+    del d["env"]["confirm_window"]
+    assert RunConfig.from_dict(d).env.confirm_window == 0  # as they ran
+    assert RunConfig().env.confirm_window == 20  # a new run confirms a classifier success
+    from tests.test_success import rigged
+    from trainers.common import success_detector
+
+    cfg = RunConfig()
+    cfg.env.reward, cfg.env.classifier = "classifier", rigged(tmp_path / "c.pt", 1.0)
+    assert success_detector(cfg).confirm_window == 20  # the trainers build the detector with it
+    cfg.env.confirm_window = 0
+    assert success_detector(cfg).confirm_window == 0

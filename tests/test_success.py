@@ -222,3 +222,57 @@ def test_classifier_gaming_reports_what_ended_a_classifier_runs_episodes(tmp_pat
     spec.loader.exec_module(module)
     rows = module.main([str(run), "2"])
     assert len(rows) == 2 and all(r[0] == 0 and r[1] > 0.05 for r in rows)  # ended at once, far from the goal
+
+
+class _Held:
+    """The world of an env with a scripted grasp reading (everything else the real world's)."""
+
+    def __init__(self, world, readings):
+        self._world, self.readings = world, list(readings)
+
+    def __getattr__(self, name):
+        return getattr(self._world, name)
+
+    def held_reading(self) -> float:
+        return self.readings.pop(0) if self.readings else 0.0
+
+
+def test_a_classifier_success_needs_the_grasp_reading_just_before(tmp_path):
+    """confirm_window: the picture alone is refused (an empty gripper on the goal); a release right after a
+    positive grasp reading counts; one too long after does not."""
+    path = rigged(tmp_path / "a.pt", 10)  # the classifier always says success
+    zero = {"arm": np.zeros(6, np.float32), **STAY}
+
+    def steps_to_success(readings, window=5, steps=12):
+        detector = ClassifierSuccess(path, confirm_window=window)
+        env = envs.make("tennis_ball_pnp_v0", obs_mode="state", success=detector)
+        env.reset(seed=0)
+        env.world = _Held(env.world, readings)
+        for i in range(steps):
+            _, _, terms, _, _ = env.step(zero)
+            if terms["arm"]:
+                return i + 1, detector
+        return None, detector
+
+    never, detector = steps_to_success([])  # nothing was ever held
+    assert never is None and detector.claims >= 1 and detector.refused == detector.claims
+    at, detector = steps_to_success([1.0])  # held on the first step, released: the 3rd positive frame counts
+    assert at == 3 and detector.refused == 0
+    late, _ = steps_to_success([1.0], window=1)  # held 2 steps before the 3rd frame: outside a 1-step window
+    assert late is None
+    assert steps_to_success([], window=0)[0] == 3  # window 0: the picture alone, as before
+
+
+def test_the_sim_grasp_reading_is_the_gripper_alone():
+    env = envs.make("tennis_ball_pnp_v0", obs_mode="state")
+    expert = envs.make_expert(env)
+    env.reset(seed=0)
+    expert.reset()
+    readings = []
+    for _ in range(120):
+        env.step(expert.act())
+        readings.append((env.world.held_reading(), env.world.potential()))
+        if not env.agents:
+            break
+    assert max(r for r, _ in readings) > 0  # the expert's grasp shows in the gripper's own reading
+    assert all(r >= p for r, p in readings)  # no contact test: never below the ground-truth potential

@@ -188,7 +188,7 @@ def default_run_dir(cfg: RunConfig) -> Path:
 
 
 # EnvConfig fields that say where r_task comes from: the trainers turn them into a success detector
-REWARD_FIELDS = ("reward", "classifier")
+REWARD_FIELDS = ("reward", "classifier", "confirm_window")
 
 
 def env_kwargs(cfg: RunConfig) -> dict:
@@ -202,7 +202,7 @@ def success_detector(cfg: RunConfig, for_eval: bool = False):
     classifier or the human key; evaluations in the sim judge by ground truth whatever trains."""
     if for_eval and cfg.env.backend == "sim":
         return None
-    return make_detector(cfg.env.reward, cfg.env.classifier)
+    return make_detector(cfg.env.reward, cfg.env.classifier, confirm_window=cfg.env.confirm_window)
 
 
 VIDEO_RENDER_SIZE = (240, 320)  # the third-person camera of evaluation videos (--eval-video)

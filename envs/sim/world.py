@@ -94,6 +94,9 @@ class SimWorld(World):
     def potential(self) -> float:
         return self.task.grasp_potential()
 
+    def held_reading(self) -> float:
+        return self.task.grasp_potential(needs_contact=False)
+
     def progress(self) -> float:
         return float(self.task.progress())
 

@@ -4,7 +4,8 @@
 learned success classifier (`python -m trainers.train_classifier`) on its scene camera after every step;
 success needs `consecutive` (3) positive frames in a row and the gripper commanded open (every task ends
 with the object released, and the robot knows its own command: the picture need not tell "held on the
-goal" from "just let go").
+goal" from "just let go"), and (`confirm_window`, the trainers' default 20 steps) the object held by the
+gripper's own reading shortly before.
 `human` ends the episode with success when a person presses a key (default `s`; pynput, the
 `harc-marl[keyboard]` extra). Each gives r_task = 1 and ends the episode exactly as ground truth does.
 """
@@ -18,17 +19,25 @@ REWARD_SOURCES = ("sim", "classifier", "human")
 
 class ClassifierSuccess:
     """Success when the classifier's P(success) exceeded its threshold on `consecutive` frames in a row
-    while the gripper is commanded open."""
+    while the gripper is commanded open and, with `confirm_window` N > 0, the robot's own state confirms
+    it: the gripper's grasp reading (`World.held_reading`: its opening inside an object's band and
+    squeezing; what a real gripper reports, no camera) was positive within the last N steps. A picture
+    alone can be fooled by the policy (an empty gripper parked on the goal, a ball pushed there): those
+    claims are refused and counted (`claims`, `refused`)."""
 
-    def __init__(self, path: str, consecutive: int = 3):
+    def __init__(self, path: str, consecutive: int = 3, confirm_window: int = 0):
         from harc_marl.hil.classifier import SuccessClassifier  # torch only where a classifier is used
 
         if consecutive < 1:
             raise ValueError(f"consecutive must be >= 1, got {consecutive}")
-        self.path, self.consecutive = path, consecutive
+        if confirm_window < 0:
+            raise ValueError(f"confirm_window must be >= 0, got {confirm_window}")
+        self.path, self.consecutive, self.confirm_window = path, consecutive, confirm_window
         self.classifier = SuccessClassifier.load(path)
         self.last_probability = 0.0
         self.streak = 0
+        self.since_held = None  # steps since the grasp reading was last positive (None: not this episode)
+        self.claims = self.refused = 0  # the classifier's successes, and those the robot's state refused
 
     def check(self, env) -> None:
         """Refuse a classifier made for another task or for a camera the env does not have."""
@@ -39,15 +48,24 @@ class ClassifierSuccess:
             raise ValueError(f"{self.path}: classifier reads camera {clf.camera!r}; {name} has {env.scene_camera_keys}")
 
     def reset(self) -> None:
-        self.last_probability, self.streak = 0.0, 0
+        self.last_probability, self.streak, self.since_held = 0.0, 0, None
 
     def __call__(self, env) -> bool:
         clf = self.classifier
+        if self.confirm_window:
+            held = env.world.held_reading() > 0.0
+            self.since_held = 0 if held else (None if self.since_held is None else self.since_held + 1)
         frame, _ = env.world.camera(clf.camera, clf.frame_size).read()
         self.last_probability = float(clf.probability(clf.preprocess(frame)))
         positive = self.last_probability > clf.threshold and not env.gripper_closed
         self.streak = self.streak + 1 if positive else 0
-        return self.streak >= self.consecutive
+        if self.streak < self.consecutive:
+            return False
+        self.claims += 1
+        if self.confirm_window and (self.since_held is None or self.since_held > self.confirm_window):
+            self.refused += 1  # nothing was held just before: the picture alone does not count
+            return False
+        return True
 
 
 class HumanSuccess:
@@ -90,14 +108,14 @@ class HumanSuccess:
             self._listener.stop()
 
 
-def make_detector(reward: str, classifier: str = "", human_key: str = "s"):
-    """None for ground truth, else the detector of `reward`."""
+def make_detector(reward: str, classifier: str = "", human_key: str = "s", confirm_window: int = 0):
+    """None for ground truth, else the detector of `reward` (`confirm_window`: `ClassifierSuccess`'s)."""
     if reward not in REWARD_SOURCES:
         raise ValueError(f"reward must be one of {REWARD_SOURCES}, got {reward!r}")
     if reward == "classifier":
         if not classifier:
             raise ValueError("reward='classifier' needs classifier=<path> (python -m trainers.train_classifier)")
-        return ClassifierSuccess(classifier)
+        return ClassifierSuccess(classifier, confirm_window=confirm_window)
     if classifier:
         raise ValueError(f"classifier={classifier!r} is only used with reward='classifier' (got reward={reward!r})")
     if reward == "human":

@@ -14,7 +14,7 @@ import pytest
 from harc_marl.data import checkpoint
 from harc_marl.data.replay import ReplayBuffer
 from harc_marl.runtime import distributed
-from harc_marl.runtime.distributed import ActorFailedError, ActorPool
+from harc_marl.runtime.distributed import ActorFailedError, ActorPool, RayNodeDiedError
 from harc_marl.runtime.metrics import read_jsonl
 from tests.agent_fixtures import SMALL_RUN_FLAGS
 
@@ -160,6 +160,33 @@ def test_pool_drops_a_dead_actors_partial_episode_and_counts_it(fake_ray):
     assert [e.steps for e in episodes] == [3]
 
 
+def test_pool_stops_on_a_dead_ray_node_without_another_ray_call(fake_ray):
+    actor = FakeActor(None, episode_chunks(0, 2), fake_ray)
+    cause = {"now": None}
+    def make_actor(index, incarnation, weights_ref, version, name):
+        actor.incarnation = incarnation
+        return actor
+
+    pool = ActorPool(1, make_actor, poll_interval=0.0, node_check=lambda: cause["now"])
+    pool.start({}, 0)
+    assert len(pool.collect()) == 2
+    polls = len(actor.polls)
+    cause["now"] = "Ray's raylet (pid 7) exited"
+    with pytest.raises(RayNodeDiedError, match="raylet .pid 7. exited"):
+        pool.collect()
+    with pytest.raises(RayNodeDiedError):
+        pool.publish({}, 5)  # no ray.put either
+    pool.shutdown()
+    assert len(actor.polls) == polls and fake_ray.killed == []  # nothing was asked of Ray after the failure
+
+
+def test_process_alive_tells_a_running_process_from_an_exited_one():
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    assert distributed.process_alive(os.getpid())
+    child.wait()
+    assert not distributed.process_alive(child.pid)
+
+
 def test_pool_replaces_a_hung_actor_after_the_deadline_and_gives_up_after_repeated_failures(fake_ray):
     hung = [FakeActor(None, [], fake_ray) for _ in range(3)]
     for a in hung:
@@ -261,6 +288,45 @@ def test_a_killed_or_hung_actor_is_replaced_and_training_goes_on(tmp_path, fault
     restarts = [r for r in read_jsonl(out / "metrics.jsonl") if r["kind"] == "actor_restart"]
     assert restarts and restarts[0]["actor"] == 0
     assert f"actor 0 (pid {victim}) " in err and "; replaced by a new one" in err  # said in the trainer's words
+
+
+def _children_named(parent: int, name: str) -> list[int]:
+    """Processes whose parent is `parent` and whose command line names `name` (Linux /proc)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if int(stat.rsplit(")", 1)[1].split()[1]) == parent and name in cmdline:
+            found.append(int(entry.name))
+    return found
+
+
+@pytest.mark.ray
+def test_when_ray_itself_fails_the_run_says_so_writes_a_checkpoint_and_resumes(tmp_path):
+    """A Ray system process killed (the raylet, not an actor): one line naming the cause, a checkpoint
+    of the step it stopped at (none was due: --checkpoint-every is beyond the budget), and --resume goes on."""
+    out = tmp_path / "run"
+    proc = _start(out, "--steps", "1200", "--checkpoint-every", "100000")
+    _wait_for(out, lambda s: s["env_step"] > 150, proc)
+    raylets = _children_named(proc.pid, "raylet")
+    assert len(raylets) == 1, raylets
+    os.kill(raylets[0], signal.SIGKILL)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 1, err[-3000:]
+    lines = [line for line in err.splitlines() if "Ray failed" in line]
+    assert len(lines) == 1 and f"raylet (pid {raylets[0]}) exited" in lines[0] and "--resume" in lines[0]
+    step = checkpoint.load(out / "checkpoint.pt")["env_step"]
+    assert 150 < step < 1200 and f"checkpoint of env step {step} written" in lines[0]
+    assert read_jsonl(out / "metrics.jsonl")[-1]["kind"] == "error"
+    again = _start(out, "--resume", "--steps", "1200")
+    _, err = again.communicate(timeout=300)
+    assert again.returncode == 0, err[-3000:]
+    assert _consistent(out)["env_steps"] == 1200
 
 
 @pytest.mark.ray

@@ -22,6 +22,9 @@ checkpoints and logs and talks to every actor with one call, never blocking on i
   answer a poll within `deadline` seconds once started (hung process), made no env step for `deadline`
   seconds (hung env) or reported an exception is killed and replaced by a new incarnation;
   `max_failures` replacements in a row without a committed episode stop training with the last error.
+- Ray itself failing (its node gone: the raylet process killed, or the cluster marking the node dead) is
+  checked before every poll and weight publication: `RayNodeDiedError` names the cause, and the trainer writes
+  its checkpoint and stops without another Ray call (which could end the process).
 
 Ray is imported lazily: `pip install "harc-marl[ray]"`; without it `require_ray` says so.
 """
@@ -215,6 +218,52 @@ class ActorFailedError(RuntimeError):
     """An actor slot kept failing: the run cannot collect data."""
 
 
+class RayNodeDiedError(RuntimeError):
+    """Ray itself failed: the node of this learner's Ray is gone (its raylet process exited, or the cluster
+    marked it dead). No actor can be replaced and the next Ray call may end this process, so the trainer
+    makes none: it writes its checkpoint and stops (a `--resume` starts a new Ray)."""
+
+
+def process_alive(pid: int) -> bool:
+    """Whether process `pid` runs (a zombie, exited but not yet reaped, counts as gone)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:  # no /proc (macOS): the signal test said it runs
+        return True
+
+
+def raylet_watch(ray, every: float = 1.0) -> Callable[[], str | None]:
+    """A check of the node this process's Ray runs on: the cause if it is gone, else None. Where this
+    process started Ray, the raylet's process is watched (a few microseconds a call); joined to a cluster,
+    the cluster's view of this node, asked at most every `every` seconds."""
+    try:
+        procs = ray._private.worker._global_node.all_processes.get("raylet") or []
+        pid = procs[0].process.pid if procs else None
+    except Exception:  # a private API: without it, the cluster's view
+        pid = None
+    if pid is not None:
+        return lambda: None if process_alive(pid) else f"Ray's raylet (pid {pid}) exited"
+    node_id = ray.get_runtime_context().get_node_id()
+    last = {"at": 0.0, "cause": None}
+
+    def ask() -> str | None:
+        if last["cause"] is None and time.monotonic() - last["at"] >= every:
+            last["at"] = time.monotonic()
+            alive = {n["NodeID"]: n["Alive"] for n in ray.nodes()}
+            if not alive.get(node_id, False):
+                last["cause"] = f"the cluster marked this learner's Ray node {node_id[:12]} dead"
+        return last["cause"]
+
+    return ask
+
+
 class ActorPool:
     """N actor processes polled without blocking; replaced when dead or hung (module docstring).
 
@@ -230,8 +279,11 @@ class ActorPool:
         names: Callable[[int], str] | None = None,
         start_timeout: float = 120.0,
         poll_interval: float = 0.02,
+        node_check: Callable[[], str | None] | None = None,
     ):
         self.ray = require_ray()
+        self.node_check = node_check  # the cause when Ray's node is gone (`raylet_watch`), else None
+        self.node_failure: str | None = None
         if n < 1:
             raise ValueError(f"actors must be >= 1, got {n}")
         self.make_actor, self.deadline, self.max_failures, self.names = make_actor, deadline, max_failures, names
@@ -275,8 +327,16 @@ class ActorPool:
             return True
         return False
 
+    def check_node(self) -> None:
+        """Raise RayNodeDiedError when Ray's node is gone (before any Ray call that would need it)."""
+        cause = self.node_failure or (self.node_check() if self.node_check else None)
+        if cause:
+            self.node_failure = cause
+            raise RayNodeDiedError(cause)
+
     def publish(self, weights: dict, version: int) -> None:
         """One `ray.put` of the newest actor weights; polls hand its reference to actors that lag."""
+        self.check_node()
         if version > self.version:
             self.weights_ref, self.version = self.ray.put(weights), version
 
@@ -308,6 +368,8 @@ class ActorPool:
             time.sleep(0.05)
 
     def shutdown(self) -> None:
+        if self.node_failure:  # Ray is gone with its node: a call now could end this process
+            return
         for slot in self.slots:
             try:
                 self.ray.kill(slot.handle, no_restart=True)
@@ -317,7 +379,9 @@ class ActorPool:
     # ---------------------------------------------------------------- polling
     def collect(self, wait: float = 0.0) -> list[Episode]:
         """Issue polls to idle slots, take the answers that arrived (waiting at most `wait` s), detect
-        faults; the episodes that ended since the last call, in arrival order."""
+        faults; the episodes that ended since the last call, in arrival order. RayNodeDiedError when Ray's node
+        is gone (no actor could be replaced)."""
+        self.check_node()
         ray, now = self.ray, time.monotonic()
         for slot in self.slots:
             # at most one poll per `poll_interval`: each answer costs the actor's stepping thread some GIL time
@@ -466,4 +530,4 @@ def make_pool(cfg, run_dir, spec: AgentSpec, make_env: Callable, make_expert: Ca
             t.actor_rate,
         )
 
-    return ActorPool(t.actors, make_actor, deadline=t.actor_deadline, names=names)
+    return ActorPool(t.actors, make_actor, deadline=t.actor_deadline, names=names, node_check=raylet_watch(ray))

@@ -30,7 +30,7 @@ from harc_marl.data.replay import MixedSampler, ReplayBuffer
 from harc_marl.data.safe_io import write_json_atomic
 from harc_marl.hil.operator import make_operator, with_task_defaults
 from harc_marl.runtime.collectors import InProcessCollector, RayCollector
-from harc_marl.runtime.distributed import ActorFailedError
+from harc_marl.runtime.distributed import ActorFailedError, RayNodeDiedError
 from harc_marl.runtime.loop import ActorWorker, InProcessTransport, Learner
 from harc_marl.runtime.metrics import MetricMeans, MetricsLogger, RunningAverage, expert_episodes, truncate_jsonl
 from harc_marl.runtime.rollout import run_episode
@@ -414,29 +414,43 @@ class Trainer:
             collector.heartbeat(self.env_step)
             try:
                 items = collector.collect()
+                self._store_round(logger, stop, bar, items)
             except ActorFailedError as err:
                 logger.log("error", self.env_step, {"message": str(err)})
                 raise SystemExit(f"training stopped at env step {self.env_step}: {err}") from err
-            self._report_restarts(logger)
-            stored = iterated = False
-            for item in items:
-                if self.env_step >= t.steps:  # the budget is spent: later episodes are not stored
-                    collector.skip()
-                    continue
-                before = self.env_step
-                self.env_step += collector.store(item)
-                stored = True
-                iterated = self._iterate_if_due() or iterated
-                if item.summary is not None:
-                    self._log_episode(logger, collector.summary(item, self.core.iterations), bar)
-                self._after_steps(logger, before, stop)
-                if bar is not None:
-                    bar.update(self.env_step - before)
-            if not stored:  # between polls: a poll costs ~1 ms, an iteration 10-100x that
-                iterated = self._iterate_if_due()
-            collector.after_round(stored, iterated)
+            except RayNodeDiedError as err:  # no Ray call from here on: checkpoint and stop
+                logger.log("error", self.env_step, {"message": f"Ray failed: {err}"})
+                self.save_checkpoint()
+                logger.close()
+                raise SystemExit(
+                    f"training stopped at env step {self.env_step}: Ray failed ({err}); checkpoint of env step "
+                    f"{self.env_step} written to {self.run_dir / CKPT}: continue with --resume (a new Ray starts)"
+                ) from err
             if stop.signal is not None:
                 self._interrupt(logger, stop)
+
+    def _store_round(self, logger: MetricsLogger, stop: StopSignals, bar, items: list) -> None:
+        """Store one round's items: each one's env steps, a learner iteration if due, its episode's log
+        line, the periodic log, checkpoint and evaluation; then hand the collector the newest weights."""
+        t, collector = self.cfg.train, self.collector
+        self._report_restarts(logger)
+        stored = iterated = False
+        for item in items:
+            if self.env_step >= t.steps:  # the budget is spent: later episodes are not stored
+                collector.skip()
+                continue
+            before = self.env_step
+            self.env_step += collector.store(item)
+            stored = True
+            iterated = self._iterate_if_due() or iterated
+            if item.summary is not None:
+                self._log_episode(logger, collector.summary(item, self.core.iterations), bar)
+            self._after_steps(logger, before, stop)
+            if bar is not None:
+                bar.update(self.env_step - before)
+        if not stored:  # between polls: a poll costs ~1 ms, an iteration 10-100x that
+            iterated = self._iterate_if_due()
+        collector.after_round(stored, iterated)
 
     def _iterate_if_due(self) -> bool:
         """One learner iteration if fewer have run than env steps stored past `training_starts`."""

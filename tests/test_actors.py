@@ -163,6 +163,7 @@ def test_pool_drops_a_dead_actors_partial_episode_and_counts_it(fake_ray):
 def test_pool_stops_on_a_dead_ray_node_without_another_ray_call(fake_ray):
     actor = FakeActor(None, episode_chunks(0, 2), fake_ray)
     cause = {"now": None}
+
     def make_actor(index, incarnation, weights_ref, version, name):
         actor.incarnation = incarnation
         return actor

@@ -10,7 +10,7 @@ import pytest
 
 import envs
 
-pytest.importorskip("ray.rllib", reason="the rllib extra: pip install 'harc-marl[rllib]'")
+pytest.importorskip("ray.rllib", reason="the rllib extra: pip install 'harc-marl[rllib]'", exc_type=ImportError)
 
 pytestmark = [pytest.mark.ray, pytest.mark.timeout(900)]
 

@@ -244,6 +244,7 @@ def collect(out: Path, tasks: list[str], methods: list[str], seeds: list[int], a
                 "expert_episodes": [e["expert_episodes"] for e in evals],
                 "seeds": done,
                 "time_to_90": [time_to(out / task / method / f"s{s}", 0.9) for s in done],
+                "stopped_early": [bool(e.get("stopped_early", False)) for e in evals],  # --stop-at met
                 "env_steps": args["steps"],
                 "eval_episodes": args["eval_episodes"],
                 "trainer_args": trainer_args,
@@ -275,6 +276,8 @@ def per_run(out: Path, tasks: list[str], methods: list[str], seeds: list[int]) -
                 if (run / "eval.json").exists():
                     e = json.loads((run / "eval.json").read_text())
                     final = f"{e['success_rate']:.2f} / {e['success_rate_deterministic_arm']:.2f}"
+                    if e.get("stopped_early"):
+                        final += f" (stopped at {e['env_steps'] / 1000:g}k: --stop-at {e.get('stop_at')})"
                 t = time_to(run, 0.9, evals)
                 first = "-" if t is None else f"{t['step'] / 1000:g}k steps, {t['elapsed_s'] / 60:.0f} min"
                 lines.append(f"| `{task}` | {LABELS[method]} | {s} | {seq} | {final} | {first} |")

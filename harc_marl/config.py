@@ -183,6 +183,11 @@ class TrainConfig:
     log_every: int = _f(1000, "env steps between learner-metric log lines (0: none)", limits="[0, inf)")
     eval_every: int = _f(5000, "env steps between evaluations (0: only at the end)", limits="[0, inf)")
     eval_episodes: int = _f(20, "episodes per evaluation (no interventions)", limits="[1, inf)")
+    stop_at: float = _f(
+        0.0,
+        "stop once two evaluations in a row reach this success rate (0: never; the run's headline is then the step)",
+        limits="[0, 1]",
+    )
     eval_video: int = _f(
         0,
         "the first N episodes of each evaluation as mp4 (render camera beside wrist) in videos/ and TensorBoard",

@@ -272,3 +272,28 @@ def test_two_signals_before_the_first_checkpoint_say_there_is_nothing_to_resume(
     err = capsys.readouterr().err
     assert stop.value.code == 130 and "before the first checkpoint" in err and "--overwrite" in err
     assert "before training started" not in err
+
+
+def test_stop_at_ends_training_after_two_evaluations_in_a_row_reach_it(tmp_path, monkeypatch):
+    from harc_marl.config import RunConfig
+    from harc_marl.runtime.trainer import Trainer
+    from trainers.common import make_env
+
+    demos = tmp_path / "demos.npz"
+    record_demos("tennis_ball_pnp_v0", 1, demos, {"obs_mode": "state"}, verbose=False)
+    cfg = RunConfig()
+    cfg.train.steps, cfg.train.eval_every, cfg.train.eval_episodes, cfg.train.progress = 200, 30, 1, False
+    cfg.train.training_starts, cfg.train.log_every, cfg.train.stop_at = 20, 0, 0.9
+    cfg.agent.hidden_dim, cfg.agent.batch_size, cfg.agent.vector_features = 16, 16, 8
+    scores = iter([0.95, 0.5, 0.9, 1.0, 1.0, 1.0])  # evaluations at 30, 60, 90, 120: 90 and 120 meet it
+
+    def fake_evaluate(self):
+        return {"success_rate": next(scores), "eval_episodes": 1}
+
+    monkeypatch.setattr(Trainer, "_evaluate", fake_evaluate)
+    run = tmp_path / "run"
+    result = Trainer(cfg, run, lambda: make_env(cfg), lambda: make_env(cfg, True), envs.make_expert, demos).run()
+    assert result["env_steps"] == 120 and result["stopped_early"] and result["success_rate"] == 1.0
+    evals = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if '"eval"' in x]
+    assert [r["step"] for r in evals] == [30, 60, 90, 120]  # no extra final evaluation
+    assert json.loads((run / "eval.json").read_text())["stopped_early"] is True

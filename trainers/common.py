@@ -278,6 +278,7 @@ def record_demos(
 
 RESUME_OVERRIDABLE = {
     "steps",
+    "stop_at",
     "eval_every",
     "eval_episodes",
     "log_every",

@@ -246,6 +246,9 @@ class Trainer:
         self.averages = {k: RunningAverage(20) for k in ("success", "intervention_rate", "episode_steps")}
         self.env_step = 0
         self.episodes_done = 0
+        self._eval_history: list[float] = []  # success of the evaluations so far (--stop-at)
+        self._last_eval: dict | None = None
+        self._stopped_early: int | None = None  # the step at which --stop-at ended training
         self._previous_buffers: dict[str, str] = {}  # the buffer files of the last checkpoint written
         self._elapsed_base, self._t0 = 0.0, time.perf_counter()  # wall seconds of training, across resumes
         self.collector = InProcessCollector(self.actor, self.learner)
@@ -339,10 +342,15 @@ class Trainer:
         for r in kept:
             logger.log_tensorboard(r["kind"], r["step"], {k: v for k, v in r.items() if k not in ("kind", "step")})
         evaluated = {r["step"] for r in kept if r["kind"] == "eval"}
+        for r in kept:  # --stop-at counts the evaluations before the resume too
+            if r["kind"] == "eval":
+                self._eval_history.append(float(r["success_rate"]))
         if self.resume and t.eval_every and 0 < self.env_step < t.steps:
             last = max(evaluated, default=0)  # the run was stopped during an evaluation that was due: redo it
             if self.env_step // t.eval_every > last // t.eval_every:
-                logger.log("eval", self.env_step, self._evaluate())
+                result = self._evaluate()
+                logger.log("eval", self.env_step, result)
+                self._note_eval(result["success_rate"], self.env_step, result)
         with StopSignals() as stop:
             self._stop = stop
             return self._train(logger, stop)
@@ -379,11 +387,15 @@ class Trainer:
             self._bar = None
             self.collector.shutdown()
         self.save_checkpoint()
-        try:
-            result = self._evaluate()
-        except EvaluationStopped:  # the checkpoint above is the end of training; --resume redoes this evaluation
-            self._interrupt(logger, stop, checkpoint=False)
-        logger.log("eval", self.env_step, result)
+        if self._stopped_early is not None:  # the evaluation that met --stop-at is the run's last
+            result = {**self._last_eval, "stopped_early": True, "stop_at": t.stop_at}
+        else:
+            try:
+                result = self._evaluate()
+            except EvaluationStopped:  # the checkpoint above is the end of training; --resume redoes it
+                self._interrupt(logger, stop, checkpoint=False)
+            logger.log("eval", self.env_step, result)
+            result["stopped_early"] = False
         result.update(
             env=t.env,
             method=self.cfg.agent.method,
@@ -410,7 +422,7 @@ class Trainer:
         log, checkpoint and evaluate at their periods; a stop signal ends the run after the round."""
         t, collector = self.cfg.train, self.collector
         collector.start(self.core.actor_weights(), self.core.iterations)
-        while self.env_step < t.steps:
+        while self.env_step < t.steps and self._stopped_early is None:
             collector.heartbeat(self.env_step)
             try:
                 items = collector.collect()
@@ -517,9 +529,20 @@ class Trainer:
             self.save_checkpoint()
         if crossed(t.eval_every) and step < t.steps:
             try:
-                logger.log("eval", step, self._evaluate())
+                result = self._evaluate()
             except EvaluationStopped:  # --resume redoes the evaluation that was due
                 self._interrupt(logger, stop)
+            logger.log("eval", step, result)
+            self._note_eval(result["success_rate"], step, result)
+
+    def _note_eval(self, success: float, step: int, result: dict | None = None) -> None:
+        """`--stop-at`: training ends once two evaluations in a row reached it (the same rule for every method)."""
+        self._eval_history.append(float(success))
+        self._last_eval = result
+        stop_at = self.cfg.train.stop_at
+        if stop_at > 0 and len(self._eval_history) >= 2 and min(self._eval_history[-2:]) >= stop_at:
+            self._stopped_early = step
+            self.say(f"env step {step}: two evaluations in a row reached {stop_at:.2f}: training stops (--stop-at)")
 
     def _interrupt(self, logger: MetricsLogger, stop: StopSignals, checkpoint: bool = True) -> None:
         if checkpoint:

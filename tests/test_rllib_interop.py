@@ -5,6 +5,7 @@ RLlib's default models take flat Box observations, not the per-agent Dict spaces
 addition is its own connector, `FlattenObservations(multi_agent=True)`, in the env-to-module pipeline:
 the env itself stays as it is."""
 
+import gymnasium
 import numpy as np
 import pytest
 
@@ -26,8 +27,9 @@ def test_rllib_ppo_trains_per_agent_policies_on_the_parallel_env():
         return ParallelPettingZooEnv(envs.make("tennis_ball_pnp_v0", obs_mode="state", max_cycles=40))
 
     env = make({})
-    assert set(env.observation_spaces) == {"arm", "gripper"}
-    assert env.observation_spaces["arm"] != env.observation_spaces["gripper"]  # per-agent Dict spaces
+    spaces = env.observation_space.spaces  # RLlib's wrapper: one Dict over the agents
+    assert set(spaces) == {"arm", "gripper"} and isinstance(spaces["arm"], gymnasium.spaces.Dict)
+    assert set(spaces["arm"].spaces) != set(spaces["gripper"].spaces)  # per-agent Dict spaces of their own
     register_env("harc_tennis_ball_pnp_v0", make)
     ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
     try:

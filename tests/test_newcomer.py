@@ -297,3 +297,5 @@ def test_stop_at_ends_training_after_two_evaluations_in_a_row_reach_it(tmp_path,
     evals = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if '"eval"' in x]
     assert [r["step"] for r in evals] == [30, 60, 90, 120]  # no extra final evaluation
     assert json.loads((run / "eval.json").read_text())["stopped_early"] is True
+    with pytest.raises(ValueError, match="stopped at env step 120 .--stop-at 0.9.: pass a higher --stop-at"):
+        Trainer(cfg, run, lambda: make_env(cfg), lambda: make_env(cfg, True), envs.make_expert, None, True).run()

@@ -32,11 +32,10 @@ class Collected:
 class InProcessCollector:
     """One env step of the in-process actor per round (DESIGN §3.5)."""
 
-    events: list = []  # no actor processes: nothing restarts
-    counts: dict = {}
-
     def __init__(self, actor: ActorWorker, learner: Learner):
         self.actor, self.learner = actor, learner
+        self.events: list = []  # no actor processes: nothing restarts
+        self.counts: dict = {}
 
     def start(self, weights, iterations: int) -> None:
         pass

@@ -8,6 +8,7 @@ learner iteration once `training_starts` steps are collected, deterministically 
 from __future__ import annotations
 
 import dataclasses
+import json
 import shutil
 import signal
 import sys
@@ -334,6 +335,12 @@ class Trainer:
                 )
             if t.steps == self.env_step and (self.run_dir / "eval.json").exists():
                 raise ValueError(f"the run has finished its {t.steps} steps: pass a larger --steps to continue it")
+            done = json.loads((self.run_dir / "eval.json").read_text()) if (self.run_dir / "eval.json").exists() else {}
+            if done.get("stopped_early") and 0 < t.stop_at <= done.get("stop_at", 0):
+                raise ValueError(
+                    f"the run stopped at env step {self.env_step} (--stop-at {done['stop_at']}): pass a higher "
+                    "--stop-at, or 0, to continue it"
+                )
             kept = truncate_jsonl(self.run_dir / "metrics.jsonl", self.env_step)
             shutil.rmtree(self.run_dir / "tb", ignore_errors=True)  # rebuilt below from the kept records
         write_json_atomic(self.run_dir / "config.json", self.cfg.to_dict())

@@ -276,3 +276,24 @@ def test_the_sim_grasp_reading_is_the_gripper_alone():
             break
     assert max(r for r, _ in readings) > 0  # the expert's grasp shows in the gripper's own reading
     assert all(r >= p for r, p in readings)  # no contact test: never below the ground-truth potential
+
+
+def test_a_classifier_on_both_cameras_reads_the_wrist_beside_the_scene(tmp_path):
+    out = tmp_path / "both.pt"
+    flags = ["--episodes", "2", "--val-episodes", "1", "--eval-episodes", "1", "--epochs", "1", "--image-size", "32"]
+    flags += ["--frame-size", "64", "--crop-size", "40", "--visual-randomization", "off", "--wrist"]
+    assert clf_cli.main([*flags, "--out", str(out)]) == 0
+    clf = SuccessClassifier.load(out)
+    assert clf.wrist and clf.channels == 6 and json.loads(out.with_suffix(".json").read_text())["wrist"]
+    scene, wrist = np.zeros((64, 64, 3), np.uint8), np.full((48, 48, 3), 200, np.uint8)
+    x = clf.preprocess(scene, wrist)
+    assert x.shape == (32, 32, 6) and x[..., 3:].min() == 200  # the wrist frame, resized, in channels 3-5
+    assert 0.0 <= float(clf.probability(x)) <= 1.0
+    with pytest.raises(ValueError, match="reads the wrist camera too"):
+        clf.preprocess(scene)
+    env = envs.make("tennis_ball_pnp_v0", obs_mode="state", success=ClassifierSuccess(str(out)))
+    env.reset(seed=0)
+    env.step({"arm": np.zeros(6, np.float32), **STAY})  # the detector reads both cameras of the env
+    assert 0.0 <= env.success_detector.last_probability <= 1.0
+    old = SuccessClassifier.load(rigged(tmp_path / "one.pt", 1.0))  # saved before the option: one camera
+    assert not old.wrist and old.channels == 3

@@ -40,19 +40,23 @@ def record_frames(
     decoy_share: float = 0.4,
     frame_size: int | None = None,
     crop: tuple[int, int, int, int] | None = None,
+    wrist: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, dict]:
     """(frames (N, H, W, 3) uint8, labels (N,) 0/1, counts) from `episodes` expert episodes of seeds seed, seed+1...;
-    each frame is the camera's `frame_size` px picture cropped to `crop` and resized to `image_size`."""
+    each frame is the camera's `frame_size` px picture cropped to `crop` and resized to `image_size` (with
+    `wrist`, the wrist camera's frame beside it in the channels: (N, H, W, 6))."""
     env = envs.make(env_id, obs_mode="state", visual_randomization=visual_randomization)
     if camera not in env.scene_camera_keys:
         raise ValueError(f"{env_id} has no scene camera {camera!r}; it has {env.scene_camera_keys}")
     cam = env.world.camera(camera, frame_size or image_size)
+    wrist_cam = env.world.camera("wrist", image_size) if wrist else None
     expert, rng = envs.make_expert(env), np.random.default_rng(seed)
     frames, labels = [], []
     successes = 0
 
     def grab() -> None:
-        frames.append(window(cam.read()[0], crop, image_size))
+        x = window(cam.read()[0], crop, image_size)
+        frames.append(np.concatenate([x, wrist_cam.read()[0]], axis=-1) if wrist else x)
         labels.append(int(env.world.success()))
 
     cfg = env.task.config
@@ -100,7 +104,9 @@ def record_frames(
     return np.stack(frames), y, counts
 
 
-def frames_from_demos(paths: list[str], camera: str, image_size: int, crop) -> list[tuple[np.ndarray, np.ndarray]]:
+def frames_from_demos(
+    paths: list[str], camera: str, image_size: int, crop, wrist: bool = False
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per episode of the demo files: (frames after each step, windowed; labels = that step's r_task)."""
     from harc_marl.data.demos import read_header
     from harc_marl.data.safe_io import open_npz
@@ -110,11 +116,17 @@ def frames_from_demos(paths: list[str], camera: str, image_size: int, crop) -> l
         header = read_header(path)
         if camera not in header["obs_spec"]:
             raise ValueError(f"{path}: no camera {camera!r} in its observations {sorted(header['obs_spec'])}")
+        if wrist and "wrist" not in header["obs_spec"]:
+            raise ValueError(f"{path}: no wrist camera in its observations {sorted(header['obs_spec'])}")
         with open_npz(path, "harc-demos file") as z:
             frames, r_task, lengths = z[f"frame/{camera}"], z["field/r_task"], z["episode_lengths"]
+            wrists = z["frame/wrist"] if wrist else None
         f0 = t0 = 0
         for n in lengths:
             x = np.stack([window(f, crop, image_size) for f in frames[f0 + 1 : f0 + n + 1]])
+            if wrist:
+                w = np.stack([window(f, None, image_size) for f in wrists[f0 + 1 : f0 + n + 1]])
+                x = np.concatenate([x, w], axis=-1)
             episodes.append((x, (r_task[t0 : t0 + n] > 0.5).astype(np.int64)))
             f0, t0 = f0 + n + 1, t0 + n
     return episodes
@@ -122,7 +134,8 @@ def frames_from_demos(paths: list[str], camera: str, image_size: int, crop) -> l
 
 def sim_frames(env_id: str, episodes: int, seed: int, camera: str, image_size: int, visuals: str, **shape):
     """`record_frames` of `episodes` episodes with nominal (`off`) or randomized (`on`) visuals, or `mix`: the
-    first half nominal, the rest randomized; (frames, labels, counts)."""
+    first half nominal, the rest randomized; (frames, labels, counts). `shape`: record_frames' frame_size,
+    crop and wrist."""
     if visuals != "mix":
         return record_frames(env_id, episodes, seed, camera, image_size, visuals == "on", **shape)
     half = max(1, episodes // 2)

@@ -97,6 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["off", "on", "mix"],
         help="frames with nominal visuals, randomized ones, or half of the episodes each",
     )
+    p.add_argument(
+        "--wrist", action="store_true", help="the wrist camera beside the scene crop (both of the task's cameras)"
+    )
     p.add_argument("--demos", default="", help="comma-separated pixel-mode demo files to learn from (no sim)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1)
@@ -150,7 +153,7 @@ def train_from_sim(s: Settings, argv: list[str] | None) -> int:
     """Expert episodes in the sim, labelled by ground truth: training, validation and held-out seeds."""
     args, camera, crop, fixed, out = s
     t0 = time.time()
-    shape = {"frame_size": args.frame_size, "crop": crop}
+    shape = {"frame_size": args.frame_size, "crop": crop, "wrist": args.wrist}
     x, y, train_counts = sim_frames(
         args.env, args.episodes, args.seed, camera, args.image_size, args.visual_randomization, **shape
     )
@@ -169,7 +172,9 @@ def train_from_sim(s: Settings, argv: list[str] | None) -> int:
         print("no success frame was recorded: the expert never succeeded", file=sys.stderr)
         return 1
     net = train_classifier(x, y, epochs=args.epochs, seed=args.seed)
-    clf = SuccessClassifier(net, camera, args.image_size, 0.5, env_id=args.env, frame_size=args.frame_size, crop=crop)
+    clf = SuccessClassifier(
+        net, camera, args.image_size, 0.5, env_id=args.env, frame_size=args.frame_size, crop=crop, wrist=args.wrist
+    )
     p_val = clf.probability(x_val)
     threshold = clf.threshold = choose_threshold(p_val, y_val, fixed)
     report = {
@@ -178,6 +183,7 @@ def train_from_sim(s: Settings, argv: list[str] | None) -> int:
         "image_size": args.image_size,
         "frame_size": args.frame_size,
         "crop": None if crop is None else list(crop),
+        "wrist": args.wrist,
         "threshold": threshold,
         "threshold_chosen_on": "validation accuracy" if fixed is None else "--threshold",
         "visual_randomization": args.visual_randomization,
@@ -207,7 +213,7 @@ def train_from_demos(args, camera: str, crop, fixed: float | None, out: Path) ->
 
     paths = args.demos.split(",")
     frame_size = read_header(paths[0])["obs_spec"][camera][0][0]
-    episodes = frames_from_demos(paths, camera, args.image_size, crop)
+    episodes = frames_from_demos(paths, camera, args.image_size, crop, wrist=args.wrist)
     if len(episodes) < 3:
         print(
             f"--demos: {len(episodes)} episodes; at least 3 are needed (train, validation, held-out)", file=sys.stderr
@@ -222,7 +228,9 @@ def train_from_demos(args, camera: str, crop, fixed: float | None, out: Path) ->
         print("--demos: no frame is labelled success (r_task = 1) in the training episodes", file=sys.stderr)
         return 1
     net = train_classifier(x, y, epochs=args.epochs, seed=args.seed)
-    clf = SuccessClassifier(net, camera, args.image_size, 0.5, env_id=args.env, frame_size=frame_size, crop=crop)
+    clf = SuccessClassifier(
+        net, camera, args.image_size, 0.5, env_id=args.env, frame_size=frame_size, crop=crop, wrist=args.wrist
+    )
     clf.threshold = choose_threshold(clf.probability(x_val), y_val, fixed)
     report = {
         "env": args.env,

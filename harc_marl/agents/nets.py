@@ -63,11 +63,11 @@ class SpatialEmbedding(nn.Module):
 class SmallCNN(nn.Module):
     """Four 3x3 conv layers (strides 2, 2, 2, 1), 32 channels: 64 px -> 8 x 8, 128 px -> 16 x 16."""
 
-    def __init__(self, channels: int = 32):
+    def __init__(self, channels: int = 32, in_channels: int = 3):
         super().__init__()
         self.out_channels = channels
         self.net = nn.Sequential(
-            nn.Conv2d(3, channels, 3, stride=2, padding=1),
+            nn.Conv2d(in_channels, channels, 3, stride=2, padding=1),
             nn.ReLU(),
             nn.Conv2d(channels, channels, 3, stride=2, padding=1),
             nn.ReLU(),

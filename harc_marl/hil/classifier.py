@@ -19,13 +19,14 @@ FORMAT = "harc-success-classifier"
 
 
 class SuccessNet(nn.Module):
-    """SmallCNN -> spatial softmax-free embedding -> MLP -> one logit; input uint8 (B, H, W, 3)."""
+    """SmallCNN -> spatial softmax-free embedding -> MLP -> one logit; input uint8 (B, H, W, C): C = 3 for
+    one camera, 6 for the scene crop with the wrist camera beside it in the channels."""
 
-    def __init__(self, image_size: int, hidden: int = 64):
+    def __init__(self, image_size: int, hidden: int = 64, in_channels: int = 3):
         super().__init__()
-        self.cnn = SmallCNN()
+        self.cnn = SmallCNN(in_channels=in_channels)
         with torch.no_grad():
-            h = self.cnn(torch.zeros(1, 3, image_size, image_size)).shape[-1]
+            h = self.cnn(torch.zeros(1, in_channels, image_size, image_size)).shape[-1]
         self.pool = SpatialEmbedding(self.cnn.out_channels, h, h)
         self.head = nn.Sequential(nn.Linear(self.cnn.out_channels * 8, hidden), nn.ReLU(), nn.Linear(hidden, 1))
 
@@ -37,7 +38,9 @@ class SuccessNet(nn.Module):
 class SuccessClassifier:
     """A trained `SuccessNet` with its camera, decision threshold and input window: the camera's
     `frame_size` px frame, cropped to `crop` (x, y, width, height; None: whole frame), resized to `image_size`
-    (the goal region only, so an arm pose elsewhere in the picture cannot look like success)."""
+    (the goal region only, so an arm pose elsewhere in the picture cannot look like success); with `wrist`,
+    the wrist camera's frame (resized to `image_size`) joins it as three more channels (the task's both
+    cameras: the scene shows where the object is, the wrist whether the gripper still holds it)."""
 
     def __init__(
         self,
@@ -48,12 +51,14 @@ class SuccessClassifier:
         env_id: str = "",
         frame_size: int | None = None,
         crop: tuple[int, int, int, int] | None = None,
+        wrist: bool = False,
     ):
         if not 0.0 < threshold < 1.0:
             raise ValueError(f"classifier threshold must be in (0, 1), got {threshold}")
         self.net, self.camera, self.env_id = net, str(camera), str(env_id)
         self.image_size, self.threshold = int(image_size), float(threshold)  # plain types: weights_only loads them
         self.frame_size = int(frame_size or image_size)
+        self.wrist, self.channels = bool(wrist), 6 if wrist else 3
         self.crop = None if crop is None else tuple(int(v) for v in crop)
         if self.crop is not None:
             x, y, w, h = self.crop
@@ -61,12 +66,18 @@ class SuccessClassifier:
                 raise ValueError(f"classifier crop {self.crop} is not inside a {self.frame_size} px frame")
         self.net.eval()
 
-    def preprocess(self, frame: np.ndarray) -> np.ndarray:
-        """A camera frame (frame_size, frame_size, 3) -> the network's input (image_size, image_size, 3)."""
+    def preprocess(self, frame: np.ndarray, wrist_frame: np.ndarray | None = None) -> np.ndarray:
+        """A camera frame (frame_size, frame_size, 3) and, with `wrist`, the wrist camera's -> the network's
+        input (image_size, image_size, 3 or 6)."""
         frame = np.asarray(frame)
         if frame.shape != (self.frame_size, self.frame_size, 3):
             raise ValueError(f"classifier reads ({self.frame_size}, {self.frame_size}, 3) frames, got {frame.shape}")
-        return window(frame, self.crop, self.image_size)
+        x = window(frame, self.crop, self.image_size)
+        if not self.wrist:
+            return x
+        if wrist_frame is None:
+            raise ValueError("this classifier reads the wrist camera too: pass its frame")
+        return np.concatenate([x, window(np.asarray(wrist_frame), None, self.image_size)], axis=-1)
 
     @torch.no_grad()
     def probability(self, frames: np.ndarray) -> np.ndarray:
@@ -75,9 +86,10 @@ class SuccessClassifier:
         single = x.dim() == 3
         if single:
             x = x[None]
-        if tuple(x.shape[1:]) != (self.image_size, self.image_size, 3):
+        if tuple(x.shape[1:]) != (self.image_size, self.image_size, self.channels):
             raise ValueError(
-                f"classifier expects ({self.image_size}, {self.image_size}, 3) frames, got {tuple(x.shape[1:])}"
+                f"classifier expects ({self.image_size}, {self.image_size}, {self.channels}) frames, "
+                f"got {tuple(x.shape[1:])}"
             )
         p = torch.sigmoid(self.net(x)).numpy()
         return p[0] if single else p
@@ -98,6 +110,7 @@ class SuccessClassifier:
                 "env_id": self.env_id,
                 "frame_size": self.frame_size,
                 "crop": None if self.crop is None else list(self.crop),
+                "wrist": self.wrist,
             },
         )
 
@@ -106,7 +119,8 @@ class SuccessClassifier:
         payload = checkpoint.load(path)
         if payload.get("format") != FORMAT:
             raise ValueError(f"{path}: not a success classifier (format {payload.get('format')!r})")
-        net = SuccessNet(int(payload["image_size"]))
+        wrist = bool(payload.get("wrist", False))  # classifiers saved before the option read one camera
+        net = SuccessNet(int(payload["image_size"]), in_channels=6 if wrist else 3)
         net.load_state_dict(payload["state_dict"])
         crop = payload.get("crop")
         return cls(
@@ -117,6 +131,7 @@ class SuccessClassifier:
             payload["env_id"],
             frame_size=payload.get("frame_size"),
             crop=None if crop is None else tuple(crop),
+            wrist=wrist,
         )
 
 
@@ -144,7 +159,7 @@ def train_classifier(
 
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    net = SuccessNet(frames.shape[1])
+    net = SuccessNet(frames.shape[1], in_channels=frames.shape[-1])
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     pos = max(1, int(labels.sum()))
     pos_weight = torch.tensor((len(labels) - pos) / pos)

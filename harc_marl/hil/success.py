@@ -56,7 +56,8 @@ class ClassifierSuccess:
             held = env.world.held_reading() > 0.0
             self.since_held = 0 if held else (None if self.since_held is None else self.since_held + 1)
         frame, _ = env.world.camera(clf.camera, clf.frame_size).read()
-        self.last_probability = float(clf.probability(clf.preprocess(frame)))
+        wrist = env.world.camera("wrist", clf.image_size).read()[0] if clf.wrist else None
+        self.last_probability = float(clf.probability(clf.preprocess(frame, wrist)))
         positive = self.last_probability > clf.threshold and not env.gripper_closed
         self.streak = self.streak + 1 if positive else 0
         if self.streak < self.consecutive:

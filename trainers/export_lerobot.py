@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-import envs
 from harc_marl.cli import HelpFormatter, Parser
 from harc_marl.config import RunConfig
 from harc_marl.data.demos import read_episodes
@@ -36,11 +35,9 @@ def latest_policy_buffer(run: Path) -> Path | None:
     return files[-1] if files else None
 
 
-def training_episodes(run: Path) -> list[Episode]:
-    path = latest_policy_buffer(run)
-    if path is None:
-        return []
-    return [Episode(frames, fields, "training") for frames, fields in ReplayBuffer.load(path).episodes()]
+def training_episodes(buffer: ReplayBuffer) -> list[Episode]:
+    """The episodes a policy buffer holds (the oldest may begin mid-way: the buffer is a FIFO)."""
+    return [Episode(frames, fields, "training") for frames, fields in buffer.episodes()]
 
 
 def record_episode(env, act, seed: int, source: str) -> Episode:
@@ -92,19 +89,21 @@ def main(argv=None) -> Path:
     if source.is_dir() and (source / "config.json").is_file():
         cfg = RunConfig.from_dict(json.loads((source / "config.json").read_text()))
         demo_file = Path(cfg.train.demos) if cfg.train.demos else source / "demos.npz"
-        episodes = read_episodes(demo_file)[1] if demo_file.exists() else []
-        if not args.no_training:
-            episodes += training_episodes(source)
+        header, episodes = read_episodes(demo_file) if demo_file.exists() else ({}, [])
+        obs_spec = {k: (tuple(s), np.dtype(d)) for k, (s, d) in (header.get("obs_spec") or {}).items()}
+        path = latest_policy_buffer(source)
+        if path is not None:  # the shapes the run stored (no env is built: a real robot stays untouched)
+            buffer = ReplayBuffer.load(path)
+            obs_spec = buffer.obs_spec
+            if not args.no_training:
+                episodes += training_episodes(buffer)
         if args.eval_episodes:
             if not (source / CKPT).exists():
                 p.error(f"--eval-episodes needs {source / CKPT}")
             episodes += evaluation_episodes(source, cfg, args.eval_episodes, args.seed)
-        env = envs.make(cfg.train.env, **env_kwargs(cfg))
-        obs_spec = {
-            k: (s.shape, s.dtype) for a in ("arm", "gripper") for k, s in env.observation_space(a).spaces.items()
-        }
+        if not obs_spec:
+            p.error(f"{source}: neither demos nor a policy buffer to take the observation layout from")
         env_id, options = cfg.train.env, env_kwargs(cfg)
-        env.close()
     elif source.is_file():
         try:
             header, episodes = read_episodes(source)

@@ -327,7 +327,7 @@ def test_when_ray_itself_fails_the_run_says_so_writes_a_checkpoint_and_resumes(t
     again = _start(out, "--resume", "--steps", "1200")
     _, err = again.communicate(timeout=300)
     assert again.returncode == 0, err[-3000:]
-    assert _consistent(out)["env_steps"] == 1200
+    assert _consistent(out)["env_steps"] >= 1200  # whole episodes: the last one may end past the budget
 
 
 @pytest.mark.ray

@@ -112,17 +112,25 @@ class _InterruptingEnv:
         return self._env.step(action)
 
 
-def test_ctrl_c_during_an_evaluation_stops_it_and_resume_redoes_it(tmp_path):
+def _small_run(tmp_path, demos: int):
+    """Demos and a small in-process RunConfig for the Trainer-level tests here."""
     from harc_marl.config import RunConfig
+
+    path = tmp_path / "demos.npz"
+    record_demos("tennis_ball_pnp_v0", demos, path, {"obs_mode": "state"}, verbose=False)
+    cfg = RunConfig()
+    cfg.train.progress, cfg.train.log_every = False, 0
+    cfg.agent.hidden_dim, cfg.agent.batch_size, cfg.agent.vector_features = 16, 16, 8
+    return path, cfg
+
+
+def test_ctrl_c_during_an_evaluation_stops_it_and_resume_redoes_it(tmp_path):
     from harc_marl.runtime.trainer import RunInterrupted, Trainer
     from trainers.common import make_env
 
-    demos = tmp_path / "demos.npz"
-    record_demos("tennis_ball_pnp_v0", 2, demos, {"obs_mode": "state"}, verbose=False)
-    cfg = RunConfig()
-    cfg.train.steps, cfg.train.eval_every, cfg.train.eval_episodes, cfg.train.progress = 60, 40, 3, False
-    cfg.train.training_starts, cfg.train.log_every, cfg.train.checkpoint_every = 20, 0, 0
-    cfg.agent.hidden_dim, cfg.agent.batch_size, cfg.agent.vector_features = 16, 16, 8
+    demos, cfg = _small_run(tmp_path, 2)
+    cfg.train.steps, cfg.train.eval_every, cfg.train.eval_episodes = 60, 40, 3
+    cfg.train.training_starts, cfg.train.checkpoint_every = 20, 0
     run = tmp_path / "run"
 
     def trainer(resume: bool, interrupt_at: int | None):
@@ -275,16 +283,12 @@ def test_two_signals_before_the_first_checkpoint_say_there_is_nothing_to_resume(
 
 
 def test_stop_at_ends_training_after_two_evaluations_in_a_row_reach_it(tmp_path, monkeypatch):
-    from harc_marl.config import RunConfig
     from harc_marl.runtime.trainer import Trainer
     from trainers.common import make_env
 
-    demos = tmp_path / "demos.npz"
-    record_demos("tennis_ball_pnp_v0", 1, demos, {"obs_mode": "state"}, verbose=False)
-    cfg = RunConfig()
-    cfg.train.steps, cfg.train.eval_every, cfg.train.eval_episodes, cfg.train.progress = 200, 30, 1, False
-    cfg.train.training_starts, cfg.train.log_every, cfg.train.stop_at = 20, 0, 0.9
-    cfg.agent.hidden_dim, cfg.agent.batch_size, cfg.agent.vector_features = 16, 16, 8
+    demos, cfg = _small_run(tmp_path, 1)
+    cfg.train.steps, cfg.train.eval_every, cfg.train.eval_episodes = 200, 30, 1
+    cfg.train.training_starts, cfg.train.stop_at = 20, 0.9
     scores = iter([0.95, 0.5, 0.9, 1.0, 1.0, 1.0])  # evaluations at 30, 60, 90, 120: 90 and 120 meet it
 
     def fake_evaluate(self):

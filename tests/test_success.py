@@ -15,7 +15,7 @@ from harc_marl.data import checkpoint
 from harc_marl.hil.classifier import SuccessClassifier, SuccessNet, train_classifier
 from harc_marl.hil.success import ClassifierSuccess, HumanSuccess, make_detector
 from harc_marl.runtime.metrics import read_jsonl
-from tests.agent_fixtures import SMALL_RUN_FLAGS
+from tests.agent_fixtures import SMALL_RUN_FLAGS, load_script
 from trainers import harc as harc_cli
 from trainers import train_classifier as clf_cli
 
@@ -211,17 +211,31 @@ def test_train_classifier_learns_from_pixel_demo_files(tmp_path):
 
 
 def test_classifier_gaming_reports_what_ended_a_classifier_runs_episodes(tmp_path):
-    import importlib.util
-
     clf = rigged(tmp_path / "always.pt", 10)  # says success on every frame: every ending is false
     run = tmp_path / "run"
     flags = ["--reward", "classifier", "--classifier", clf, "--steps", "60", "--num-demos", "0"]
-    harc_cli.main(["--out", str(run), *SMALL_RUN_FLAGS, *flags, "--eval-every", "0", "--eval-episodes", "1"])
-    spec = importlib.util.spec_from_file_location("classifier_gaming", "benchmarks/classifier_gaming.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    rows = module.main([str(run), "2"])
+    # the picture alone (window 0): the rigged classifier ends every episode at once
+    harc_cli.main(
+        [
+            "--out",
+            str(run),
+            *SMALL_RUN_FLAGS,
+            *flags,
+            "--confirm-window",
+            "0",
+            "--eval-every",
+            "0",
+            "--eval-episodes",
+            "1",
+        ]
+    )
+    rows = load_script("benchmarks/classifier_gaming.py").main([str(run), "2"])
     assert len(rows) == 2 and all(r[0] == 0 and r[1] > 0.05 for r in rows)  # ended at once, far from the goal
+    # the default window: nothing was held, so the same classifier ends no episode
+    harc_cli.main(
+        ["--out", str(tmp_path / "held"), *SMALL_RUN_FLAGS, *flags, "--eval-every", "0", "--eval-episodes", "1"]
+    )
+    assert load_script("benchmarks/classifier_gaming.py").main([str(tmp_path / "held"), "2"]) == []
 
 
 class _Held:

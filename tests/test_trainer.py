@@ -17,6 +17,7 @@ from harc_marl.runtime.loop import InProcessTransport, Learner
 from harc_marl.runtime.trainer import OUTCOMES, episode_outcome
 from tests.agent_fixtures import SMALL_RUN_FLAGS, STATE_SPEC, load_script, tiny_core
 from trainers import harc as harc_cli
+from trainers.common import REWARD_FIELDS
 from trainers.common import record_demos
 
 SMALL = SMALL_RUN_FLAGS
@@ -511,9 +512,7 @@ def test_env_options_reach_the_env_and_the_demos(tmp_path, demo_file):
     env = json.loads((tmp_path / "b" / "config.json").read_text())["env"]
     assert env["gripper_command_in_proprio"] is False and env["proprio_noise_std"] == 0.01
     recorded = read_header(tmp_path / "b" / "demos.npz")["env_options"]  # the env's arguments, stored whole
-    assert recorded == {
-        k: v for k, v in env.items() if k not in ("reward", "classifier")
-    }  # r_task's source: not the env's
+    assert recorded == {k: v for k, v in env.items() if k not in REWARD_FIELDS}  # r_task's source: not the env's
 
 
 def test_operator_success_measures_what_the_rule_alone_achieves(capsys):

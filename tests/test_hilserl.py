@@ -24,7 +24,7 @@ def test_hilserl_critic_losses_match_independent_computation(flags):
     cfg, spec = core.cfg, core.spec
     b = to_torch(hand_batch(), core.device)
     torch.manual_seed(4)
-    losses, _ = core.method.critic_loss(core, b)
+    losses, _ = core.method.critic_loss(core, core.critic_batch(b))
     torch.manual_seed(4)
     with torch.no_grad():
         nf = core.encode(b["next_obs"])
@@ -56,10 +56,10 @@ def test_hilserl_arm_critic_ignores_the_gripper_action():
     core = _core()
     b = hand_batch()
     torch.manual_seed(0)
-    la, _ = core.method.critic_loss(core, to_torch(b, core.device))
+    la, _ = core.method.critic_loss(core, core.critic_batch(to_torch(b, core.device)))
     b["a_d"] = (b["a_d"] + 1) % 3
     torch.manual_seed(0)
-    lb, _ = core.method.critic_loss(core, to_torch(b, core.device))
+    lb, _ = core.method.critic_loss(core, core.critic_batch(to_torch(b, core.device)))
     assert float(la["critic_task"]) == float(lb["critic_task"])
     assert float(la["critic_grasp"]) != float(lb["critic_grasp"])
 
@@ -69,7 +69,7 @@ def test_hilserl_actor_and_temperature_losses():
     cfg, spec = core.cfg, core.spec
     b = to_torch(hand_batch(), core.device)
     torch.manual_seed(5)
-    losses, _ = core.method.actor_losses(core, b)
+    losses, _ = core.method.actor_losses(core, core.actor_batch(b))
     assert set(losses) == {"arm", "alpha_c"}
     torch.manual_seed(5)
     with torch.no_grad():

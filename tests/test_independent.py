@@ -15,7 +15,7 @@ def test_independent_critic_losses_match_independent_computation(method):
     cfg, spec = core.cfg, core.spec
     b = to_torch(hand_batch(), core.device)
     torch.manual_seed(6)
-    losses, _ = core.method.critic_loss(core, b)
+    losses, _ = core.method.critic_loss(core, core.critic_batch(b))
     torch.manual_seed(6)
     with torch.no_grad():
         nf = core.encode(b["next_obs"])
@@ -56,7 +56,7 @@ def test_independent_actor_losses_use_own_critics_only():
     cfg, spec = core.cfg, core.spec
     b = to_torch(hand_batch(), core.device)
     torch.manual_seed(7)
-    losses, _ = core.method.actor_losses(core, b)
+    losses, _ = core.method.actor_losses(core, core.actor_batch(b))
     torch.manual_seed(7)
     with torch.no_grad():
         f = core.encode(b["obs"])

@@ -87,3 +87,23 @@ def test_the_cycle_check_finds_a_cycle(tmp_path, monkeypatch):
         assert "harc_marl.a -> harc_marl.b -> harc_marl.a" in str(err)
     else:
         raise AssertionError("the cycle between harc_marl.a and harc_marl.b was not found")
+
+
+LOSS_MODULES = ("hybrid", "harc", "harc_joint", "hilserl")
+PREPARED_BY_THE_CORE = {"encode", "cat", "features", "grasp_reward", "bootstrap_mask", "critic_batch", "actor_batch"}
+
+
+def test_the_losses_read_what_the_core_hands_them_and_never_call_back_for_it():
+    """docs/design.md §3.4: features, r_grasp and the mask come in a LossBatch; a loss set never asks the core
+    to encode, concatenate or build a reward or mask."""
+    for name in LOSS_MODULES:
+        path = ROOT / "harc_marl" / "agents" / f"{name}.py"
+        calls = {
+            node.func.attr
+            for node in ast.walk(ast.parse(path.read_text()))
+            if isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Attribute)
+            and isinstance(node.func.value, ast.Name)
+            and node.func.value.id == "core"
+        }
+        assert not calls & PREPARED_BY_THE_CORE, f"{path.name} calls core.{sorted(calls & PREPARED_BY_THE_CORE)}"

@@ -51,7 +51,7 @@ def test_harc_critic_loss_matches_independent_computation(flags):
     cfg, opts = core.cfg, core.method.options
     b = to_torch(hand_batch(), core.device)
     torch.manual_seed(1)
-    losses, _ = core.method.critic_loss(core, b)
+    losses, _ = core.method.critic_loss(core, core.critic_batch(b))
 
     torch.manual_seed(1)  # replay the same next-action sample
     spec = core.spec
@@ -130,7 +130,7 @@ def test_harc_actor_and_temperature_losses_match_independent_computation(flags):
     cfg, spec, opts = core.cfg, core.spec, core.method.options
     b = to_torch(hand_batch(), core.device)
     torch.manual_seed(2)
-    losses, _ = core.method.actor_losses(core, b)
+    losses, _ = core.method.actor_losses(core, core.actor_batch(b))
     torch.manual_seed(2)
     with torch.no_grad():
         f = core.encode(b["obs"])
@@ -185,7 +185,7 @@ def test_temperature_gradient_sign():
 def test_no_hra_ablation_regresses_the_sum():
     core = tiny_core(method="harc_joint_no_hra")
     b = to_torch(hand_batch(), core.device)
-    losses, _ = core.method.critic_loss(core, b)
+    losses, _ = core.method.critic_loss(core, core.critic_batch(b))
     assert set(losses) == {"critic_total"}
     assert core.critics["critic"].heads == ("total",)
 
@@ -217,7 +217,7 @@ def test_residual_grasp_head_shifts_values_by_minus_phi_only():
     grads = []
     for core in (direct, residual):
         torch.manual_seed(5)
-        losses, _ = core.method.actor_losses(core, b)
+        losses, _ = core.method.actor_losses(core, core.actor_batch(b))
         core.arm_actor.zero_grad()
         losses["arm"].backward()
         grads.append(torch.cat([p.grad.flatten() for p in core.arm_actor.parameters()]))
@@ -250,7 +250,7 @@ def test_gripper_joint_obs_feeds_the_gripper_both_agents_features():
     assert joint.gripper.net[0].in_features == joint.encoder.dim(spec.all_keys)
     b = to_torch(hand_batch(), joint.device)
     torch.manual_seed(4)
-    losses, _ = joint.method.actor_losses(joint, b)
+    losses, _ = joint.method.actor_losses(joint, joint.actor_batch(b))
     with torch.no_grad():
         f = joint.encode(b["obs"])
     torch.manual_seed(4)

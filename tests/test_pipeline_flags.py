@@ -52,8 +52,8 @@ def _losses(cfg) -> dict[str, float]:
             p.add_(0.05 * torch.randn_like(p))
     b = to_torch(hand_batch(), core.device)
     torch.manual_seed(1)
-    critic, _ = core.method.critic_loss(core, b)
-    actor, _ = core.method.actor_losses(core, b)
+    critic, _ = core.method.critic_loss(core, core.critic_batch(b))
+    actor, _ = core.method.actor_losses(core, core.actor_batch(b))
     return {k: float(v.detach()) for k, v in {**critic, **actor}.items()}
 
 

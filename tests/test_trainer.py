@@ -17,8 +17,7 @@ from harc_marl.runtime.loop import InProcessTransport, Learner
 from harc_marl.runtime.trainer import OUTCOMES, episode_outcome
 from tests.agent_fixtures import SMALL_RUN_FLAGS, STATE_SPEC, load_script, tiny_core
 from trainers import harc as harc_cli
-from trainers.common import REWARD_FIELDS
-from trainers.common import record_demos
+from trainers.common import REWARD_FIELDS, record_demos
 
 SMALL = SMALL_RUN_FLAGS
 

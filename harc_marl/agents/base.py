@@ -6,11 +6,14 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import torch
 from torch import nn
+
+if TYPE_CHECKING:  # batch.py imports this module
+    from harc_marl.agents.batch import Features, LossBatch
 
 OPEN, STAY, CLOSE = 0, 1, 2  # the gripper's three commands, as the env's Discrete(3) (docs/design.md §2.2)
 
@@ -103,7 +106,9 @@ def to_torch(batch: dict, device: torch.device) -> dict:
 
 class Method(Protocol):
     """A loss set on the shared core (HARC, an ablation, HIL-SERL): it builds the critic and gripper
-    modules and returns losses and metrics; the core does batching, targets, schedule and checks."""
+    modules and returns losses and metrics; the core does batching, targets, schedule and checks, and
+    hands the losses what they read in one direction: a `batch.LossBatch` (features of s and s', r_grasp,
+    the bootstrap mask) or, for the probes, a `batch.Features` (docs/design.md §3.4)."""
 
     gripper_is_critic: bool
 
@@ -119,8 +124,14 @@ class Method(Protocol):
 
     def gripper_action(self, gripper: nn.Module, feats: torch.Tensor, greedy: bool, generator=None): ...
 
-    def critic_loss(self, core, b: dict) -> tuple[dict, dict]: ...
+    def critic_loss(self, core, b: LossBatch) -> tuple[dict, dict]: ...
 
-    def actor_losses(self, core, b: dict) -> tuple[dict, dict]: ...
+    def actor_losses(self, core, b: LossBatch) -> tuple[dict, dict]: ...
 
-    def task_value(self, core, obs: dict) -> torch.Tensor: ...
+    def task_value(self, core, f: Features) -> torch.Tensor: ...
+
+    def gripper_values(self, core, f: Features) -> torch.Tensor: ...
+
+    def gripper_probs(self, core, f: Features) -> torch.Tensor: ...
+
+    def action_gradients(self, core, f: Features) -> dict: ...

@@ -15,6 +15,7 @@ from torch import nn
 
 from harc_marl.agents.augment import random_shift
 from harc_marl.agents.base import CLOSE, OPEN, AgentSpec, NonFiniteLossError, frozen, resolve_device, to_torch
+from harc_marl.agents.batch import Features, LossBatch
 from harc_marl.agents.methods import make_method
 from harc_marl.agents.nets import ObservationEncoder, Temperature
 from harc_marl.agents.policy import build_actor_side
@@ -74,18 +75,38 @@ class AgentCore(nn.Module):
             if m is not None:
                 m.forward = torch.compile(m.forward)
 
-    # ---------------------------------------------------------------- features
+    # ---------------------------------------------------------------- what the losses get
     def encode(self, obs: dict, target: bool = False) -> dict:
         return (self.target_encoder if target else self.encoder)(obs)
 
     def cat(self, feats: dict, keys) -> torch.Tensor:
         return ObservationEncoder.concat(feats, keys)
 
-    def mean_arm_action(self, obs: dict) -> tuple[dict, torch.Tensor, torch.Tensor]:
-        """Features of `obs`, the joint features z and the arm actor's mean action (the value probes, §5)."""
-        feats = self.encode(obs)
-        a_c, _ = self.arm_actor.sample(self.cat(feats, self.spec.arm_keys), deterministic=True)
-        return feats, self.cat(feats, self.spec.all_keys), a_c
+    def features(self, obs: dict, target: bool = False) -> Features:
+        """One encoder pass over `obs` (the target encoder with `target`), as the losses read it."""
+        spec = self.spec
+        return Features(self.encode(obs, target), spec.all_keys, spec.arm_keys, self.method.gripper_input_keys(spec))
+
+    def critic_batch(self, b: dict) -> LossBatch:
+        """The critic step's view of a batch: s with gradient into the encoder, s' (online and target)
+        without, r_grasp and the bootstrap mask (`batch.LossBatch`)."""
+        obs = self.features(b["obs"])
+        with torch.no_grad():
+            next_obs, next_target = self.features(b["next_obs"]), self.features(b["next_obs"], target=True)
+            return LossBatch(b, obs, next_obs, next_target, self.grasp_reward(b), self.bootstrap_mask(b))
+
+    def actor_batch(self, b: dict) -> LossBatch:
+        """The actor step's view: stop-grad features of s (the actors never train the encoder)."""
+        with torch.no_grad():
+            return LossBatch(b, self.features(b["obs"]))
+
+    def task_value(self, obs: dict) -> torch.Tensor:
+        """The method's V_task(s) at the arm's mean action (B,): a value probe (DESIGN §5)."""
+        return self.method.task_value(self, self.features(obs))
+
+    def gripper_values(self, obs: dict) -> torch.Tensor:
+        """The values the gripper climbs at s (B, 3): a value probe (DESIGN §5)."""
+        return self.method.gripper_values(self, self.features(obs))
 
     def augment(self, batch: dict) -> dict:
         if self.cfg.drq_pad <= 0 or not self.spec.image_keys:
@@ -127,7 +148,7 @@ class AgentCore(nn.Module):
             raise NonFiniteLossError(f"non-finite loss {bad} at critic step {self.critic_steps}")
 
     def critic_step(self, b: dict) -> dict:
-        losses, metrics = self.method.critic_loss(self, b)
+        losses, metrics = self.method.critic_loss(self, self.critic_batch(b))
         self._check(losses)
         self.opt_critic.zero_grad(set_to_none=True)
         sum(losses.values()).backward()
@@ -140,7 +161,7 @@ class AgentCore(nn.Module):
 
     def actor_step(self, b: dict, arm: bool = True, gripper: bool = True) -> dict:
         """Update the actors and temperatures; `arm` / `gripper` pick which agent's losses are used."""
-        losses, metrics = self.method.actor_losses(self, b)
+        losses, metrics = self.method.actor_losses(self, self.actor_batch(b))
         losses = {k: v for k, v in losses.items() if (gripper if k in self.GRIPPER_LOSSES else arm)}
         self._check(losses)
         opts = [o for o in (self.opt_arm, self.opt_gripper, self.opt_temp) if o is not None]
@@ -156,7 +177,7 @@ class AgentCore(nn.Module):
         """Cheap probes of one batch (DESIGN §5), no random draws: the gripper's probability of flipping its
         commanded state and the data's flip rate, and the grasp head's pull on the arm vs the task head's."""
         with torch.no_grad():
-            feats = self.encode(b["obs"])
+            feats = self.features(b["obs"])
             out = {"diag/flip_rate_data": (b["switch_penalty"] != 0).float().mean()}
             if self.spec.gripper_command:
                 closed = b["obs"]["proprio"][:, -1] > 0.5

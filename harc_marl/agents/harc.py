@@ -17,6 +17,7 @@ import torch
 from torch import nn
 
 from harc_marl.agents.base import AgentSpec, frozen
+from harc_marl.agents.batch import Features, LossBatch
 from harc_marl.agents.hybrid import HybridActors
 from harc_marl.agents.nets import Critic, ObservationEncoder
 from harc_marl.config import AgentConfig, critic_norm
@@ -56,15 +57,14 @@ class HARC(HybridActors):
     def _no_action(z: torch.Tensor) -> torch.Tensor:
         return z.new_zeros(z.shape[0], 0)
 
-    def critic_loss(self, core, b: dict):
-        cfg, keys = core.cfg, core.spec.all_keys
+    def critic_loss(self, core, b: LossBatch):
+        cfg, mask = core.cfg, b.mask
         with torch.no_grad():
             a_next, _, p_next, logp_d_next, z_next = self._next_state(core, b)
-            mask = core.bootstrap_mask(b)
             if self.decomposed:
-                rewards = torch.stack([b["r_task"], core.grasp_reward(b)])  # (2, B)
+                rewards = torch.stack([b["r_task"], b.r_grasp])  # (2, B)
             else:
-                rewards = (b["r_task"] + core.grasp_reward(b))[None]  # (1, B): one head for the sum
+                rewards = (b["r_task"] + b.r_grasp)[None]  # (1, B): one head for the sum
             qc_next = core.target_min(core.target_critics["arm"](z_next, a_next)[..., 0])  # (H, B)
             qd_next = core.target_min(core.target_critics["gripper"](z_next, self._no_action(z_next)))  # (H, B, 3)
             alpha_d = core.alpha_d()
@@ -72,7 +72,7 @@ class HARC(HybridActors):
             vd = torch.stack([v_first, (p_next * qd_next[1]).sum(-1)]) if self.decomposed else v_first[None]
             y_c = rewards + cfg.gamma * mask * qc_next
             y_d = rewards + cfg.gamma * mask * vd
-        z = core.cat(core.encode(b["obs"]), keys)
+        z = b.obs.z
         qc = core.critics["arm"](z, b["a_c"])[..., 0]  # (2, E, B)
         qd_all = core.critics["gripper"](z, self._no_action(z))  # (2, E, B, 3)
         index = b["a_d"].long()[None, None, :, None].expand(*qd_all.shape[:3], 1)
@@ -93,27 +93,22 @@ class HARC(HybridActors):
             metrics["bound/q_grasp_plus_phi_above_0"] = (excess > 0).float().mean()
         return losses, metrics
 
-    def gripper_values(self, core, feats: dict) -> torch.Tensor:
+    def gripper_values(self, core, f: Features) -> torch.Tensor:
         """The values the gripper actor climbs: its own critic's Q_mix(s, d) (B, 3)."""
-        z = core.cat(feats, core.spec.all_keys)
-        return self.q_mix(core, core.critics["gripper"](z, self._no_action(z)))
+        return self.q_mix(core, core.critics["gripper"](f.z, self._no_action(f.z)))
 
-    def arm_head_values(self, core, feats: dict, a_c: torch.Tensor) -> torch.Tensor:
+    def arm_head_values(self, core, f: Features, a_c: torch.Tensor) -> torch.Tensor:
         """Each head of the arm's own critic at a_c, the ensemble mean (H, B)."""
-        z = core.cat(feats, core.spec.all_keys)
-        return core.critics["arm"](z, a_c)[..., 0].mean(dim=1)
+        return core.critics["arm"](f.z, a_c)[..., 0].mean(dim=1)
 
-    def task_value(self, core, obs: dict) -> torch.Tensor:
+    def task_value(self, core, f: Features) -> torch.Tensor:
         """The arm critic's task value at the arm's mean action (B,)."""
-        _, z, a_c = core.mean_arm_action(obs)
-        return core.critics["arm"](z, a_c)[0, :, :, 0].mean(dim=0)
+        a_c, _ = core.arm_actor.sample(f.arm, deterministic=True)
+        return core.critics["arm"](f.z, a_c)[0, :, :, 0].mean(dim=0)
 
-    def actor_losses(self, core, b: dict):
-        cfg = core.cfg
-        with torch.no_grad():
-            feats = core.encode(b["obs"])
-        z = core.cat(feats, core.spec.all_keys)
-        a_c, logp_c, p, logp_d = self._policies(core, feats)
+    def actor_losses(self, core, b: LossBatch):
+        cfg, z = core.cfg, b.obs.z
+        a_c, logp_c, p, logp_d = self._policies(core, b.obs)
         # a grasp head weighted 0 adds exactly 0 to a value and its gradient: it is not evaluated
         arm_heads = 1 if cfg.arm_grasp_value_coef == 0 else None
         gripper_heads = 1 if cfg.grasp_value_coef == 0 else None

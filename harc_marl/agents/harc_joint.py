@@ -17,6 +17,7 @@ import torch.nn.functional as F  # noqa: N812
 from torch import nn
 
 from harc_marl.agents.base import AgentSpec, frozen
+from harc_marl.agents.batch import Features, LossBatch
 from harc_marl.agents.hybrid import JOINT_CRITIC_ONLY, HybridActors
 from harc_marl.agents.nets import Critic, ObservationEncoder
 from harc_marl.config import AgentConfig, critic_norm, option_field
@@ -121,27 +122,25 @@ class JointHARC(HybridActors):
             q = torch.cat([q[:1], q[1:] - phi[None, None, :, None]])
         return q
 
-    def critic_loss(self, core, b: dict):
-        cfg, keys = core.cfg, core.spec.all_keys
+    def critic_loss(self, core, b: LossBatch):
+        cfg, mask = core.cfg, b.mask
         with torch.no_grad():
             a_next, logp_next, p_next, logp_d_next, z_next = self._next_state(core, b)
             q_next = self.q_values(core, core.target_critics["critic"], z_next, a_next, b["next_potential"])
             q_next = core.target_min(q_next)  # m^k(d): (H, B, 3)
             alpha_c, alpha_d = core.alpha_c(), core.alpha_d()
-            mask = core.bootstrap_mask(b)
             weights, entropy = self.next_gripper_weights(core, p_next, logp_d_next, q_next, b)
             entropy_term = alpha_d * entropy if self.options.gripper_entropy_backup else torch.zeros_like(entropy)
             v_first = (weights * q_next[0]).sum(-1) + entropy_term
             if self.options.entropy_backup:
                 v_first = v_first - alpha_c * logp_next
-            r_grasp = core.grasp_reward(b)
+            r_grasp = b.r_grasp
             if self.decomposed:
                 v_grasp = (weights * q_next[1]).sum(-1)
                 targets = torch.stack([b["r_task"] + cfg.gamma * mask * v_first, r_grasp + cfg.gamma * mask * v_grasp])
             else:
                 targets = (b["r_task"] + r_grasp + cfg.gamma * mask * v_first)[None]
-        z = core.cat(core.encode(b["obs"]), keys)
-        q_all = self.q_values(core, core.critics["critic"], z, b["a_c"], b["potential"])  # (H, E, B, 3)
+        q_all = self.q_values(core, core.critics["critic"], b.obs.z, b["a_c"], b["potential"])  # (H, E, B, 3)
         index = b["a_d"].long()[None, None, :, None].expand(*q_all.shape[:3], 1)
         q = q_all.gather(-1, index).squeeze(-1)  # (H, E, B)
         per_head = ((q - targets[:, None]) ** 2).mean(dim=(1, 2))
@@ -156,7 +155,7 @@ class JointHARC(HybridActors):
             metrics["bound/q_grasp_plus_phi_above_0"] = (excess > 0).float().mean()
         return losses, metrics
 
-    def next_gripper_weights(self, core, p_next, logp_d_next, q_next, b: dict):
+    def next_gripper_weights(self, core, p_next, logp_d_next, q_next, b: LossBatch):
         """How V(s') weighs the next gripper actions, and the entropy term the task head backs up.
 
         `expected` (DESIGN §3.2): p'(d) and H(p'); `policy_greedy`: one-hot argmax p'; `critic_greedy`:
@@ -178,30 +177,26 @@ class JointHARC(HybridActors):
             best = mix.argmax(-1)
         return F.one_hot(best, p_next.shape[-1]).to(p_next.dtype), torch.zeros_like(p_next[:, 0])
 
-    def task_value(self, core, obs: dict) -> torch.Tensor:
+    def task_value(self, core, f: Features) -> torch.Tensor:
         """V_task(s) = sum_d p(d) mean_i Q^task_i(s, mu_c(s), d) at the arm's mean action (B,): a probe (§5)."""
-        feats, z, a_c = core.mean_arm_action(obs)
-        p = F.softmax(core.gripper(core.cat(feats, self.gripper_input_keys(core.spec))), dim=-1)
-        q = self.q_values(core, core.critics["critic"], z, a_c, torch.zeros_like(z[:, 0]))
+        a_c, _ = core.arm_actor.sample(f.arm, deterministic=True)
+        p = self.gripper_probs(core, f)
+        q = self.q_values(core, core.critics["critic"], f.z, a_c, torch.zeros_like(f.z[:, 0]))
         return (p * q[0].mean(dim=0)).sum(-1)
 
-    def gripper_values(self, core, feats: dict) -> torch.Tensor:
+    def gripper_values(self, core, f: Features) -> torch.Tensor:
         """The values the gripper actor climbs, Q_mix(s, mu_c(s), d) at the arm's mean action (B, 3)."""
-        z = core.cat(feats, core.spec.all_keys)
-        a_c, _ = core.arm_actor.sample(core.cat(feats, core.spec.arm_keys), deterministic=True)
-        return self.q_mix(core, self.q_values(core, core.critics["critic"], z, a_c, torch.zeros_like(z[:, 0])))
+        a_c, _ = core.arm_actor.sample(f.arm, deterministic=True)
+        return self.q_mix(core, self.q_values(core, core.critics["critic"], f.z, a_c, torch.zeros_like(f.z[:, 0])))
 
-    def arm_head_values(self, core, feats: dict, a_c: torch.Tensor) -> torch.Tensor:
+    def arm_head_values(self, core, f: Features, a_c: torch.Tensor) -> torch.Tensor:
         """Each head's value of the arm action a_c, the ensemble mean, under the gripper's p (H, B)."""
-        z = core.cat(feats, core.spec.all_keys)
-        q = self.q_values(core, core.critics["critic"], z, a_c, torch.zeros_like(z[:, 0])).mean(dim=1)
-        return (self.gripper_probs(core, feats)[None] * q).sum(-1)
+        q = self.q_values(core, core.critics["critic"], f.z, a_c, torch.zeros_like(f.z[:, 0])).mean(dim=1)
+        return (self.gripper_probs(core, f)[None] * q).sum(-1)
 
-    def actor_losses(self, core, b: dict):
-        with torch.no_grad():
-            feats = core.encode(b["obs"])  # stop-grad features: actors never train the encoder
-        z = core.cat(feats, core.spec.all_keys)
-        a_c, logp_c, p, logp_d = self._policies(core, feats)
+    def actor_losses(self, core, b: LossBatch):
+        z = b.obs.z  # stop-grad features: actors never train the encoder
+        a_c, logp_c, p, logp_d = self._policies(core, b.obs)
         with frozen(core.critics):
             q = self.q_values(core, core.critics["critic"], z, a_c, b["potential"])
         q_arm = self.q_mix(core, q, core.cfg.arm_grasp_value_coef)
@@ -211,7 +206,7 @@ class JointHARC(HybridActors):
         q_gripper = self.q_mix(core, q)
         return self.hybrid_actor_losses(core, logp_c, p, logp_d, self.arm_value(core, q_arm, p, b), q_gripper)
 
-    def arm_value(self, core, q_arm: torch.Tensor, p: torch.Tensor, b: dict) -> torch.Tensor:
+    def arm_value(self, core, q_arm: torch.Tensor, p: torch.Tensor, b: LossBatch) -> torch.Tensor:
         """What the arm climbs (B,): sum_d sg(p(d)) Q_mix(d) (DESIGN §3.3), or Q_mix at the batch's a_d."""
         if self.options.arm_objective == "executed":
             return q_arm.gather(-1, b["a_d"].long()[:, None]).squeeze(-1)

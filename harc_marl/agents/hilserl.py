@@ -12,6 +12,7 @@ import torch
 from torch import nn
 
 from harc_marl.agents.base import AgentSpec, frozen
+from harc_marl.agents.batch import Features, LossBatch
 from harc_marl.agents.hybrid import JOINT_CRITIC_ONLY
 from harc_marl.agents.nets import Critic, GripperActor, ObservationEncoder
 from harc_marl.config import AgentConfig, critic_norm
@@ -65,19 +66,17 @@ class HILSERL:
     ) -> torch.Tensor:
         return gripper(feats).argmax(-1)  # greedy always, no exploration noise (as HIL-SERL)
 
-    def critic_loss(self, core, b: dict):
-        cfg, spec = core.cfg, core.spec
+    def critic_loss(self, core, b: LossBatch):
+        cfg, mask = core.cfg, b.mask
         with torch.no_grad():
-            next_feats = core.encode(b["next_obs"])
-            a_next, _ = core.arm_actor.sample(core.cat(next_feats, spec.arm_keys))
-            z_next_target = core.cat(core.encode(b["next_obs"], target=True), spec.all_keys)
-            mask = core.bootstrap_mask(b)
+            a_next, _ = core.arm_actor.sample(b.next_obs.arm)
+            z_next_target = b.next_target.z
             q_next = core.target_min(core.target_critics["critic"](z_next_target, a_next)[:, :, :, 0])[0]
             y = b["r_task"] + cfg.gamma * mask * q_next
-            best = core.gripper(core.cat(next_feats, spec.all_keys)).argmax(-1, keepdim=True)
+            best = core.gripper(b.next_obs.gripper).argmax(-1, keepdim=True)
             qg_next = core.target_gripper(z_next_target).gather(-1, best).squeeze(-1)
             y_grasp = b["r_task"] + b["switch_penalty"] + cfg.gamma * mask * qg_next
-        z = core.cat(core.encode(b["obs"]), spec.all_keys)
+        z = b.obs.z
         q = core.critics["critic"](z, b["a_c"])[0, :, :, 0]  # (E, B)
         qg = core.gripper(z).gather(-1, b["a_d"].long()[:, None]).squeeze(-1)
         losses = {"critic_task": ((q - y[None]) ** 2).mean(), "critic_grasp": ((qg - y_grasp) ** 2).mean()}
@@ -89,30 +88,28 @@ class HILSERL:
         }
         return losses, metrics
 
-    def gripper_probs(self, core, feats: dict) -> torch.Tensor:
+    def gripper_probs(self, core, f: Features) -> torch.Tensor:
         """The greedy grasp DQN as a distribution: one-hot at argmax_d Q_g(s, d) (B, 3)."""
-        q = self.gripper_values(core, feats)
+        q = self.gripper_values(core, f)
         return torch.nn.functional.one_hot(q.argmax(-1), q.shape[-1]).to(q.dtype)
 
-    def gripper_values(self, core, feats: dict) -> torch.Tensor:
+    def gripper_values(self, core, f: Features) -> torch.Tensor:
         """The grasp DQN's Q_g(s, d) on the joint features (B, 3)."""
-        return core.gripper(core.cat(feats, core.spec.all_keys))
+        return core.gripper(f.gripper)
 
-    def action_gradients(self, core, feats: dict) -> dict:
+    def action_gradients(self, core, f: Features) -> dict:
         return {}  # one head: nothing steers the arm but the task value
 
-    def task_value(self, core, obs: dict) -> torch.Tensor:
+    def task_value(self, core, f: Features) -> torch.Tensor:
         """The arm critic's value at the arm's mean action (B,)."""
-        _, z, a_c = core.mean_arm_action(obs)
-        return core.critics["critic"](z, a_c)[0, :, :, 0].mean(dim=0)
+        a_c, _ = core.arm_actor.sample(f.arm, deterministic=True)
+        return core.critics["critic"](f.z, a_c)[0, :, :, 0].mean(dim=0)
 
-    def actor_losses(self, core, b: dict):
-        cfg, spec = core.cfg, core.spec
-        with torch.no_grad():
-            feats = core.encode(b["obs"])
-        a_c, logp_c = core.arm_actor.sample(core.cat(feats, spec.arm_keys))
+    def actor_losses(self, core, b: LossBatch):
+        cfg = core.cfg
+        a_c, logp_c = core.arm_actor.sample(b.obs.arm)
         with frozen(core.critics):
-            q = core.critics["critic"](core.cat(feats, spec.all_keys), a_c)[0, :, :, 0].mean(dim=0)
+            q = core.critics["critic"](b.obs.z, a_c)[0, :, :, 0].mean(dim=0)
         alpha_c = core.alpha_c()
         entropy_c = -logp_c.detach().mean()
         losses = {

@@ -11,6 +11,7 @@ import torch.nn.functional as F  # noqa: N812
 from torch import nn
 
 from harc_marl.agents.base import AgentSpec, frozen
+from harc_marl.agents.batch import Features, LossBatch
 from harc_marl.agents.nets import GripperActor, ObservationEncoder
 from harc_marl.config import AgentConfig
 
@@ -63,21 +64,19 @@ class HybridActors:
             return logits.argmax(-1)
         return torch.multinomial(F.softmax(logits, dim=-1), 1, generator=generator).squeeze(-1)
 
-    def _policies(self, core, feats: dict):
-        spec = core.spec
-        a_c, logp_c = core.arm_actor.sample(core.cat(feats, spec.arm_keys))
-        logits = core.gripper(core.cat(feats, self.gripper_input_keys(spec)))
-        logp_d = F.log_softmax(logits, dim=-1)
+    @staticmethod
+    def _policies(core, f: Features):
+        """Both actors at the features `f`: a_c, log pi_c(a_c), p(d) and log p(d)."""
+        a_c, logp_c = core.arm_actor.sample(f.arm)
+        logp_d = F.log_softmax(core.gripper(f.gripper), dim=-1)
         return a_c, logp_c, logp_d.exp(), logp_d
 
-    def _next_state(self, core, b: dict):
+    def _next_state(self, core, b: LossBatch):
         """Both actors' actions at s' (online encoder) and the target encoder's z' (no gradient)."""
-        next_feats = core.encode(b["next_obs"])
-        z_next = core.cat(core.encode(b["next_obs"], target=True), core.spec.all_keys)
-        return (*self._policies(core, next_feats), z_next)
+        return (*self._policies(core, b.next_obs), b.next_target.z)
 
     @staticmethod
-    def partner_swap(b: dict, p_next: torch.Tensor, q_next_task: torch.Tensor) -> dict:
+    def partner_swap(b: LossBatch, p_next: torch.Tensor, q_next_task: torch.Tensor) -> dict:
         """The partner probe (DESIGN §5): V_task(s') under the current gripper p' minus its value at the
         gripper action the data executed at s' (where the batch has it), mean and mean absolute."""
         if "has_next" not in b:
@@ -88,19 +87,19 @@ class HybridActors:
         n = has.sum().clamp(min=1.0)
         return {"diag/partner_swap": gap.sum() / n, "diag/partner_swap_abs": gap.abs().sum() / n}
 
-    def gripper_probs(self, core, feats: dict) -> torch.Tensor:
+    def gripper_probs(self, core, f: Features) -> torch.Tensor:
         """The gripper actor's p(d | s) (B, 3)."""
-        return F.softmax(core.gripper(core.cat(feats, self.gripper_input_keys(core.spec))), dim=-1)
+        return F.softmax(core.gripper(f.gripper), dim=-1)
 
-    def action_gradients(self, core, feats: dict) -> dict:
+    def action_gradients(self, core, f: Features) -> dict:
         """||dQ_grasp/da_c|| / ||dQ_task/da_c|| at the arm's mean action (batch means of the norms): how much
         the grasp head would steer the arm against the task head (DESIGN §3.3)."""
         if not self.decomposed:
             return {}
-        a_c, _ = core.arm_actor.sample(core.cat(feats, core.spec.arm_keys), deterministic=True)
+        a_c, _ = core.arm_actor.sample(f.arm, deterministic=True)
         a_c = a_c.detach().requires_grad_(True)
         with frozen(core.critics):
-            values = self.arm_head_values(core, feats, a_c)
+            values = self.arm_head_values(core, f, a_c)
             (g_task,) = torch.autograd.grad(values[0].sum(), a_c, retain_graph=True)
             (g_grasp,) = torch.autograd.grad(values[1].sum(), a_c)
         norm_task, norm_grasp = g_task.norm(dim=-1).mean(), g_grasp.norm(dim=-1).mean()

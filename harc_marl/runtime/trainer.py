@@ -567,7 +567,7 @@ class Trainer:
         starts = np.asarray(self.demo_starts, np.int64)
         obs = to_torch({"obs": self.demo_buf.gather(starts)["obs"]}, self.device)["obs"]
         with torch.no_grad():
-            return float(self.core.method.task_value(self.core, obs).mean())
+            return float(self.core.task_value(obs).mean())
 
     def grasp_indices(self) -> list[int]:
         """Demo-buffer indices of the demonstrations' grasps: `close` executed while the gripper was open."""
@@ -581,7 +581,7 @@ class Trainer:
         idx = np.asarray(self.demo_grasps, np.int64)
         obs = to_torch({"obs": self.demo_buf.gather(idx)["obs"]}, self.device)["obs"]
         with torch.no_grad():
-            q = self.core.method.gripper_values(self.core, self.core.encode(obs))
+            q = self.core.gripper_values(obs)
         adv = (q[:, CLOSE] - q[:, STAY]).cpu().numpy()
         signs = adv > 0
         out = {"value/grasp_advantage": float(adv.mean()), "value/grasp_advantage_positive": float(signs.mean())}

@@ -7,6 +7,7 @@ speed, finger contacts), and the camera frame of the first three false ones (/tm
 
 import argparse
 import os
+from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -14,6 +15,8 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from harc_marl.cli import HelpFormatter  # noqa: E402
+from harc_marl.hil.classifier import SuccessClassifier  # noqa: E402
+from harc_marl.runtime.metrics import read_jsonl  # noqa: E402
 from harc_marl.runtime.trainer import load_run  # noqa: E402
 from trainers.common import make_env  # noqa: E402
 
@@ -28,6 +31,11 @@ def main(argv=None) -> list:
     env = make_env(run.cfg)  # the run's env: its classifier reward
     if env.success_detector is None or not hasattr(env.success_detector, "classifier"):
         p.error(f"{args[0]} was not trained with --reward classifier")
+    retrained = Path(args[0]) / "classifier_retrained.pt"
+    if retrained.exists():  # the run's last retrain (--review-rate): the classifier it ended with
+        env.success_detector.classifier = SuccessClassifier.load(retrained)
+    env.success_detector.review = None  # the policy's episodes here are not the run's claims
+    claim_rates(Path(args[0]))
     task, clf = env.task, env.success_detector.classifier
     rows = []
     for ep in range(int(args[1])):
@@ -56,6 +64,29 @@ def main(argv=None) -> list:
     print(f"episodes: {args[1]}; ended by the classifier: {len(rows)}; truly successful: {sum(r[0] for r in rows)}")
     print("(true success, ball-goal xy m, ball z m, ball speed m/s, finger contacts):", rows)
     return rows
+
+
+def claim_rates(run_dir: Path) -> list[dict]:
+    """The run's claim reviews (--review-rate): per retrain, the claims labelled since the previous one and
+    the share of them that were false; and the share after the first retrain (the issue's target: <= 5 %)."""
+    records = [r for r in read_jsonl(run_dir / "metrics.jsonl") if r["kind"] == "classifier"]
+    if not records:
+        return records
+    print("retrain, env step, claims labelled (total), false claims (total), false share of the new labels:")
+    for r in records:
+        print(
+            f"  {r['retrain']}, {r['step']}, {r['claims_labelled']}, {r['false_claims']}, "
+            f"{r['false_claim_share_new']:.2f}"
+        )
+    first = records[0]
+    later_labels = records[-1]["claims_labelled"] - first["claims_labelled"]
+    later_false = records[-1]["false_claims"] - first["false_claims"]
+    if later_labels:
+        print(
+            f"after the first retrain: {later_false} of {later_labels} labelled claims false "
+            f"({later_false / later_labels:.1%})"
+        )
+    return records
 
 
 if __name__ == "__main__":

@@ -253,6 +253,24 @@ class EnvConfig:
         "before (0: the picture alone)",
         limits="[0, inf)",
     )
+    # docs/design.md §6: hard negatives from training itself (harc_marl/hil/claims.py)
+    review_rate: float = _f(
+        0.0,
+        "reward classifier: share of its claimed successes shown to a confirmer; false ones retrain it (0: off)",
+        limits="[0, 1]",
+    )
+    review_by: str = _f(
+        "truth",
+        "who labels the claims shown: the sim's ground truth, or a person's y / n key (a real robot)",
+        ("truth", "key"),
+        advanced=True,
+    )
+    retrain_every: int = _f(
+        20, "retrain the classifier after this many newly labelled claims (--review-rate)", limits="[1, inf)"
+    )
+    retrain_epochs: int = _f(
+        2, "epochs of each retrain (fine-tuning from its weights)", limits="[1, inf)", advanced=True
+    )
 
 
 # What config.json's `version` means: 1 (no field) the first layouts; 2 adds `version` itself; 3 drops the
@@ -426,6 +444,13 @@ def validate(cfg: RunConfig) -> None:
     if (e.reward == "classifier") != bool(e.classifier):
         raise ValueError(
             "reward classifier and classifier=<checkpoint> go together (--reward classifier --classifier P)"
+        )
+    if e.review_rate and e.reward != "classifier":
+        raise ValueError("review_rate reviews the success classifier's claims: it needs --reward classifier")
+    if e.review_rate and t.actors:
+        raise ValueError(
+            "review_rate with --actors: the claims are made in the actor processes and the classifier is "
+            "retrained in this one; use the in-process actor (--actors 0)"
         )
     if a.target_subset > a.ensemble_size:
         raise ValueError(f"target_subset must be in [0, ensemble_size={a.ensemble_size}], got {a.target_subset}")

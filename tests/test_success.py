@@ -12,6 +12,7 @@ import envs
 from envs.real.server import ServerThread
 from envs.real.sim_server import build_server
 from harc_marl.data import checkpoint
+from harc_marl.hil.claims import ClaimReview, KeyConfirmer, load_training_frames, save_training_frames
 from harc_marl.hil.classifier import SuccessClassifier, SuccessNet, train_classifier
 from harc_marl.hil.success import ClassifierSuccess, HumanSuccess, make_detector
 from harc_marl.runtime.metrics import read_jsonl
@@ -130,6 +131,9 @@ def test_train_classifier_cli_writes_a_checkpoint_and_its_figures(tmp_path):
     assert nominal["frames"] > 100 and randomized["frames"] > 100 and report["train"]["success_frames"] > 0
     assert 0.0 <= nominal["accuracy"] <= 1.0 and 0.5 <= report["threshold"] <= 0.99
     assert torch.load(out, weights_only=True)["threshold"] == report["threshold"]  # the CLI's file loads safely
+    frames, labels = load_training_frames(out)  # what a run's claim review fine-tunes on
+    assert frames.shape[1:] == (32, 32, 3) and len(labels) == report["train"]["frames"]
+    assert labels.sum() == report["train"]["success_frames"]
     env = envs.make("tennis_ball_pnp_v0", obs_mode="state", success=ClassifierSuccess(str(out)))
     env.reset(seed=5)
     env.step({"arm": np.zeros(6, np.float32), **STAY})  # the classifier runs on the env's side camera
@@ -311,3 +315,101 @@ def test_a_classifier_on_both_cameras_reads_the_wrist_beside_the_scene(tmp_path)
     assert 0.0 <= env.success_detector.last_probability <= 1.0
     old = SuccessClassifier.load(rigged(tmp_path / "one.pt", 1.0))  # saved before the option: one camera
     assert not old.wrist and old.channels == 3
+
+
+class _Says:
+    """A confirmer with a fixed verdict (the claims' ground truth of a unit test)."""
+
+    needs_ground_truth = False
+
+    def __init__(self, verdict: bool):
+        self.verdict = verdict
+
+    def claim(self, env, index):
+        return self.verdict
+
+    def tick(self):
+        return []
+
+
+def test_false_claims_retrain_the_classifier_and_leave_the_run_random_stream_alone(tmp_path):
+    rng = np.random.default_rng(0)
+    x, y = squares(600, rng)
+    path = tmp_path / "c.pt"
+    SuccessClassifier(train_classifier(x, y, epochs=4, log=None), "side", 32, 0.5, "tennis_ball_pnp_v0").save(path)
+    with pytest.raises(FileNotFoundError, match="needs its training frames .*c.data.npz"):
+        load_training_frames(path)
+    save_training_frames(path, x, y)
+    fool, _ = squares(40, rng)
+    fool[:, 18:28, 18:28], fool[:, 21:25, 21:25] = 230, 0  # a hollow square: the classifier says success
+    clf = SuccessClassifier.load(path)
+    assert (clf.probability(fool) > 0.5).all()
+    review = ClaimReview(_Says(False), rate=1.0, every=20, epochs=8)
+    for frame in fool[:19]:
+        review.claim(None, frame)
+    assert not review.due
+    review.claim(None, fool[19])
+    assert review.due
+    torch.manual_seed(5)
+    record = review.retrain(clf, path)
+    assert torch.equal(torch.rand(3), torch.manual_seed(5) and torch.rand(3))  # the caller's stream did not move
+    assert (record["claims"], record["claims_labelled"], record["false_claims"]) == (20, 20, 20)
+    assert record["pool_accuracy_before"] == 0.0 and record["pool_accuracy_after"] == 1.0
+    assert record["training_frames_accuracy_after"] > 0.95 and not review.due
+    assert (clf.probability(fool[20:]) > 0.5).mean() < 0.2  # claims it never saw: no longer fooled
+    with pytest.raises(ValueError, match="review rate must be in"):
+        ClaimReview(_Says(False), rate=0.0, every=1)
+
+
+def test_a_person_labels_a_claim_within_the_window_or_it_is_dropped():
+    keys = KeyConfirmer(window=2, listen=False)
+    review = ClaimReview(keys, rate=1.0, every=1)
+    review.claim(None, np.zeros((4, 4, 3), np.uint8))
+    keys.press(False)
+    review.tick()
+    assert review.labels == [False] and review.due
+    review.claim(None, np.ones((4, 4, 3), np.uint8))
+    review.tick()
+    review.tick()  # two steps: the window has passed
+    keys.press(True)
+    review.tick()
+    assert review.labels == [False]  # the late key labelled nothing
+
+
+def test_a_classifier_run_reviews_its_claims_retrains_and_resumes_exactly(tmp_path):
+    clf = rigged(tmp_path / "always.pt", 10)  # every claim is false: the ball is never on the goal at once
+    rng = np.random.default_rng(0)
+    save_training_frames(clf, *squares(200, rng))
+    flags = [*SMALL_RUN_FLAGS, "--reward", "classifier", "--classifier", clf, "--confirm-window", "0"]
+    flags += ["--num-demos", "0", "--review-rate", "1", "--retrain-every", "2", "--eval-every", "0"]
+    flags += ["--eval-episodes", "1", "--checkpoint-every", "0", "--log-every", "0", "--training-starts", "20"]
+    straight, split = tmp_path / "straight", tmp_path / "split"
+    harc_cli.main(["--out", str(straight), *flags, "--steps", "50"])
+    harc_cli.main(["--out", str(split), *flags, "--steps", "25"])
+    harc_cli.main(["--out", str(split), "--resume", "--steps", "50", "--no-progress", "--threads", "1"])
+
+    def retrains(run):
+        return [
+            {k: v for k, v in r.items() if k != "seconds"}
+            for r in read_jsonl(run / "metrics.jsonl")
+            if r["kind"] == "classifier"
+        ]
+
+    records = retrains(straight)
+    assert [r["retrain"] for r in records] == list(range(1, len(records) + 1)) and len(records) >= 2
+    assert all(r["false_claims"] == r["claims_labelled"] for r in records)  # ground truth said no every time
+    assert retrains(split) == records  # the claim pool and its random stream resumed where they were
+    a, b = checkpoint.load(straight / "checkpoint.pt"), checkpoint.load(split / "checkpoint.pt")
+    for k, v in a["claims_classifier"].items():
+        assert torch.equal(v, b["claims_classifier"][k]), k
+    for k, v in a["core"]["model"].items():
+        assert torch.equal(v, b["core"]["model"][k]), k
+    retrained = SuccessClassifier.load(straight / "classifier_retrained.pt")
+    assert not torch.equal(retrained.net.head[0].weight, SuccessClassifier.load(clf).net.head[0].weight)
+    gaming = load_script("benchmarks/classifier_gaming.py")
+    assert len(gaming.claim_rates(straight)) == len(records)
+    gaming.main([str(straight), "1"])  # the policy against the classifier the run ended with
+    with pytest.raises(SystemExit, match="review-rate reviews .* needs --reward classifier"):
+        harc_cli.main(["--out", str(tmp_path / "x"), *SMALL_RUN_FLAGS, "--review-rate", "0.5", "--steps", "5"])
+    with pytest.raises(SystemExit, match="review-rate with --actors"):
+        harc_cli.main(["--out", str(tmp_path / "y"), *flags, "--actors", "1", "--steps", "5"])

@@ -37,6 +37,7 @@ from harc_marl.config import (
 )
 from harc_marl.data import checkpoint
 from harc_marl.data.demos import DemoWriter, read_header
+from harc_marl.hil.claims import ClaimReview, KeyConfirmer, TruthConfirmer
 from harc_marl.hil.success import make_detector
 from harc_marl.hil.teleop import DEVICES, DeviceUnavailable, require_device_package
 from harc_marl.runtime.loop import joint_obs, transition_fields
@@ -188,7 +189,15 @@ def default_run_dir(cfg: RunConfig) -> Path:
 
 
 # EnvConfig fields that say where r_task comes from: the trainers turn them into a success detector
-REWARD_FIELDS = ("reward", "classifier", "confirm_window")
+REWARD_FIELDS = (
+    "reward",
+    "classifier",
+    "confirm_window",
+    "review_rate",
+    "review_by",
+    "retrain_every",
+    "retrain_epochs",
+)
 
 
 def env_kwargs(cfg: RunConfig) -> dict:
@@ -200,9 +209,14 @@ def env_kwargs(cfg: RunConfig) -> dict:
 def success_detector(cfg: RunConfig, for_eval: bool = False):
     """r_task's source for the env (docs/design.md §6): None (the world's ground truth), the success
     classifier or the human key; evaluations in the sim judge by ground truth whatever trains."""
-    if for_eval and cfg.env.backend == "sim":
+    e = cfg.env
+    if for_eval and e.backend == "sim":
         return None
-    return make_detector(cfg.env.reward, cfg.env.classifier, confirm_window=cfg.env.confirm_window)
+    review = None
+    if e.review_rate and not for_eval:  # the training env's claims are reviewed (harc_marl/hil/claims.py)
+        confirmer = TruthConfirmer() if e.review_by == "truth" else KeyConfirmer()
+        review = ClaimReview(confirmer, e.review_rate, e.retrain_every, e.retrain_epochs, seed=cfg.train.seed + 7)
+    return make_detector(e.reward, e.classifier, confirm_window=e.confirm_window, review=review)
 
 
 VIDEO_RENDER_SIZE = (240, 320)  # the third-person camera of evaluation videos (--eval-video)

@@ -16,7 +16,8 @@ ground truth labels every frame; on a real robot the same recorder is used with 
 The decision threshold is the one with the best accuracy on validation episodes (`--threshold auto`; a
 false success is worse than one found a step late, and the balanced loss leans toward saying success).
 Held-out episodes (other seeds again) measure accuracy, balanced accuracy and the rates on success and
-non-success frames; the figures go to `<out>.json`.
+non-success frames; the figures go to `<out>.json`, the training frames to `<out>.data.npz` (a run with
+`--review-rate` fine-tunes on them and its reviewed claims).
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ import torch  # noqa: E402
 import envs  # noqa: E402
 from envs.registry import task_class  # noqa: E402
 from harc_marl.cli import HelpFormatter, Parser  # noqa: E402
+from harc_marl.hil.claims import save_training_frames  # noqa: E402
 from harc_marl.hil.classifier import SuccessClassifier, train_classifier  # noqa: E402
 from trainers.classifier_data import frames_from_demos, goal_window, record_frames, sim_frames  # noqa: E402
 
@@ -64,10 +66,12 @@ def choose_threshold(p_val: np.ndarray, y_val: np.ndarray, fixed: float | None) 
     return max(grid, key=lambda t: (scores(p_val, y_val, t)["accuracy"], -t))
 
 
-def save_with_report(clf: SuccessClassifier, out: Path, report: dict) -> None:
-    """The checkpoint at `out` and its figures at `out` with the suffix .json."""
+def save_with_report(clf: SuccessClassifier, out: Path, report: dict, frames: np.ndarray, labels: np.ndarray) -> None:
+    """The checkpoint at `out`, its figures at `out` with the suffix .json and its training frames at .data.npz
+    (what a run's claim review fine-tunes on, harc_marl/hil/claims.py)."""
     out.parent.mkdir(parents=True, exist_ok=True)
     clf.save(out)
+    save_training_frames(out, frames, labels)
     out.with_suffix(".json").write_text(json.dumps(report, indent=2))
 
 
@@ -196,7 +200,7 @@ def train_from_sim(s: Settings, argv: list[str] | None) -> int:
         "seconds": round(time.time() - t0, 1),
         "command": "python -m trainers.train_classifier " + " ".join(argv if argv is not None else sys.argv[1:]),
     }
-    save_with_report(clf, out, report)
+    save_with_report(clf, out, report, x, y)
     for name, h in report["held_out"].items():
         print(
             f"threshold {threshold:.2f}; held-out, {name}: accuracy {h['accuracy']:.4f}, balanced "
@@ -245,7 +249,7 @@ def train_from_demos(args, camera: str, crop, fixed: float | None, out: Path) ->
             **scores(clf.probability(x_eval), y_eval, clf.threshold),
         },
     }
-    save_with_report(clf, out, report)
+    save_with_report(clf, out, report, x, y)
     print(f"threshold {clf.threshold:.2f}; held-out accuracy {report['held_out']['accuracy']:.4f} -> {out}")
     return 0
 

@@ -153,13 +153,23 @@ def train_classifier(
     lr: float = 1e-3,
     seed: int = 0,
     log=print,
+    init: SuccessNet | None = None,
 ) -> SuccessNet:
-    """Fit a `SuccessNet` with a class-balanced BCE loss (successes are the rarer frames) and random shifts."""
+    """Fit a `SuccessNet` with a class-balanced BCE loss (successes are the rarer frames) and random shifts;
+    from a copy of `init`'s weights when given (the claim review's fine-tuning, `hil/claims.py`). The
+    caller's torch random stream is left as it was (a training run's own draws do not move)."""
+    with torch.random.fork_rng():
+        return _fit(frames, labels, epochs, batch_size, lr, seed, log, init)
+
+
+def _fit(frames, labels, epochs, batch_size, lr, seed, log, init) -> SuccessNet:
+    import copy
+
     from harc_marl.agents.augment import random_shift
 
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    net = SuccessNet(frames.shape[1], in_channels=frames.shape[-1])
+    net = copy.deepcopy(init).train() if init is not None else SuccessNet(frames.shape[1], in_channels=frames.shape[-1])
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     pos = max(1, int(labels.sum()))
     pos_weight = torch.tensor((len(labels) - pos) / pos)
@@ -176,6 +186,7 @@ def train_classifier(
             loss.backward()
             opt.step()
             total += loss.item() * len(idx)
-        log(f"epoch {epoch + 1}/{epochs}: loss {total / len(labels):.4f}")
+        if log is not None:
+            log(f"epoch {epoch + 1}/{epochs}: loss {total / len(labels):.4f}")
     net.eval()
     return net

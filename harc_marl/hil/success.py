@@ -25,7 +25,7 @@ class ClassifierSuccess:
     alone can be fooled by the policy (an empty gripper parked on the goal, a ball pushed there): those
     claims are refused and counted (`claims`, `refused`)."""
 
-    def __init__(self, path: str, consecutive: int = 3, confirm_window: int = 0):
+    def __init__(self, path: str, consecutive: int = 3, confirm_window: int = 0, review=None):
         from harc_marl.hil.classifier import SuccessClassifier  # torch only where a classifier is used
 
         if consecutive < 1:
@@ -34,10 +34,11 @@ class ClassifierSuccess:
             raise ValueError(f"confirm_window must be >= 0, got {confirm_window}")
         self.path, self.consecutive, self.confirm_window = path, consecutive, confirm_window
         self.classifier = SuccessClassifier.load(path)
+        self.review = review  # hil/claims.ClaimReview: claims shown to a confirmer, the classifier retrained
         self.last_probability = 0.0
         self.streak = 0
         self.since_held = None  # steps since the grasp reading was last positive (None: not this episode)
-        self.claims = self.refused = 0  # the classifier's successes, and those the robot's state refused
+        self.claims = self.refused = 0  # the classifier's claims (one per streak), those the robot's state refused
 
     def check(self, env) -> None:
         """Refuse a classifier made for another task or for a camera the env does not have."""
@@ -46,25 +47,34 @@ class ClassifierSuccess:
             raise ValueError(f"{self.path}: classifier trained on {clf.env_id}, not {name}")
         if clf.camera not in env.scene_camera_keys:
             raise ValueError(f"{self.path}: classifier reads camera {clf.camera!r}; {name} has {env.scene_camera_keys}")
+        if self.review is not None and self.review.confirmer.needs_ground_truth and not env.world.has_ground_truth:
+            raise ValueError("the claims' confirmer is the sim's ground truth, which this env does not have")
 
     def reset(self) -> None:
         self.last_probability, self.streak, self.since_held = 0.0, 0, None
 
     def __call__(self, env) -> bool:
         clf = self.classifier
+        if self.review is not None:
+            self.review.tick()
         if self.confirm_window:
             held = env.world.held_reading() > 0.0
             self.since_held = 0 if held else (None if self.since_held is None else self.since_held + 1)
         frame, _ = env.world.camera(clf.camera, clf.frame_size).read()
         wrist = env.world.camera("wrist", clf.image_size).read()[0] if clf.wrist else None
-        self.last_probability = float(clf.probability(clf.preprocess(frame, wrist)))
+        x = clf.preprocess(frame, wrist)
+        self.last_probability = float(clf.probability(x))
         positive = self.last_probability > clf.threshold and not env.gripper_closed
         self.streak = self.streak + 1 if positive else 0
         if self.streak < self.consecutive:
             return False
-        self.claims += 1
+        if self.streak == self.consecutive:  # a new claim (a refused one stays refused while the streak lasts)
+            self.claims += 1
+            if self.review is not None:
+                self.review.claim(env, x)
         if self.confirm_window and (self.since_held is None or self.since_held > self.confirm_window):
-            self.refused += 1  # nothing was held just before: the picture alone does not count
+            if self.streak == self.consecutive:
+                self.refused += 1  # nothing was held just before: the picture alone does not count
             return False
         return True
 
@@ -109,16 +119,18 @@ class HumanSuccess:
             self._listener.stop()
 
 
-def make_detector(reward: str, classifier: str = "", human_key: str = "s", confirm_window: int = 0):
-    """None for ground truth, else the detector of `reward` (`confirm_window`: `ClassifierSuccess`'s)."""
+def make_detector(reward: str, classifier: str = "", human_key: str = "s", confirm_window: int = 0, review=None):
+    """None for ground truth, else the detector of `reward` (`confirm_window`, `review`: `ClassifierSuccess`'s)."""
     if reward not in REWARD_SOURCES:
         raise ValueError(f"reward must be one of {REWARD_SOURCES}, got {reward!r}")
     if reward == "classifier":
         if not classifier:
             raise ValueError("reward='classifier' needs classifier=<path> (python -m trainers.train_classifier)")
-        return ClassifierSuccess(classifier, confirm_window=confirm_window)
+        return ClassifierSuccess(classifier, confirm_window=confirm_window, review=review)
     if classifier:
         raise ValueError(f"classifier={classifier!r} is only used with reward='classifier' (got reward={reward!r})")
+    if review is not None:
+        raise ValueError("reviewing claims needs reward='classifier'")
     if reward == "human":
         return HumanSuccess(human_key)
     return None

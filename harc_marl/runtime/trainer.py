@@ -253,6 +253,8 @@ class Trainer:
         self._previous_buffers: dict[str, str] = {}  # the buffer files of the last checkpoint written
         self._elapsed_base, self._t0 = 0.0, time.perf_counter()  # wall seconds of training, across resumes
         self.collector = InProcessCollector(self.actor, self.learner)
+        detector = getattr(self.env, "success_detector", None)
+        self.detector = detector if getattr(detector, "review", None) is not None else None  # claims reviewed
         if t.actors:  # DESIGN §9: Ray actor processes collect, this process learns
             from harc_marl.runtime.distributed import make_pool
 
@@ -284,6 +286,9 @@ class Trainer:
             "episodes_done": self.episodes_done,
             "elapsed_s": self.elapsed(),
         }
+        if self.detector is not None:  # the claim pool and the retrained classifier (harc_marl/hil/claims.py)
+            payload["claims"] = checkpoint.to_saveable(self.detector.review.state_dict())
+            payload["claims_classifier"] = self.detector.classifier.net.state_dict()
         checkpoint.save(self.run_dir / CKPT, payload, keep_previous=True)
         self.collector.mark_durable()
         keep = {*files.values(), *self._previous_buffers.values()}  # this checkpoint's and the previous one's
@@ -315,6 +320,9 @@ class Trainer:
         self.demo_grasps = [int(i) for i in ck.get("demo_grasps", [])]
         self.episodes_done = int(ck["episodes_done"])
         self._elapsed_base = float(ck.get("elapsed_s", 0.0))
+        if self.detector is not None and "claims" in ck:
+            self.detector.review.load_state_dict(checkpoint.from_saveable(ck["claims"]))
+            self.detector.classifier.net.load_state_dict(ck["claims_classifier"])
         # the weight slot as it was: published this step (newer than the actor's copy) or the actor's copy
         if self.core.iterations % self.cfg.train.sync_every == 0 and self.core.iterations > self.policy.version:
             self.learner.publish()
@@ -502,6 +510,8 @@ class Trainer:
             ),
         }
         logger.log("episode", self.env_step, record)
+        if self.detector is not None and self.detector.review.due:
+            self._retrain_classifier(logger)
         if bar is not None:
             bar.set_postfix(
                 success=f"{self.averages['success'].mean:.2f}",
@@ -610,6 +620,19 @@ class Trainer:
             tb = getattr(getattr(self, "_logger", None), "_tb", None)
             if tb is not None:
                 add_tensorboard_video(tb, f"eval/video_{i}", frames, self.env_step, fps)
+
+    def _retrain_classifier(self, logger: MetricsLogger) -> None:
+        """Fine-tune the success classifier on its reviewed claims, here, between two episodes (docs/design.md
+        §6); the record goes to metrics.jsonl and the weights to classifier_retrained.pt."""
+        d = self.detector
+        record = d.review.retrain(d.classifier, d.path)
+        d.classifier.save(self.run_dir / "classifier_retrained.pt")
+        logger.log("classifier", self.env_step, record)
+        self.say(
+            f"env step {self.env_step}: classifier retrained ({record['claims_labelled']} claims labelled, "
+            f"{record['false_claims']} false; pool accuracy {record['pool_accuracy_before']:.2f} -> "
+            f"{record['pool_accuracy_after']:.2f}; {record['seconds']:.0f} s)"
+        )
 
     def say(self, message: str) -> None:
         """A progress line: above the progress bar, or on stderr when there is none."""

@@ -74,16 +74,9 @@ class KeyConfirmer:
         self._lock = threading.Lock()
         self._listener = None
         if listen:
-            from harc_marl.hil.teleop import DeviceUnavailable
+            from harc_marl.hil.teleop import key_listener
 
-            try:
-                from pynput import keyboard
-            except Exception as err:  # ImportError, or no display for the X backend
-                raise DeviceUnavailable(
-                    f"--review-by key needs a keyboard listener: pip install 'harc-marl[keyboard]' ({err})"
-                ) from err
-            self._listener = keyboard.Listener(on_press=self._on_press)
-            self._listener.start()
+            self._listener = key_listener("--review-by key", self._on_press)
 
     def _on_press(self, key) -> None:
         char = getattr(key, "char", None)
@@ -135,7 +128,6 @@ class ClaimReview:
         self._waiting: dict[int, np.ndarray] = {}  # shown, not labelled yet
         self.retrains = 0
         self._labels_at_retrain = 0
-        self.records: list[dict] = []  # one per retrain, for the run's metrics.jsonl
 
     def claim(self, env, frame: np.ndarray) -> None:
         """The classifier claimed a success on `frame` (its preprocessed input)."""
@@ -200,7 +192,6 @@ class ClaimReview:
             "seconds": round(time.perf_counter() - t0, 2),
         }
         self._labels_at_retrain = len(labels)
-        self.records.append(record)
         return record
 
     # ------------------------------------------------------------------ checkpoint

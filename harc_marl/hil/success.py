@@ -87,16 +87,9 @@ class HumanSuccess:
         self._pressed = threading.Event()
         self._listener = None
         if listen:
-            from harc_marl.hil.teleop import DeviceUnavailable
+            from harc_marl.hil.teleop import key_listener
 
-            try:
-                from pynput import keyboard
-            except Exception as err:  # ImportError, or no display for the X backend
-                raise DeviceUnavailable(
-                    f"reward='human' needs a keyboard listener: pip install 'harc-marl[keyboard]' ({err})"
-                ) from err
-            self._listener = keyboard.Listener(on_press=self._on_press)
-            self._listener.start()
+            self._listener = key_listener("reward='human'", self._on_press)
 
     def _on_press(self, key) -> None:
         if getattr(key, "char", None) == self.key:

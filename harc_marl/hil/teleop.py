@@ -30,6 +30,20 @@ class DeviceUnavailable(RuntimeError):  # noqa: N818 - reads as the message it c
     """A teleop device's library is not installed or no such device is attached."""
 
 
+def key_listener(purpose: str, on_press, on_release=None):
+    """A started pynput keyboard listener (the `harc-marl[keyboard]` extra); `purpose` names what needs it
+    in the error when there is no listener to be had (pynput missing, or no display for its X backend)."""
+    try:
+        from pynput import keyboard
+    except Exception as err:  # ImportError, or pynput raising on import without a display server
+        raise DeviceUnavailable(
+            f'{purpose} needs a keyboard listener: pip install "harc-marl[keyboard]" ({err})'
+        ) from err
+    listener = keyboard.Listener(on_press=on_press, on_release=on_release)
+    listener.start()
+    return listener
+
+
 @dataclass(frozen=True)
 class TeleopEvent:
     """One device-independent input: an axis value in [-1, 1] or a button state (1 pressed, 0 released)."""
@@ -147,18 +161,12 @@ class KeyboardDevice:
     def __init__(self, listen: bool = True):
         self._queue: list[TeleopEvent] = []
         if listen:
-            try:
-                from pynput import keyboard
-            except ImportError as err:
-                raise DeviceUnavailable('keyboard teleop needs pynput: pip install "harc-marl[keyboard]"') from err
-            except Exception as err:  # pynput raises on import without a display server
-                raise DeviceUnavailable(f"keyboard teleop: no keyboard input available ({err})") from err
             name = lambda k: getattr(k, "char", None) or getattr(k, "name", "")  # noqa: E731
-            self._listener = keyboard.Listener(
+            self._listener = key_listener(
+                "keyboard teleop",
                 on_press=lambda k: self._queue.extend(self.translate({"key": name(k), "down": True})),
                 on_release=lambda k: self._queue.extend(self.translate({"key": name(k), "down": False})),
             )
-            self._listener.start()
 
     @classmethod
     def translate(cls, raw: dict) -> list[TeleopEvent]:

@@ -128,6 +128,7 @@ class ClaimReview:
         self._waiting: dict[int, np.ndarray] = {}  # shown, not labelled yet
         self.retrains = 0
         self._labels_at_retrain = 0
+        self._base: tuple[np.ndarray, np.ndarray] | None = None  # the classifier's training frames, once read
 
     def claim(self, env, frame: np.ndarray) -> None:
         """The classifier claimed a success on `frame` (its preprocessed input)."""
@@ -163,7 +164,9 @@ class ClaimReview:
         from harc_marl.hil.classifier import train_classifier
 
         t0 = time.perf_counter()
-        x0, y0 = load_training_frames(base_path)
+        if self._base is None:  # read once per run: the file does not change under it
+            self._base = load_training_frames(base_path)
+        x0, y0 = self._base
         xp, yp = np.stack(self.frames), np.asarray(self.labels, np.float32)
         if xp.shape[1:] != x0.shape[1:]:
             raise ValueError(f"claim frames {xp.shape[1:]} do not match the training frames {x0.shape[1:]}")

@@ -185,6 +185,9 @@ def run_summary(run: Path) -> dict | None:
         "minutes": final["elapsed_s"] / 60 if "elapsed_s" in final else None,
         "updates_per_s": learner.get("updates_per_s"),
         "eval": final.get("success_rate"),
+        "curve": [r.get("success_rate") for r in evals],  # every evaluation, arm sampled
+        # the mean of the last two evaluations: one evaluation swings by up to 0.45 from the one 5k before
+        "last_two": float(np.mean([r["success_rate"] for r in evals[-2:]])) if len(evals) >= 2 else None,
         "finished": (run / "eval.json").exists(),
         "train_success": float(np.mean([e["success"] for e in last])) if last else None,
         "operator_share": float(np.mean([e["intervention_rate"] for e in last])) if last else None,
@@ -200,7 +203,8 @@ def _fmt(values: list, spec: str = ".2f") -> str:
 
 def table(out: Path, variants: list[str], tasks: list[str], seeds: list[int]) -> tuple[str, dict]:
     """The markdown table of every (variant, method, task) and the numbers behind it."""
-    head = ["variant", "method", "task", "eval per seed", "eval mean +- std", "env steps", "minutes"]
+    head = ["variant", "method", "task", "eval per seed", "eval mean +- std", "last two evals mean +- std"]
+    head += ["evals per seed (every eval)", "env steps", "minutes"]
     head += ["learner it/s", "train success (last 20)"]
     head += ["operator share", "Q_grasp+Phi", "V_task(demo s0)", "outcomes (last eval, summed)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -220,6 +224,9 @@ def table(out: Path, variants: list[str], tasks: list[str], seeds: list[int]) ->
                 ]
                 done = [r["eval"] for r in rows if r["finished"]]
                 mean = f"{100 * np.mean(done):.0f} +- {100 * np.std(done):.0f} ({len(done)} seeds)" if done else "-"
+                two = [r["last_two"] for r in rows if r["finished"] and r["last_two"] is not None]
+                mean_two = f"{100 * np.mean(two):.0f} +- {100 * np.std(two):.0f}" if two else "-"
+                curves = "; ".join("/".join(f"{x:.2f}".lstrip("0") for x in r["curve"]) for r in rows)
                 outcomes: dict = {}
                 flagged = METHOD_TABLE[method].cli == "harc" or v.shared  # the method ran with the flags
                 for r in rows:
@@ -231,6 +238,8 @@ def table(out: Path, variants: list[str], tasks: list[str], seeds: list[int]) ->
                     f"`{task}`",
                     ", ".join(evals),
                     mean,
+                    mean_two,
+                    curves or "-",
                     ", ".join(str(r["step"]) for r in rows),
                     _fmt([r["minutes"] for r in rows], ".0f"),
                     _fmt([r["updates_per_s"] for r in rows], ".1f"),

@@ -371,9 +371,45 @@ def test_a_person_labels_a_claim_within_the_window_or_it_is_dropped():
     review.claim(None, np.ones((4, 4, 3), np.uint8))
     review.tick()
     review.tick()  # two steps: the window has passed
+    assert review.unlabelled == 0  # the frame is let go with the window, not kept
     keys.press(True)
     review.tick()
     assert review.labels == [False]  # the late key labelled nothing
+
+
+def test_review_by_key_and_retrain_epochs_reach_the_run_or_stop_it_with_one_line(tmp_path, monkeypatch):
+    from harc_marl.hil import teleop
+    from trainers.common import build_parser, config_from_args, success_detector
+
+    clf = rigged(tmp_path / "always.pt", 10)
+    flags = ["--env", "tennis_ball_pnp_v0", "--reward", "classifier", "--classifier", clf, "--review-rate", "1"]
+    flags += ["--review-by", "key", "--retrain-epochs", "5", "--retrain-every", "3"]
+    cfg = config_from_args(build_parser("harc", "", ("harc",)).parse_args(flags))
+    stopped = []
+    monkeypatch.setattr(teleop, "key_listener", lambda purpose, on_press, on_release=None: _Listener(stopped))
+    review = success_detector(cfg).review
+    assert isinstance(review.confirmer, KeyConfirmer)
+    assert (review.epochs, review.every, review.rate) == (5, 3, 1.0)
+    assert success_detector(cfg, for_eval=True) is None  # sim evaluations judge by ground truth
+    review.confirmer.close()
+    assert stopped == [True]
+    monkeypatch.undo()
+    try:
+        import pynput  # noqa: F401
+
+        return  # a machine with the keyboard extra can listen: the one-line error has nothing to show
+    except Exception:  # noqa: BLE001 - ImportError, or no display for its X backend
+        pass
+    with pytest.raises(SystemExit, match=r"harc: --review-by key needs a keyboard listener"):
+        harc_cli.main(["--out", str(tmp_path / "x"), *SMALL_RUN_FLAGS, "--steps", "10", *flags[2:]])
+
+
+class _Listener:
+    def __init__(self, stopped):
+        self.stopped = stopped
+
+    def stop(self):
+        self.stopped.append(True)
 
 
 def test_a_classifier_run_reviews_its_claims_retrains_and_resumes_exactly(tmp_path):

@@ -656,6 +656,20 @@ def test_screen_harc_runs_variants_in_one_pool_and_writes_one_table(tmp_path, ca
     assert "other settings (steps)" in capsys.readouterr().err
 
 
+def test_the_screening_table_gives_every_evaluation_and_the_mean_of_the_last_two(tmp_path):
+    screen = _benchmark("screen_harc")
+    run = tmp_path / "p_default" / "banana_pnp_v0" / "harc" / "s0"
+    run.mkdir(parents=True)
+    curve = [0, 0.6, 0.2]
+    rows = [{"kind": "eval", "step": 5000 * (i + 1), "success_rate": v, "elapsed_s": 60.0} for i, v in enumerate(curve)]
+    (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    (run / "eval.json").write_text("{}")
+    summary = screen.run_summary(run)
+    assert summary["curve"] == [0, 0.6, 0.2] and summary["last_two"] == pytest.approx(0.4)
+    text, _ = screen.table(tmp_path, ["p_default"], ["banana_pnp_v0"], [0])
+    assert "| 0.20 | 20 +- 0 (1 seeds) | 40 +- 0 | .00/.60/.20 | 15000 |" in text
+
+
 def test_learner_throughput_times_every_method_side_by_side(capsys):
     bench = _benchmark("learner_throughput")
     bench.main(["--modes", "state", "--steps", "2", "--repeats", "1", "--methods", "harc,hilserl"])

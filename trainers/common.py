@@ -492,8 +492,12 @@ def train(
     except ValueError as err:
         raise SystemExit(f"{prog}: error: {err}") from err
     except DeviceUnavailable as err:  # a teleop device or the success key's listener is missing
-        where = "--reward human" if str(err).startswith("reward='human'") else f"--operator {cfg.train.operator}"
-        raise SystemExit(f"{prog}: {where}: {err}") from err
+        text = str(err)
+        if text.startswith("reward='human'"):
+            text = f"--reward human: {text}"
+        elif not text.startswith("--"):  # the claims' key names its flag itself (`--review-by key ...`)
+            text = f"--operator {cfg.train.operator}: {text}"
+        raise SystemExit(f"{prog}: {text}") from err
     except BackendError as err:  # the robot server or a camera failed or cannot be reached
         raise SystemExit(f"{prog}: error: {err}") from err
     print(

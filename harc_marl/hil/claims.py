@@ -60,10 +60,13 @@ class TruthConfirmer:
     def tick(self) -> list[tuple[int, bool]]:
         return []
 
+    def waiting(self) -> set[int]:
+        return set()
+
 
 class KeyConfirmer:
-    """A person's verdict on the newest claim: `y` a success, `n` not one, within `window` env steps.
-    `press(True | False)` does the same from any UI or a test."""
+    """A person's verdict on a claim: `y` a success, `n` not one, within `window` env steps of it; each
+    key labels the oldest claim still waiting. `press(True | False)` does the same from any UI or a test."""
 
     needs_ground_truth = False
 
@@ -105,6 +108,10 @@ class KeyConfirmer:
             p[1] -= 1
         self._pending = [p for p in self._pending if p[1] > 0]
         return out
+
+    def waiting(self) -> set[int]:
+        """The claims a key may still label."""
+        return {index for index, _ in self._pending}
 
     def close(self) -> None:
         if self._listener is not None:
@@ -150,10 +157,15 @@ class ClaimReview:
             if frame is not None:
                 self.frames.append(frame)
                 self.labels.append(bool(success))
-        # a shown claim waits only while the confirmer may still answer it
-        if len(self._waiting) > 64:
-            for index in sorted(self._waiting)[:-64]:
-                del self._waiting[index]
+        # a shown claim waits only while the confirmer may still answer it (its window)
+        still = self.confirmer.waiting()
+        for index in [i for i in self._waiting if i not in still]:
+            del self._waiting[index]
+
+    @property
+    def unlabelled(self) -> int:
+        """Claims shown that a person may still label."""
+        return len(self._waiting)
 
     @property
     def due(self) -> bool:

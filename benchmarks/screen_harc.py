@@ -143,6 +143,9 @@ VARIANTS: dict[str, Variant] = {
         ("harc",), ("--success-floor", "0.5", "--floor-patience", "5"), "operator: patience 5 below 50 % success", True
     ),
     "p_deadline": Variant(("harc",), ("--deadline", "100"), "operator: finishes the last 100 steps", True),
+    "p_guard": Variant(
+        ("harc",), ("--guard-release",), "operator: keeps the gripper closed off the goal (failure_modes.py)", True
+    ),
     # joint-critic forms against the partner mechanism (issue 23, docs/design.md §3.3): the paper's form
     # (joint critic, lambda_g 1 in both actors) with one change each, then all of them
     "j_paper": Variant(("harc_joint",), PAPER_LAMBDA, "the paper's joint critic, lambda_g 1"),

@@ -114,6 +114,11 @@ class World(ABC):
     def object_in_workspace(self) -> bool:
         """Are the objects still where the arm can reach them?"""
 
+    def over_goal(self) -> float:
+        """1.0 when the active object is over where it goes (horizontally, within the task's success
+        radius), 0.0 when not, NaN when this world cannot know (a real robot without a tracker)."""
+        return float("nan")
+
     @abstractmethod
     def objects(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """(position, rotation matrix) of every task object, main object first."""

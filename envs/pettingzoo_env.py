@@ -274,6 +274,7 @@ class HarcParallelEnv(ParallelEnv):
             "progress": float(self.world.progress()),
             "stage": float(self.world.stage()),
             "object_in_workspace": float(self.world.object_in_workspace()),
+            "over_goal": float(self.world.over_goal()),  # NaN where the world cannot know
         }
 
     # ------------------------------------------------------------------ observations

@@ -159,6 +159,10 @@ class OperatorConfig:
         limits="[0, 1]",
     )
     floor_patience: int = _f(0, "the stuck patience below success_floor (0: the task's patience)", limits="[0, inf)")
+    guard_release: bool = _f(
+        False,
+        "keep the gripper closed when the policy opens it on a held object off its goal (a gripper-only intervention)",
+    )
 
 
 @dataclass

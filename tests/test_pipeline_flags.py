@@ -239,3 +239,92 @@ def test_shared_trunk_gives_every_head_one_mlp_per_member():
     assert q.shape == separate(z, a).shape == (2, 3, 4, 3)
     flat = shared.net(torch.cat([z, a], -1))  # (E, B, H * 3): head h is columns 3h .. 3h + 2
     assert torch.equal(q[1, 2], flat[2, :, 3:6]) and torch.equal(shared(z, a, 1), q[:1])
+
+
+def test_release_guard_keeps_the_gripper_closed_on_a_held_object_off_its_goal():
+    op = ScriptedOperator(_Expert(), OperatorConfig(patience=50, takeover=5, guard_release=True), max_steps=50)
+    op.reset()
+    arm = np.full(6, 0.3, np.float32)
+    held_off = {"progress": 0.5, "object_in_workspace": 1.0, "stage": 1, "over_goal": 0.0}
+    fixed = op.correct(held_off, {"arm": arm, "gripper": 0})
+    assert fixed["gripper"] == 1 and fixed["arm"] is arm and op.used == 1  # stays closed, the arm as it was
+    assert op.correct({**held_off, "over_goal": 1.0}, {"arm": arm, "gripper": 0}) is None  # over the goal
+    assert op.correct({**held_off, "stage": 2}, {"arm": arm, "gripper": 0}) is None  # nothing held
+    assert op.correct({**held_off, "stage": 3}, {"arm": arm, "gripper": 0}) is not None  # block's second cube
+    assert op.correct(held_off, {"arm": arm, "gripper": 2}) is None  # not an opening
+    with pytest.raises(ValueError, match="over_goal"):
+        op.correct({**held_off, "over_goal": float("nan")}, {"arm": arm, "gripper": 0})
+    off = ScriptedOperator(_Expert(), OperatorConfig(patience=50, takeover=5), max_steps=50)
+    assert off.correct(held_off, {"arm": arm, "gripper": 0}) is None
+
+
+def _expert_to_first_hold(env, expert) -> dict:
+    """Reset with seed 1 and let the expert act until it holds the object and has moved it; that info."""
+    _, infos = env.reset(seed=1)
+    expert.reset()
+    info = infos["arm"]
+    while not (int(info["stage"]) % 2 == 1 and info["progress"] > 0):
+        _, _, _, _, infos = env.step(expert.act())
+        info = infos["arm"]
+    return info
+
+
+@pytest.mark.parametrize("env_id", ["tennis_ball_pnp_v0", "banana_pnp_v0", "pot_reset_v0", "block_relocation_v0"])
+def test_over_goal_is_where_the_expert_lets_go_and_the_guard_holds_on_elsewhere(env_id):
+    import envs
+
+    env = envs.make(env_id)
+    expert = envs.make_expert(env)
+    info, releases = _expert_to_first_hold(env, expert), []
+    assert info["over_goal"] == 0.0
+    while env.agents:
+        action = expert.act()
+        if int(info["stage"]) % 2 == 1 and int(action["gripper"]) == 0:
+            releases.append(info["over_goal"])
+        _, _, _, _, infos = env.step(action)
+        info = infos["arm"]
+    assert info["is_success"] > 0.5 and releases and all(r == 1.0 for r in releases)  # the expert opens over it
+    op = ScriptedOperator(_Expert(), OperatorConfig(patience=50, takeover=5, guard_release=True), max_steps=500)
+    for guard in (True, False):  # from the first held step, a policy that opens at once and keeps the arm still
+        info = _expert_to_first_hold(env, expert)
+        for _ in range(8):
+            action = {"arm": np.zeros(6, np.float32), "gripper": np.int64(0)}
+            fixed = op.correct(info, action) if guard else None
+            _, _, _, _, infos = env.step(fixed or action)
+            info = infos["arm"]
+        assert env.task.is_grasped() == guard, guard
+    env.close()
+
+
+def test_the_actor_loop_files_a_corrected_step_as_an_intervention():
+    from harc_marl.runtime.loop import ActorWorker, InProcessTransport
+
+    class Env:
+        agents: list = []
+
+        def reset(self, seed=None):
+            self.agents = ["arm", "gripper"]
+            obs = {k: np.zeros(s, np.float32) for k, s in STATE_SPEC.obs_shapes.items()}
+            info = {"stage": 1.0, "over_goal": 0.0, "progress": 0.0, "object_in_workspace": 1.0}
+            return {"arm": obs, "gripper": obs}, {"arm": info}
+
+        def step(self, action):
+            self.executed = action["gripper"]
+            obs, info = self.reset()
+            info = {**info["arm"], "reward_task": 0.0, "potential": 0.0, "next_potential": 0.0}
+            info.update(switch_penalty=0.0, is_success=0.0)
+            return obs, {"arm": 0.0}, {"arm": False}, {"arm": False}, {"arm": info}
+
+    class Opens:  # a policy that always opens the gripper
+        cfg, version = tiny_config(), 0
+
+        def act(self, arm_obs, gripper_obs, greedy_gripper=False):
+            return np.zeros(6, np.float32), 0
+
+    for guard, executed in ((True, 1), (False, 0)):
+        op = ScriptedOperator(_Expert(), OperatorConfig(patience=50, takeover=5, guard_release=guard), max_steps=50)
+        transport, env = InProcessTransport(), Env()
+        worker = ActorWorker(env, Opens(), op, transport, seed=0)
+        worker.step()
+        fields = transport.drain()[-1][2]
+        assert (env.executed, fields["a_d"], fields["intervened"]) == (executed, executed, guard)

@@ -21,12 +21,13 @@ The state object (the answer of /state, /pose, /gripper, /reset and /stop):
 
 `held`: the watchdog holds the pose (no /pose for 300 ms). `clipped`: the server's safety limits changed the
 last /pose target. `sim` (the sim server only; a real server may send `objects` from a tracker): ground
-truth `success`, `potential`, `progress`, `stage`, `object_in_workspace`, `objects` ([{"pos": [3], "mat": [9]}]),
-`target_pos`. The sim server also answers `GET /sim/expert` (the scripted expert's action on its ground
-truth) and `POST /sim/expert/reset`. Errors: 400 malformed request, 401 no or wrong token, 409 stopped,
-500 the robot failed (the server stops; `error` says why), 404 no such route or camera, all as
-{"protocol": 1, "error": "..."}. `task` in /health is the env id whose scene the arm serves (the driver
-declares it) and `layout` the fields above (`LAYOUT`): a client for another task or layout refuses to run.
+truth `success`, `potential`, `progress`, `stage`, `object_in_workspace`, `over_goal`, `objects`
+([{"pos": [3], "mat": [9]}]), `target_pos`. The sim server also answers `GET /sim/expert` (the scripted
+expert's action on its ground truth) and `POST /sim/expert/reset`. Errors: 400 malformed request, 401 no
+or wrong token, 409 stopped, 500 the robot failed (the server stops; `error` says why), 404 no such route
+or camera, all as {"protocol": 1, "error": "..."}. `task` in /health is the env id whose scene the arm
+serves (the driver declares it) and `layout` the fields above (`LAYOUT`): a client for another task or
+layout refuses to run.
 """
 
 from __future__ import annotations

@@ -76,6 +76,7 @@ class SimDriver(ArmDriver):
                 "progress": w.progress(),
                 "stage": w.stage(),
                 "object_in_workspace": w.object_in_workspace(),
+                "over_goal": w.over_goal(),
                 "objects": [
                     {"pos": p.tolist(), "mat": m.reshape(-1).tolist(), "vel": v.tolist()}
                     for (p, m), v in zip(w.objects(), w.object_velocities(), strict=True)

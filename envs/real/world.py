@@ -121,6 +121,9 @@ class RealWorld(World):
     def object_in_workspace(self) -> bool:
         return bool(self._sim("object_in_workspace", True))
 
+    def over_goal(self) -> float:
+        return float(self._sim("over_goal", float("nan")))
+
     def objects(self) -> list[tuple[np.ndarray, np.ndarray]]:
         sim = self.robot.extras()
         objs = sim.get("objects", self.client.last.get("objects"))

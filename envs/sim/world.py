@@ -106,6 +106,9 @@ class SimWorld(World):
     def object_in_workspace(self) -> bool:
         return bool(self.task.object_in_workspace())
 
+    def over_goal(self) -> float:
+        return float(self.task.over_goal())
+
     def objects(self) -> list[tuple[np.ndarray, np.ndarray]]:
         t = self.task
         return [(t.object_pos(i), t.object_mat(i)) for i in range(len(t.object_ids))]

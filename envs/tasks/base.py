@@ -164,6 +164,12 @@ class Task:
         """Is every object where it belongs (held or not)?"""
         raise NotImplementedError
 
+    def over_goal(self) -> bool:
+        """The active object is over where it goes, horizontally, within the task's success radius: where
+        letting go may finish the task (the scripted operator's release guard, DESIGN §2.4)."""
+        i = self.active_object()
+        return bool(np.linalg.norm(self.object_pos(i)[:2] - self.place_object_pos()[:2]) < self.config.success_radius)
+
     def objects_done(self) -> int:
         """How many objects are where they belong and let go (single-object tasks: 0 or 1)."""
         return int(self.object_placed() and self.let_go(0))

@@ -101,6 +101,12 @@ class BlockRelocation(Task):
         top = self._half(i) + 0.01 if settled else c.container_height
         return bool(inside and p[2] < top)
 
+    def over_goal(self) -> bool:
+        """The active cube is over the container's floor, horizontally (where letting go drops it in)."""
+        i, c = self.active_object(), self.config
+        p = self.object_pos(i)
+        return bool(np.all(np.abs(p[:2] - np.array(c.container_pos)) < c.container_inner_half - 0.5 * self._half(i)))
+
     def active_object(self) -> int:
         """The large cube first, then the small one (the last once both are in)."""
         return 0 if not self.in_container(0) else 1

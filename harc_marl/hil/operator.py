@@ -19,6 +19,9 @@ class Operator(Protocol):
         """`info`: the env's latest info of one agent (numeric `progress`, `object_in_workspace`)."""
         ...
 
+    # optional: `correct(info, action) -> dict | None`, called with the policy's action when `act` gave
+    # None: a corrected joint action (the step counts as intervened) or None
+
     # optional: `end_episode(success: bool)`, called after an episode's last step (the scripted
     # operator's success floor counts the outcomes)
 
@@ -86,7 +89,15 @@ class ScriptedOperator:
       ended, take over and hold control to the end, so an assisted episode still finishes in time;
     - `success_floor`: while fewer than this share of the last `FLOOR_WINDOW` episodes succeeded (from
       the first episode on), the stuck rule's patience is `floor_patience`; above it, the task's.
+
+    `guard_release` (off by default) corrects the mistake rather than its consequence: when the policy
+    commands the gripper open while the active object is held (an odd stage) and not over its goal
+    (`info["over_goal"]`), the gripper's command becomes `stay` (it stays closed) and the arm's is the
+    policy's; the step is an intervention. In the banana screening the policies' largest failure was
+    opening 7-14 cm short of the goal, which the stage rule only repairs after the drop.
     """
+
+    OPEN, STAY = 0, 1  # the gripper's Discrete(3) commands (open, stay, close)
 
     FLOOR_WINDOW = 20
 
@@ -165,6 +176,20 @@ class ScriptedOperator:
         if self.remaining == 0:
             self._hand_back()
         return self.expert.act()
+
+    def correct(self, info: dict, action: dict) -> dict | None:
+        """The policy's action with an early release undone (`guard_release`), or None to let it be."""
+        if not self.cfg.guard_release or int(action["gripper"]) != self.OPEN:
+            return None
+        if int(info.get("stage", 0)) % 2 == 0:  # nothing held
+            return None
+        over = float(info.get("over_goal", float("nan")))
+        if over != over:  # NaN: this world cannot say where its goal is
+            raise ValueError("the operator's release guard needs info['over_goal'] from the world (sim ground truth)")
+        if over > 0.5 or (self.cfg.budget >= 0 and self.used >= self.cfg.budget):
+            return None
+        self.used += 1
+        return {"arm": action["arm"], "gripper": self.STAY}
 
     def state_dict(self) -> dict:
         expert = self.expert.state_dict() if hasattr(self.expert, "state_dict") else {}

@@ -107,13 +107,15 @@ class ActorWorker:
         if not self.env.agents:
             self._start_episode()
         override = self.operator.act(self.info)
-        intervened = override is not None
-        if intervened:
-            action = {"arm": np.asarray(override["arm"], np.float32), "gripper": int(override["gripper"])}
-        else:
+        if override is None:
             greedy = self.policy.cfg.gripper_collect == "greedy"
             a_c, a_d = self.policy.act(self.obs["arm"], self.obs["gripper"], greedy_gripper=greedy)
             action = {"arm": a_c, "gripper": a_d}
+            if hasattr(self.operator, "correct"):  # e.g. the release guard: the policy's action, corrected
+                override = self.operator.correct(self.info, action)
+        intervened = override is not None
+        if intervened:
+            action = {"arm": np.asarray(override["arm"], np.float32), "gripper": int(override["gripper"])}
         obs, rewards, terms, truncs, infos = self.env.step(action)
         info = infos["arm"]
         fields = transition_fields(action, info, terms["arm"], truncs["arm"], intervened)

@@ -1,17 +1,19 @@
 """Why a run's policy fails (docs/design.md §5): its evaluation episodes (no interventions, arm sampled,
-gripper greedy, as the trainer evaluates) in the run's sim env, each failure split by what the world's
-ground truth saw, step by step:
+gripper greedy, as the trainer evaluates) in the run's sim env, each failure named as the trainer's
+evaluations name it (`harc_marl/runtime/outcomes.py`, the `failure/*` counts of every eval record):
 
 - `never_closed` / `closed_without_grasp`: no grasp, and the gripper was (not) ever commanded closed;
-- `held_to_the_end`: the object was still held when the episode ran out (the distance to its goal then
-  says whether the arm never got there or the gripper never let go over it);
-- `opened_off_the_goal`: the gripper opened while holding it away from its goal (the distance then);
+- `held_to_the_end`: the object was still held when the episode ran out;
+- `opened_off_the_goal`: the gripper opened on the held object while it was not over its goal;
 - `slipped`: the object left the fingers while they were commanded closed;
-- `let_go_on_the_goal`: let go on its goal, yet not a success (e.g. not at rest, knocked off, tilted).
+- `let_go_over_the_goal`: let go over its goal, yet not a success (e.g. not at rest, knocked off, tilted).
+
+Beside the counts, from the sim's ground truth: the median step of the first grasp, and the median
+horizontal distance (metres) from the active object to where it goes at the deciding moment (the last
+held step; the episode's end for `held_to_the_end`), which says whether the arm never got there or
+the gripper let go too early.
 
     python benchmarks/failure_modes.py RUN_DIR [--episodes 20] [--seed 20000] [--mean-arm]
-
-Distances are in the goal's horizontal plane (metres), from the active object to where it belongs.
 """
 
 from __future__ import annotations
@@ -27,57 +29,15 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from harc_marl.cli import HelpFormatter  # noqa: E402
+from harc_marl.runtime.outcomes import FAILURES, EpisodeTrace  # noqa: E402
 from harc_marl.runtime.rollout import run_episode  # noqa: E402
 from harc_marl.runtime.trainer import CKPT, load_run  # noqa: E402
 from trainers.common import make_env  # noqa: E402
 
-FAILURES = (
-    "never_closed",
-    "closed_without_grasp",
-    "held_to_the_end",
-    "opened_off_the_goal",
-    "slipped",
-    "let_go_on_the_goal",
-)
 
-
-class EpisodeTrace:
-    """Per step: held, commanded closed, the active object's distance to its goal, placed."""
-
-    def __init__(self, task):
-        self.task = task
-        self.held: list[bool] = []
-        self.closed: list[bool] = []
-        self.dist: list[float] = []
-        self.placed: list[bool] = []
-
-    def __call__(self, *_) -> None:
-        """`run_episode`'s on_reset / on_step hook."""
-        self.record()
-
-    def record(self) -> None:
-        t = self.task
-        i = t.active_object()
-        self.held.append(bool(t.is_grasped()))
-        self.closed.append(bool(t.robot.gripper_commanded_closed))
-        self.dist.append(float(np.linalg.norm(t.object_pos(i)[:2] - t.place_object_pos()[:2])))
-        self.placed.append(bool(t.object_placed()))
-
-    def classify(self, success: bool) -> tuple[str, dict]:
-        """The episode's outcome and its figures (first grasp step, distance at the deciding moment)."""
-        held = np.asarray(self.held)
-        if success:
-            return "success", {"first_grasp": int(np.argmax(held)) if held.any() else None}
-        if not held.any():
-            return ("closed_without_grasp" if any(self.closed) else "never_closed"), {}
-        first = int(np.argmax(held))
-        if held[-1]:
-            return "held_to_the_end", {"first_grasp": first, "distance": self.dist[-1]}
-        last = int(np.flatnonzero(held)[-1])  # the last held step; at last + 1 it was no longer held
-        figures = {"first_grasp": first, "distance": self.dist[last]}
-        if self.placed[last]:
-            return "let_go_on_the_goal", figures
-        return ("slipped" if self.closed[last + 1] else "opened_off_the_goal"), figures
+def distance_to_goal(task) -> float:
+    """The active object's horizontal distance to where it goes (ground truth)."""
+    return float(np.linalg.norm(task.object_pos(task.active_object())[:2] - task.place_object_pos()[:2]))
 
 
 def diagnose(run_dir: Path, episodes: int, seed: int, deterministic_arm: bool = False) -> dict:
@@ -94,10 +54,25 @@ def diagnose(run_dir: Path, episodes: int, seed: int, deterministic_arm: bool = 
 
     rows = []
     for k in range(episodes):
-        trace = EpisodeTrace(env.task)
-        info, n = run_episode(env, act, seed=seed + k, on_reset=trace, on_step=trace)
-        outcome, figures = trace.classify(info.get("is_success", 0.0) > 0.5)
-        rows.append({"episode": seed + k, "outcome": outcome, "steps": n, **figures})
+        trace, dist = EpisodeTrace(), []
+
+        def reset(_obs, info, trace=trace, dist=dist):
+            trace.start(info)
+            dist.append(distance_to_goal(env.task))
+
+        def step(_obs, action, _r, _te, _tr, info, trace=trace, dist=dist):
+            trace.step(action["gripper"], info)
+            dist.append(distance_to_goal(env.task))
+
+        info, n = run_episode(env, act, seed=seed + k, on_reset=reset, on_step=step)
+        success = info.get("is_success", 0.0) > 0.5
+        outcome = "success" if success else trace.failure(success)
+        row = {"episode": seed + k, "outcome": outcome, "steps": n, "first_grasp": trace.first_grasp}
+        if outcome == "held_to_the_end":
+            row["distance"] = dist[-1]
+        elif trace.loss is not None and outcome != "success":
+            row["distance"] = dist[trace.loss[2]]
+        rows.append(row)
     env.close()
     return {"rows": rows, "counts": Counter(r["outcome"] for r in rows)}
 

@@ -197,6 +197,7 @@ def run_summary(run: Path) -> dict | None:
         "q_grasp_plus_phi": learner.get("bound/q_grasp_plus_phi"),
         "demo_start_value": learner.get("value/demo_start_task"),
         "outcomes": {k.split("/", 1)[1]: v for k, v in final.items() if k.startswith("outcome/")},
+        "failures": {k.split("/", 1)[1]: v for k, v in final.items() if k.startswith("failure/") and v},
     }
 
 
@@ -210,6 +211,7 @@ def table(out: Path, variants: list[str], tasks: list[str], seeds: list[int]) ->
     head += ["evals per seed (every eval)", "env steps", "minutes"]
     head += ["learner it/s", "train success (last 20)"]
     head += ["operator share", "Q_grasp+Phi", "V_task(demo s0)", "outcomes (last eval, summed)"]
+    head += ["failures (last eval, summed)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     results: dict = {}
     for name in variants:
@@ -232,9 +234,12 @@ def table(out: Path, variants: list[str], tasks: list[str], seeds: list[int]) ->
                 curves = "; ".join("/".join(f"{x:.2f}".lstrip("0") for x in r["curve"]) for r in rows)
                 outcomes: dict = {}
                 flagged = METHOD_TABLE[method].cli == "harc" or v.shared  # the method ran with the flags
+                failures: dict = {}
                 for r in rows:
                     for k, n in r["outcomes"].items():
                         outcomes[k] = outcomes.get(k, 0) + n
+                    for k, n in r["failures"].items():  # runs logged before these counts have none
+                        failures[k] = failures.get(k, 0) + n
                 cells = [
                     f"{name}: {v.label}" + (f" (`{' '.join(v.flags)}`)" if v.flags and flagged else ""),
                     method,
@@ -251,6 +256,7 @@ def table(out: Path, variants: list[str], tasks: list[str], seeds: list[int]) ->
                     _fmt([r["q_grasp_plus_phi"] for r in rows], "+.2f"),
                     _fmt([r["demo_start_value"] for r in rows]),
                     ", ".join(f"{k} {n}" for k, n in outcomes.items()) or "-",
+                    ", ".join(f"{k} {n}" for k, n in failures.items()) or "-",
                 ]
                 lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n", results

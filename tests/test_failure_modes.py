@@ -1,86 +1,75 @@
-"""benchmarks/failure_modes.py: what the world saw in a policy's failed episodes (docs/design.md §5)."""
+"""How an evaluation episode failed (harc_marl/runtime/outcomes.py, docs/design.md §5), and
+benchmarks/failure_modes.py, which reads a run's episodes through the same trace."""
+
+import math
 
 import numpy as np
 
 import envs
+from harc_marl.runtime.outcomes import CLOSE, STAY, EpisodeTrace
 from harc_marl.runtime.rollout import run_episode
 from tests.agent_fixtures import SMALL_RUN_FLAGS, load_script
 from trainers import harc as harc_cli
 
-modes = load_script("benchmarks/failure_modes.py")
+OPEN = 0
 
 
-def trace_of(held, closed, dist, placed) -> object:
-    trace = modes.EpisodeTrace(task=None)
-    trace.held, trace.closed, trace.dist, trace.placed = list(held), list(closed), list(dist), list(placed)
-    return trace
+def failure_of(steps, success=False, over_goal=0.0) -> tuple[str | None, EpisodeTrace]:
+    """Feed (gripper command, stage) pairs after a reset at stage 0."""
+    trace = EpisodeTrace()
+    trace.start({"stage": 0.0, "over_goal": over_goal})
+    for gripper, stage in steps:
+        trace.step(gripper, {"stage": float(stage), "over_goal": over_goal})
+    return trace.failure(success), trace
 
 
-def test_each_failure_is_named_by_what_the_world_saw():
-    f, t = False, True
-    cases = [
-        (trace_of([f, f, f], [f, f, f], [0.3] * 3, [f] * 3), "never_closed", {}),
-        (trace_of([f, f, f], [f, t, t], [0.3] * 3, [f] * 3), "closed_without_grasp", {}),
-        (trace_of([f, t, t], [f, t, t], [0.3, 0.2, 0.1], [f] * 3), "held_to_the_end", {"distance": 0.1}),
-        (trace_of([f, t, f], [t, t, f], [0.3, 0.2, 0.2], [f] * 3), "opened_off_the_goal", {"distance": 0.2}),
-        (trace_of([f, t, f], [t, t, t], [0.3, 0.25, 0.3], [f] * 3), "slipped", {"distance": 0.25}),
-        (trace_of([f, t, f], [t, t, f], [0.3, 0.01, 0.01], [f, t, t]), "let_go_on_the_goal", {"distance": 0.01}),
-    ]
-    for trace, outcome, figures in cases:
-        got, values = trace.classify(success=False)
-        assert got == outcome
-        assert {k: values[k] for k in figures} == figures
-        if outcome not in ("never_closed", "closed_without_grasp"):
-            assert values["first_grasp"] == 1
-    assert trace_of([f, t, f], [t, t, f], [0.3, 0.0, 0.0], [f, t, t]).classify(success=True)[0] == "success"
+def test_each_failure_is_named_by_the_stage_and_the_gripper_command():
+    assert failure_of([(STAY, 0), (OPEN, 0)])[0] == "never_closed"
+    assert failure_of([(CLOSE, 0), (STAY, 0)])[0] == "closed_without_grasp"
+    failure, trace = failure_of([(STAY, 0), (CLOSE, 1), (STAY, 1)])
+    assert failure == "held_to_the_end" and trace.first_grasp == 2 and trace.max_stage == 1
+    failure, trace = failure_of([(CLOSE, 1), (STAY, 1), (OPEN, 0), (STAY, 0)])
+    assert failure == "opened_off_the_goal" and trace.loss == ("opened", 0.0, 2)  # the last held state
+    assert failure_of([(CLOSE, 1), (OPEN, 0)], over_goal=1.0)[0] == "let_go_over_the_goal"
+    assert failure_of([(CLOSE, 1), (STAY, 0)])[0] == "slipped"  # lost while commanded closed
+    assert failure_of([(CLOSE, 1), (OPEN, 2), (STAY, 0)])[0] == "let_go_over_the_goal"  # placed, then knocked off
+    assert failure_of([(CLOSE, 1), (STAY, 0), (CLOSE, 1), (OPEN, 0)])[0] == "opened_off_the_goal"  # the last loss
+    assert failure_of([(CLOSE, 1), (STAY, 0), (CLOSE, 1)])[0] == "held_to_the_end"  # grasped again
+    assert failure_of([(CLOSE, 1), (OPEN, 2), (CLOSE, 3), (STAY, 2)])[0] == "slipped"  # block's second cube
+    assert failure_of([(CLOSE, 1), (OPEN, 0)], over_goal=math.nan)[0] == "opened_where_unknown"  # a real robot
+    assert failure_of([(CLOSE, 1), (OPEN, 2)], success=True)[0] is None
 
 
-def test_the_trace_reads_the_sims_ground_truth():
+def test_the_trace_reads_a_sim_episode():
     env = envs.make("tennis_ball_pnp_v0")
-    still = {"arm": np.zeros(6, np.float32)}
-    for gripper, outcome in ((0, "never_closed"), (2, "closed_without_grasp")):  # open / close, arm still
-        trace = modes.EpisodeTrace(env.task)
+    for gripper, failure in ((OPEN, "never_closed"), (CLOSE, "closed_without_grasp")):  # the arm stays still
+        trace = EpisodeTrace()
         info, _ = run_episode(
             env,
-            lambda o, i, g=gripper: {**still, "gripper": np.int64(g)},
+            lambda o, i, g=gripper: {"arm": np.zeros(6, np.float32), "gripper": np.int64(g)},
             seed=3,
-            on_reset=trace,
-            on_step=trace,
+            on_reset=lambda _o, info, t=trace: t.start(info),
+            on_step=lambda _o, a, _r, _te, _tr, info, t=trace: t.step(a["gripper"], info),
         )
-        assert trace.classify(info["is_success"] > 0.5)[0] == outcome
+        assert trace.failure(info["is_success"] > 0.5) == failure
     expert = envs.make_expert(env)
-    trace = modes.EpisodeTrace(env.task)
+    trace = EpisodeTrace()
     info, _ = run_episode(
         env,
         lambda o, i: expert.act(),
         seed=3,
-        on_reset=lambda *_: (expert.reset(), trace.record()),
-        on_step=lambda *_: trace.record(),
+        on_reset=lambda _o, info: (expert.reset(), trace.start(info)),
+        on_step=lambda _o, a, _r, _te, _tr, info: trace.step(a["gripper"], info),
     )
-    outcome, figures = trace.classify(info["is_success"] > 0.5)
-    assert outcome == "success" and figures["first_grasp"] > 0 and any(trace.held) and not trace.held[-1]
+    assert info["is_success"] > 0.5 and trace.failure(True) is None and trace.first_grasp > 0 and trace.loss is None
     env.close()
 
 
 def test_failure_modes_reads_a_run_and_counts_every_episode(tmp_path, capsys):
+    modes = load_script("benchmarks/failure_modes.py")
     run = tmp_path / "run"
-    harc_cli.main(
-        [
-            "--out",
-            str(run),
-            *SMALL_RUN_FLAGS,
-            "--steps",
-            "40",
-            "--num-demos",
-            "1",
-            "--eval-every",
-            "0",
-            "--eval-episodes",
-            "1",
-            "--training-starts",
-            "20",
-        ]
-    )
+    flags = ["--steps", "40", "--num-demos", "1", "--eval-every", "0", "--eval-episodes", "1"]
+    harc_cli.main(["--out", str(run), *SMALL_RUN_FLAGS, *flags, "--training-starts", "20"])
     result = modes.main([str(run), "--episodes", "2"])
     assert sum(result["counts"].values()) == 2
     assert set(result["counts"]) <= {"success", *modes.FAILURES}

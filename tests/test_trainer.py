@@ -14,7 +14,7 @@ from harc_marl.data.demos import DemoWriter, load_demos, read_header
 from harc_marl.data.replay import MixedSampler, ReplayBuffer
 from harc_marl.hil.operator import ScriptedOperator, with_task_defaults
 from harc_marl.runtime.loop import InProcessTransport, Learner
-from harc_marl.runtime.trainer import OUTCOMES, episode_outcome
+from harc_marl.runtime.outcomes import FAILURES, OUTCOMES, episode_outcome
 from tests.agent_fixtures import SMALL_RUN_FLAGS, STATE_SPEC, load_script, tiny_core
 from trainers import harc as harc_cli
 from trainers.common import REWARD_FIELDS, record_demos
@@ -100,6 +100,9 @@ def test_cli_smoke_run_writes_a_complete_run_directory(tmp_path):
     assert "success_rate_deterministic_arm" in ev
     outcomes = {k: v for k, v in ev.items() if k.startswith("outcome/")}
     assert set(outcomes) == {f"outcome/{k}" for k in OUTCOMES} and sum(outcomes.values()) == 2
+    failures = {k: v for k, v in ev.items() if k.startswith("failure/")}
+    assert set(failures) == {f"failure/{k}" for k in FAILURES}  # how each failed episode failed
+    assert sum(failures.values()) == 2 - outcomes["outcome/success"]
     ck = checkpoint.load(run / "checkpoint.pt")  # weights_only=True
     assert ck["env_step"] == 300
     assert sorted(p.name for p in run.glob("*_buffer_*.npz")) == [  # only the latest checkpoint's buffers
@@ -641,6 +644,7 @@ def test_screen_harc_runs_variants_in_one_pool_and_writes_one_table(tmp_path, ca
     assert set(results) == {"base", "arm0_resid"} and set(results["base"]) == {"hilserl", "harc_joint"}
     row = results["arm0_resid"]["harc_joint"]["tennis_ball_pnp_v0"][0]  # issue #11's joint critic, folder `harc`
     assert row["finished"] and row["q_grasp_plus_phi"] is not None and sum(row["outcomes"].values()) == 1
+    assert sum(row["failures"].values()) == 1 - row["outcomes"]["success"]
     cfg = json.loads((out / "arm0_resid" / "tennis_ball_pnp_v0" / "harc" / "s0" / "config.json").read_text())
     assert cfg["agent"]["joint"] == {"grasp_head": "residual"} and cfg["agent"]["arm_grasp_value_coef"] == 0.0
     assert len(list((out / "demos" / "tennis_ball_pnp_v0").glob("s0-*.npz"))) == 1  # one demo set for all
@@ -668,6 +672,7 @@ def test_the_screening_table_gives_every_evaluation_and_the_mean_of_the_last_two
     assert summary["curve"] == [0, 0.6, 0.2] and summary["last_two"] == pytest.approx(0.4)
     text, _ = screen.table(tmp_path, ["p_default"], ["banana_pnp_v0"], [0])
     assert "| 0.20 | 20 +- 0 (1 seeds) | 40 +- 0 | .00/.60/.20 | 15000 |" in text
+    assert text.splitlines()[2].endswith("| - | - |")  # no outcome or failure counts in these records
 
 
 def test_learner_throughput_times_every_method_side_by_side(capsys):

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Protocol
 
+from harc_marl.agents.base import OPEN, STAY
 from harc_marl.config import OperatorConfig
 
 
@@ -97,8 +98,6 @@ class ScriptedOperator:
     opening 7-14 cm short of the goal, which the stage rule only repairs after the drop.
     """
 
-    OPEN, STAY = 0, 1  # the gripper's Discrete(3) commands (open, stay, close)
-
     FLOOR_WINDOW = 20
 
     def __init__(self, expert, cfg: OperatorConfig, max_steps: int | None = None):
@@ -179,7 +178,7 @@ class ScriptedOperator:
 
     def correct(self, info: dict, action: dict) -> dict | None:
         """The policy's action with an early release undone (`guard_release`), or None to let it be."""
-        if not self.cfg.guard_release or int(action["gripper"]) != self.OPEN:
+        if not self.cfg.guard_release or int(action["gripper"]) != OPEN:
             return None
         if int(info.get("stage", 0)) % 2 == 0:  # nothing held
             return None
@@ -189,7 +188,7 @@ class ScriptedOperator:
         if over > 0.5 or (self.cfg.budget >= 0 and self.used >= self.cfg.budget):
             return None
         self.used += 1
-        return {"arm": action["arm"], "gripper": self.STAY}
+        return {"arm": action["arm"], "gripper": STAY}
 
     def state_dict(self) -> dict:
         expert = self.expert.state_dict() if hasattr(self.expert, "state_dict") else {}

@@ -34,6 +34,7 @@ from harc_marl.runtime.collectors import InProcessCollector, RayCollector
 from harc_marl.runtime.distributed import ActorFailedError, RayNodeDiedError
 from harc_marl.runtime.loop import ActorWorker, InProcessTransport, Learner
 from harc_marl.runtime.metrics import MetricMeans, MetricsLogger, RunningAverage, expert_episodes, truncate_jsonl
+from harc_marl.runtime.outcomes import FAILURES, OUTCOMES, EpisodeTrace, episode_outcome
 from harc_marl.runtime.rollout import run_episode
 
 CKPT = "checkpoint.pt"
@@ -90,19 +91,22 @@ def evaluate(
         a_c, a_d = policy.act(obs["arm"], obs["gripper"], deterministic_arm=deterministic_arm, greedy_gripper=True)
         return {"arm": a_c, "gripper": a_d}
 
-    stages: list[float] = []
+    failures = dict.fromkeys(FAILURES, 0)
+    trace = EpisodeTrace()
     clips: list[list[np.ndarray]] = []
     recorder = None
 
-    def reached(obs: dict, info: dict, *_) -> None:  # on reset and after each step: the stage reached
-        stages.append(float(info.get("stage", 0.0)))
+    def after(info: dict, gripper: int | None = None) -> None:  # on reset and after each step
+        if gripper is None:
+            trace.start(info)
+        else:
+            trace.step(gripper, info)
         if recorder is not None:
             recorder.capture()
         if stop is not None and stop.signal is not None:
             raise EvaluationStopped
 
     for i in range(episodes):
-        stages.clear()
         if i < videos:
             from harc_marl.runtime.video import EpisodeFrames
 
@@ -110,11 +114,17 @@ def evaluate(
         else:
             recorder = None
         info, n = run_episode(
-            env, act, seed=seed + i, on_reset=reached, on_step=lambda obs, _a, _r, _te, _tr, info: reached(obs, info)
+            env,
+            act,
+            seed=seed + i,
+            on_reset=lambda _obs, info: after(info),
+            on_step=lambda _obs, action, _r, _te, _tr, info: after(info, action["gripper"]),
         )
         success = info.get("is_success", 0.0) > 0.5
         successes += int(success)
-        outcomes[episode_outcome(max(stages), success)] += 1
+        outcomes[episode_outcome(trace.max_stage, success)] += 1
+        if not success:
+            failures[trace.failure(success)] += 1
         steps.append(n)
         if recorder is not None:
             recorder.close()
@@ -127,22 +137,11 @@ def evaluate(
         "episodes": episodes,
         "mean_steps": float(np.mean(steps)),
         **{f"outcome/{k}": v for k, v in outcomes.items()},
+        **{f"failure/{k}": v for k, v in failures.items()},  # how the failed episodes failed (runtime/outcomes.py)
     }
     if videos:
         out["videos"] = clips
     return out
-
-
-OUTCOMES = ("never_grasped", "grasped_not_placed", "placed_not_finished", "success")
-
-
-def episode_outcome(max_stage: float, success: bool) -> str:
-    """What an episode reached, from the env's `stage` info (per object: 1 grasped, 2 placed and let go)."""
-    if success:
-        return "success"
-    if max_stage < 1:
-        return "never_grasped"
-    return "grasped_not_placed" if int(max_stage) % 2 == 1 else "placed_not_finished"
 
 
 class LoadedRun(NamedTuple):
@@ -676,7 +675,7 @@ class Trainer:
             "success_rate_deterministic_arm": det["success_rate"],
             "mean_steps": sampled["mean_steps"],
             "eval_episodes": t.eval_episodes,
-            **{k: v for k, v in sampled.items() if k.startswith("outcome/")},
+            **{k: v for k, v in sampled.items() if k.startswith(("outcome/", "failure/"))},
         }
 
     def policy_for_eval(self) -> Policy:

@@ -13,7 +13,13 @@ horizontal distance (metres) from the active object to where it goes at the deci
 held step; the episode's end for `held_to_the_end`), which says whether the arm never got there or
 the gripper let go too early.
 
-    python benchmarks/failure_modes.py RUN_DIR [--episodes 20] [--seed 20000] [--mean-arm]
+`--values`: at the state where the gripper opened off the goal, what the run's networks said: the
+values the gripper climbs (`core.gripper_values`, its critic's for HARC, the grasp DQN's for HIL-SERL)
+for open minus stay, and the gripper policy's p(open) (greedy in evaluation: it opens where p(open) is
+the largest). Q(open) > Q(stay) there: the critic prefers the early release; Q(open) < Q(stay) with
+open chosen: the actor has not followed its critic.
+
+    python benchmarks/failure_modes.py RUN_DIR [--episodes 20] [--seed 20000] [--mean-arm] [--values]
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
+from harc_marl.agents.base import OPEN, STAY  # noqa: E402
 from harc_marl.cli import HelpFormatter  # noqa: E402
 from harc_marl.runtime.outcomes import FAILURES, EpisodeTrace  # noqa: E402
 from harc_marl.runtime.rollout import run_episode  # noqa: E402
@@ -40,9 +47,24 @@ def distance_to_goal(task) -> float:
     return float(np.linalg.norm(task.object_pos(task.active_object())[:2] - task.place_object_pos()[:2]))
 
 
-def diagnose(run_dir: Path, episodes: int, seed: int, deterministic_arm: bool = False) -> dict:
+@torch.no_grad()
+def gripper_choice(core, obs: dict) -> dict:
+    """At one state (the env's per-agent observations): Q(open) - Q(stay) of the values the gripper climbs,
+    and the gripper policy's p(open)."""
+    joint = {**obs["arm"], **obs["gripper"]}
+    batch = {k: torch.as_tensor(np.asarray(joint[k])[None]) for k in core.spec.all_keys}
+    values = core.gripper_values(batch)[0]
+    if core.method.gripper_is_critic:  # HIL-SERL's grasp DQN acts greedily on its values
+        probs = torch.nn.functional.one_hot(values.argmax(), 3).float()
+    else:
+        probs = torch.softmax(core.gripper(core.features(batch).gripper)[0], dim=-1)
+    return {"open_minus_stay": float(values[OPEN] - values[STAY]), "p_open": float(probs[OPEN])}
+
+
+def diagnose(run_dir: Path, episodes: int, seed: int, deterministic_arm: bool = False, values: bool = False) -> dict:
     """Every episode's outcome and figures, and the counts."""
     run = load_run(run_dir)
+    run.core.eval()
     if run.cfg.env.backend != "sim":
         raise SystemExit(f"{run_dir}: failure modes need the sim's ground truth (backend {run.cfg.env.backend!r})")
     env = make_env(run.cfg, for_eval=True)
@@ -54,15 +76,17 @@ def diagnose(run_dir: Path, episodes: int, seed: int, deterministic_arm: bool = 
 
     rows = []
     for k in range(episodes):
-        trace, dist = EpisodeTrace(), []
+        trace, dist, states = EpisodeTrace(), [], []
 
-        def reset(_obs, info, trace=trace, dist=dist):
+        def reset(obs, info, trace=trace, dist=dist, states=states):
             trace.start(info)
             dist.append(distance_to_goal(env.task))
+            states.append(obs if values else None)
 
-        def step(_obs, action, _r, _te, _tr, info, trace=trace, dist=dist):
+        def step(obs, action, _r, _te, _tr, info, trace=trace, dist=dist, states=states):
             trace.step(action["gripper"], info)
             dist.append(distance_to_goal(env.task))
+            states.append(obs if values else None)
 
         info, n = run_episode(env, act, seed=seed + k, on_reset=reset, on_step=step)
         success = info.get("is_success", 0.0) > 0.5
@@ -72,6 +96,8 @@ def diagnose(run_dir: Path, episodes: int, seed: int, deterministic_arm: bool = 
             row["distance"] = dist[-1]
         elif trace.loss is not None and outcome != "success":
             row["distance"] = dist[trace.loss[2]]
+        if values and outcome == "opened_off_the_goal":
+            row.update(gripper_choice(run.core, states[trace.loss[2]]))
         rows.append(row)
     env.close()
     return {"rows": rows, "counts": Counter(r["outcome"] for r in rows)}
@@ -88,13 +114,14 @@ def main(argv=None) -> dict:
     p.add_argument("--episodes", type=int, default=20, help="evaluation episodes")
     p.add_argument("--seed", type=int, default=20_000, help="first episode seed (trainers.evaluate's default)")
     p.add_argument("--mean-arm", action="store_true", help="the arm's mean action instead of a sample")
+    p.add_argument("--values", action="store_true", help="the gripper's values and p(open) where it opened early")
     a = p.parse_args(argv)
     if a.episodes < 1:
         p.error(f"--episodes must be >= 1, got {a.episodes}")
     if not (a.run / CKPT).exists():
         p.error(f"no {CKPT} in {a.run}")
     torch.set_num_threads(1)
-    result = diagnose(a.run, a.episodes, a.seed, a.mean_arm)
+    result = diagnose(a.run, a.episodes, a.seed, a.mean_arm, a.values)
     rows = result["rows"]
     print(f"{a.run}: {a.episodes} episodes from seed {a.seed}, arm {'mean' if a.mean_arm else 'sampled'}")
     print(f"{'outcome':22s} {'episodes':>8s} {'first grasp (median step)':>26s} {'distance to goal (median m)':>28s}")
@@ -103,6 +130,14 @@ def main(argv=None) -> dict:
         if mine:
             grasp, dist = _median([r.get("first_grasp") for r in mine]), _median([r.get("distance") for r in mine])
             print(f"{outcome:22s} {len(mine):8d} {grasp:>26s} {dist:>28s}")
+    early = [r for r in rows if "open_minus_stay" in r]
+    if early:
+        gap = np.array([r["open_minus_stay"] for r in early])
+        p_open = np.array([r["p_open"] for r in early])
+        print(
+            f"where it opened off the goal ({len(early)} episodes): Q(open) - Q(stay) median {np.median(gap):+.4f}"
+            f" (> 0 in {int((gap > 0).sum())}), p(open) median {np.median(p_open):.2f}"
+        )
     return result
 
 

@@ -8,6 +8,7 @@ import numpy as np
 import envs
 from harc_marl.runtime.outcomes import CLOSE, STAY, EpisodeTrace
 from harc_marl.runtime.rollout import run_episode
+from harc_marl.runtime.trainer import load_run
 from tests.agent_fixtures import SMALL_RUN_FLAGS, load_script
 from trainers import harc as harc_cli
 
@@ -74,3 +75,9 @@ def test_failure_modes_reads_a_run_and_counts_every_episode(tmp_path, capsys):
     assert sum(result["counts"].values()) == 2
     assert set(result["counts"]) <= {"success", *modes.FAILURES}
     assert "outcome" in capsys.readouterr().out
+    env = envs.make("tennis_ball_pnp_v0")
+    obs, _ = env.reset(seed=0)
+    choice = modes.gripper_choice(load_run(run).core, obs)
+    assert np.isfinite(choice["open_minus_stay"]) and 0.0 <= choice["p_open"] <= 1.0
+    modes.main([str(run), "--episodes", "1", "--values"])
+    env.close()

@@ -15,7 +15,8 @@ the gripper let go too early.
 
 `--values`: at the state where the gripper opened off the goal, what the run's networks said: the
 values the gripper climbs (`core.gripper_values`, its critic's for HARC, the grasp DQN's for HIL-SERL)
-for open minus stay, and the gripper policy's p(open) (greedy in evaluation: it opens where p(open) is
+for open minus stay, the same gap of the per-agent critic's grasp head (which the default's gripper
+does not weigh, lambda_g = 0), and the gripper policy's p(open) (greedy in evaluation: it opens where p(open) is
 the largest). Q(open) > Q(stay) there: the critic prefers the early release; Q(open) < Q(stay) with
 open chosen: the actor has not followed its critic.
 
@@ -58,7 +59,21 @@ def gripper_choice(core, obs: dict) -> dict:
         probs = torch.nn.functional.one_hot(values.argmax(), 3).float()
     else:
         probs = torch.softmax(core.gripper(core.features(batch).gripper)[0], dim=-1)
-    return {"open_minus_stay": float(values[OPEN] - values[STAY]), "p_open": float(probs[OPEN])}
+    out = {"open_minus_stay": float(values[OPEN] - values[STAY]), "p_open": float(probs[OPEN])}
+    heads = gripper_values_script().query(core, obs, np.zeros(6, np.float32), 0.0)  # each head's own values
+    if "Q_grasp" in heads and "critic" not in core.critics:  # the per-agent gripper critic's grasp head
+        out["grasp_open_minus_stay"] = float(heads["Q_grasp"][OPEN] - heads["Q_grasp"][STAY])
+    return out
+
+
+def gripper_values_script():
+    """benchmarks/gripper_values.py, whose `query` reads every head of a run's critics."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("gripper_values", Path(__file__).with_name("gripper_values.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def diagnose(run_dir: Path, episodes: int, seed: int, deterministic_arm: bool = False, values: bool = False) -> dict:
@@ -138,6 +153,12 @@ def main(argv=None) -> dict:
             f"where it opened off the goal ({len(early)} episodes): Q(open) - Q(stay) median {np.median(gap):+.4f}"
             f" (> 0 in {int((gap > 0).sum())}), p(open) median {np.median(p_open):.2f}"
         )
+        grasp = np.array([r["grasp_open_minus_stay"] for r in early if "grasp_open_minus_stay" in r])
+        if grasp.size:  # the grasp head the gripper does not weigh (lambda_g = 0 in the default)
+            print(
+                f"  its grasp head there: Q_grasp(open) - Q_grasp(stay) median {np.median(grasp):+.4f}"
+                f" (> 0 in {int((grasp > 0).sum())})"
+            )
     return result
 
 

@@ -79,5 +79,6 @@ def test_failure_modes_reads_a_run_and_counts_every_episode(tmp_path, capsys):
     obs, _ = env.reset(seed=0)
     choice = modes.gripper_choice(load_run(run).core, obs)
     assert np.isfinite(choice["open_minus_stay"]) and 0.0 <= choice["p_open"] <= 1.0
+    assert np.isfinite(choice["grasp_open_minus_stay"])  # the default's per-agent critic has a grasp head
     modes.main([str(run), "--episodes", "1", "--values"])
     env.close()

@@ -660,6 +660,19 @@ def test_screen_harc_runs_variants_in_one_pool_and_writes_one_table(tmp_path, ca
     assert "other settings (steps)" in capsys.readouterr().err
 
 
+def test_every_screening_variant_parses_and_changes_its_methods_config():
+    from trainers.common import build_parser, config_from_args
+
+    screen = _benchmark("screen_harc")
+    for name, v in screen.VARIANTS.items():
+        if not name.startswith(("p_", "j_")):  # the earlier screenings' variants restate choices now default
+            continue
+        for method in v.methods:
+            default = config_from_args(build_parser("x", "", v.methods).parse_args(["--method", method]))
+            cfg = config_from_args(build_parser("x", "", v.methods).parse_args(["--method", method, *v.flags]))
+            assert (cfg.to_dict() != default.to_dict()) == bool(v.flags), name
+
+
 def test_the_screening_table_gives_every_evaluation_and_the_mean_of_the_last_two(tmp_path):
     screen = _benchmark("screen_harc")
     run = tmp_path / "p_default" / "banana_pnp_v0" / "harc" / "s0"

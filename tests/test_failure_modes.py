@@ -81,4 +81,8 @@ def test_failure_modes_reads_a_run_and_counts_every_episode(tmp_path, capsys):
     assert np.isfinite(choice["open_minus_stay"]) and 0.0 <= choice["p_open"] <= 1.0
     assert np.isfinite(choice["grasp_open_minus_stay"])  # the default's per-agent critic has a grasp head
     modes.main([str(run), "--episodes", "1", "--values"])
+    from trainers import evaluate as evaluate_cli
+
+    ev = evaluate_cli.main(["--run", str(run), "--episodes", "2"])  # the trainer's evaluation counts the same
+    assert sum(v for k, v in ev.items() if k.startswith("failure/")) == 2 - ev["outcome/success"]
     env.close()

@@ -1,6 +1,7 @@
 """`python -m trainers.evaluate --run DIR`: evaluate a run's checkpoint without interventions (DESIGN §5).
 
-Prints success over N episodes with the arm sampled and the gripper greedy, and with the arm's mean.
+Prints success over N episodes with the arm sampled and the gripper greedy, and with the arm's mean, and
+for the sampled episodes what they reached (`outcome/*`) and how the failed ones failed (`failure/*`).
 """
 
 from __future__ import annotations
@@ -49,6 +50,8 @@ def main(argv=None) -> dict:
         "episodes": args.episodes,
         "success_rate": sampled["success_rate"],
         "success_rate_deterministic_arm": det["success_rate"],
+        # what the sampled-arm episodes reached and how the failed ones failed (harc_marl/runtime/outcomes.py)
+        **{k: v for k, v in sampled.items() if k.startswith(("outcome/", "failure/"))},
     }
     print(json.dumps(result, indent=2))
     return result

@@ -11,10 +11,12 @@ Q_g(s, d). The "advantage" printed is value(expert's d) - value(stay): where it 
 gripper prefers to stay instead of grasping or releasing (DESIGN §3.2-3.3, §4).
 
 `--outcomes N` also runs N evaluation episodes of the run's own policy (arm sampled, gripper greedy,
-no interventions) and counts how each ended: success; the object held over the target but never
-released; grasped but not brought to the target; never grasped; with the mean of the task's progress
-measure at the episodes' ends and at their best (DESIGN §2.4; in `block_relocation_v0` each cube in the
-container counts 1).
+no interventions) and counts how each ended, as the trainer's evaluations do (`runtime/outcomes.py`:
+success, never closed, closed without a grasp, held to the end, opened off the goal, slipped, let go
+over the goal; results committed before 2026-12-18 used four older names: held over the target not
+released, grasped not at the target, never grasped), with the mean of the task's progress measure at
+the episodes' ends and at their best (DESIGN §2.4; in `block_relocation_v0` each cube in the container
+counts 1).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from envs.interfaces import CLOSE, OPEN, STAY
 from harc_marl.agents import AgentCore
 from harc_marl.cli import HelpFormatter
 from harc_marl.config import RunConfig
+from harc_marl.runtime.outcomes import FAILURES, EpisodeTrace
 from harc_marl.runtime.rollout import run_episode
 from harc_marl.runtime.trainer import load_run
 from trainers.common import make_env
@@ -90,43 +93,36 @@ def moments(env, expert, seed: int):
 
 
 def outcomes(run_dir: Path, cfg: RunConfig, episodes: int, seed: int) -> tuple[dict, dict]:
-    """How the policy's own evaluation episodes end (one object; multi-object tasks use the active one),
-    and the mean progress at their ends and at their best."""
+    """How the policy's own evaluation episodes end, named as the trainer's evaluations name them
+    (`harc_marl/runtime/outcomes.py`: success, or how it failed), and the mean progress at their ends and
+    at their best."""
     from trainers.evaluate import load_policy
 
     policy, _ = load_policy(run_dir)
     policy.seed(seed)
     env = make_env(cfg)
-    counts = {"success": 0, "held_over_target_not_released": 0, "grasped_not_at_target": 0, "never_grasped": 0}
+    counts = dict.fromkeys(("success", *FAILURES), 0)
     final, best = [], []
-    seen = {"grasped": False, "over_target": False, "top": -np.inf}
+    trace, top = EpisodeTrace(), [-np.inf]
 
     def act(obs, info):
         a_c, a_d = policy.act(obs["arm"], obs["gripper"], greedy_gripper=True)
         return {"arm": a_c, "gripper": np.int64(a_d)}
 
+    def start(obs, info):
+        trace.start(info)
+        top[0] = float(info["progress"])
+
     def watch(obs, action, rewards, terminated, truncated, info):
-        task = env.task
-        seen["top"] = max(seen["top"], float(info["progress"]))
-        if task.is_grasped():
-            seen["grasped"] = True
-            xy = task.object_pos(task.active_object())[:2] - task.place_object_pos()[:2]
-            seen["over_target"] |= bool(np.linalg.norm(xy) < 0.04)
+        trace.step(action["gripper"], info)
+        top[0] = max(top[0], float(info["progress"]))
 
     for ep in range(episodes):
-        seen.update(grasped=False, over_target=False, top=-np.inf)
-        info, _ = run_episode(env, act, seed + ep, on_step=watch)
-        grasped, over_target, top = seen["grasped"], seen["over_target"], seen["top"]
-        if info["is_success"]:
-            counts["success"] += 1
-        elif over_target:
-            counts["held_over_target_not_released"] += 1
-        elif grasped:
-            counts["grasped_not_at_target"] += 1
-        else:
-            counts["never_grasped"] += 1
+        info, _ = run_episode(env, act, seed + ep, on_reset=start, on_step=watch)
+        success = info["is_success"] > 0.5
+        counts["success" if success else trace.failure(success)] += 1
         final.append(float(info["progress"]))
-        best.append(top)
+        best.append(top[0])
     env.close()
     return counts, {"final_mean": round(float(np.mean(final)), 4), "best_mean": round(float(np.mean(best)), 4)}
 

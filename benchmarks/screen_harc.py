@@ -146,6 +146,9 @@ VARIANTS: dict[str, Variant] = {
     "p_guard": Variant(
         ("harc",), ("--guard-release",), "operator: keeps the gripper closed off the goal (failure_modes.py)", True
     ),
+    "p_repair20": Variant(
+        ("harc",), ("--loss-patience", "20"), "operator: waits 20 steps below the stage reached before repairing", True
+    ),
     # the grasp head in the gripper's objective (issue 23 item 4, the paper's HRA): HARC's choice, HIL-SERL has none
     "p_gval03": Variant(("harc",), ("--grasp-value-coef", "0.3"), "the gripper weighs its grasp head, lambda_g 0.3"),
     "p_gval1": Variant(("harc",), ("--grasp-value-coef", "1"), "the gripper weighs its grasp head, lambda_g 1"),

@@ -419,7 +419,7 @@ def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path, capsys):
     values = _benchmark("gripper_values")
     runs = out / "tennis_ball_pnp_v0"
     harc = values.main(["--run", str(runs / "harc_joint" / "s0"), "--episodes", "1", "--outcomes", "1"])
-    assert sum(harc["outcomes"].values()) == 1
+    assert sum(harc["outcomes"].values()) == 1 and set(harc["outcomes"]) == {"success", *FAILURES}
     assert harc["progress"]["best_mean"] >= harc["progress"]["final_mean"]
     assert set(harc["grasp"]) >= {"Q_task", "Q_grasp", "Q_task_expert_arm", "p_gripper", "advantage_Q_task"}
     assert harc["grasp"]["expert_action"] == "close" and harc["release"]["expert_action"] == "open"

@@ -456,6 +456,17 @@ def validate(cfg: RunConfig) -> None:
             "review_rate with --actors: the claims are made in the actor processes and the classifier is "
             "retrained in this one; use the in-process actor (--actors 0)"
         )
+    o = cfg.operator
+    scheduled = [
+        n
+        for n, on in (("deadline", o.deadline), ("success_floor", o.success_floor), ("guard_release", o.guard_release))
+        if on
+    ]
+    if scheduled and t.operator != "scripted":
+        raise ValueError(
+            f"{', '.join(scheduled)}: the scripted operator's schedule and guard; operator {t.operator!r} has none "
+            "(use --operator scripted)"
+        )
     if a.target_subset > a.ensemble_size:
         raise ValueError(f"target_subset must be in [0, ensemble_size={a.ensemble_size}], got {a.target_subset}")
     if a.log_std_min >= a.log_std_max:

@@ -256,6 +256,15 @@ def test_release_guard_keeps_the_gripper_closed_on_a_held_object_off_its_goal():
         op.correct({**held_off, "over_goal": float("nan")}, {"arm": arm, "gripper": 0})
     off = ScriptedOperator(_Expert(), OperatorConfig(patience=50, takeover=5), max_steps=50)
     assert off.correct(held_off, {"arm": arm, "gripper": 0}) is None
+    from harc_marl.config import RunConfig, validate
+
+    for field, value in (("guard_release", True), ("deadline", 50), ("success_floor", 0.5)):
+        cfg = RunConfig()
+        setattr(cfg.operator, field, value)
+        validate(cfg)  # the scripted operator has them
+        cfg.train.operator = "none"
+        with pytest.raises(ValueError, match=f"{field}: the scripted operator's"):
+            validate(cfg)
 
 
 def _expert_to_first_hold(env, expert) -> dict:

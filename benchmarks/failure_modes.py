@@ -26,6 +26,7 @@ open chosen: the actor has not followed its critic.
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 from collections import Counter
 from pathlib import Path
@@ -66,8 +67,9 @@ def gripper_choice(core, obs: dict) -> dict:
     return out
 
 
+@functools.cache
 def gripper_values_script():
-    """benchmarks/gripper_values.py, whose `query` reads every head of a run's critics."""
+    """benchmarks/gripper_values.py, whose `query` reads every head of a run's critics (loaded once)."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("gripper_values", Path(__file__).with_name("gripper_values.py"))

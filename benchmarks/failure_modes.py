@@ -37,7 +37,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from harc_marl.agents.base import OPEN, STAY  # noqa: E402
-from harc_marl.cli import HelpFormatter  # noqa: E402
+from harc_marl.cli import HelpFormatter, load_script  # noqa: E402
 from harc_marl.runtime.outcomes import FAILURES, EpisodeTrace  # noqa: E402
 from harc_marl.runtime.rollout import run_episode  # noqa: E402
 from harc_marl.runtime.trainer import CKPT, load_run  # noqa: E402
@@ -59,21 +59,16 @@ def gripper_choice(core, obs: dict) -> dict:
     values = core.method.gripper_values(core, feats)[0]
     probs = core.method.gripper_probs(core, feats)[0]  # HIL-SERL's greedy DQN: one-hot at its argmax
     out = {"open_minus_stay": float(values[OPEN] - values[STAY]), "p_open": float(probs[OPEN])}
-    heads = gripper_values_script().query(core, obs, np.zeros(6, np.float32), 0.0)  # each head's own values
+    heads = gripper_values().query(core, obs, np.zeros(6, np.float32), 0.0)  # each head's own values
     if "Q_grasp" in heads and "critic" not in core.critics:  # the per-agent gripper critic's grasp head
         out["grasp_open_minus_stay"] = float(heads["Q_grasp"][OPEN] - heads["Q_grasp"][STAY])
     return out
 
 
 @functools.cache
-def gripper_values_script():
+def gripper_values():
     """benchmarks/gripper_values.py, whose `query` reads every head of a run's critics (loaded once)."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("gripper_values", Path(__file__).with_name("gripper_values.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(Path(__file__).with_name("gripper_values.py"))
 
 
 def diagnose(run_dir: Path, episodes: int, seed: int, deterministic_arm: bool = False, values: bool = False) -> dict:

@@ -32,7 +32,6 @@ import argparse
 import copy
 import dataclasses
 import functools
-import importlib.util
 import io
 import json
 import os
@@ -51,17 +50,14 @@ from harc_marl.agents import AgentCore, AgentSpec
 from harc_marl.agents.core import resolve_device
 from harc_marl.agents.methods import apply_presets
 from harc_marl.agents.nets import mlp
-from harc_marl.cli import HelpFormatter
+from harc_marl.cli import HelpFormatter, load_script
 from harc_marl.config import METHODS, AgentConfig
 
 
 @functools.cache
 def sibling(name: str):
     """A script beside this one (benchmarks/ is a folder of scripts, not a package), loaded once."""
-    spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(Path(__file__).with_name(f"{name}.py"))
 
 
 MODES = {mode: AgentSpec(*layout) for mode, layout in sibling("learner_rate").MODE_LAYOUTS.items()}

@@ -4,6 +4,8 @@ and every flag's default shown."""
 from __future__ import annotations
 
 import argparse
+import importlib.util
+from pathlib import Path
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
@@ -15,3 +17,13 @@ class Parser(argparse.ArgumentParser):
 
     def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {message}\n{self.prog}: see --help for every flag\n")
+
+
+def load_script(path) -> object:
+    """A script of benchmarks/ or scripts/ (folders of scripts, not packages) imported by its path (a new
+    module object at each call: cache it where it is loaded repeatedly)."""
+    path = Path(path).resolve()
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

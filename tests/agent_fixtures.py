@@ -34,17 +34,6 @@ PIXEL_SPEC = AgentSpec(
 )
 
 
-def load_script(path) -> object:
-    """Import a script of benchmarks/ or scripts/ (folders of scripts, not packages) by its path."""
-    import importlib.util
-    from pathlib import Path
-
-    spec = importlib.util.spec_from_file_location(Path(path).stem, path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 JOINT_OPTIONS = {f.name for f in dataclasses.fields(JointOptions)}
 
 

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import envs
+from harc_marl.cli import load_script
 from tests.conftest import SMALL
 
 ZERO = {"arm": np.zeros(6, np.float32), "gripper": 1}
@@ -216,7 +217,7 @@ def test_every_task_has_one_grasp_band_per_object(env_id):
 
 def test_expert_grasp_gives_full_potential_and_fakes_none(env_id):
     """benchmarks/grasp_potential.py on one seed: every expert grasp >= 0.9, every fake case <= 0.1."""
-    bench = _load_benchmark("grasp_potential")
+    bench = load_script("benchmarks/grasp_potential.py")
     env = envs.make(env_id, obs_mode="state")
     real = bench.expert_grasps(env, seed=3)
     assert len(real) == len(env.task.object_ids)
@@ -224,16 +225,6 @@ def test_expert_grasp_gives_full_potential_and_fakes_none(env_id):
     fakes = {**bench.fake_cases(env, seed=3), **bench.beside_cases(env, seed=3)}
     assert all(phi <= 0.1 for phi, _ in fakes.values()), fakes
     env.close()
-
-
-def _load_benchmark(name: str):
-    import importlib.util
-    from pathlib import Path
-
-    spec = importlib.util.spec_from_file_location(name, Path("benchmarks") / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def test_sensor_noise_is_seeded_off_by_default_and_spares_the_command(env_id):

@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 
 import envs
+from harc_marl.cli import load_script
 from harc_marl.runtime.outcomes import CLOSE, STAY, EpisodeTrace
 from harc_marl.runtime.rollout import run_episode
 from harc_marl.runtime.trainer import load_run
-from tests.agent_fixtures import SMALL_RUN_FLAGS, load_script
+from tests.agent_fixtures import SMALL_RUN_FLAGS
 from trainers import harc as harc_cli
 
 OPEN = 0

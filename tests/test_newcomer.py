@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 
 import envs
+from harc_marl.cli import load_script
 from harc_marl.config import AgentConfig, EnvConfig, OperatorConfig, TrainConfig
-from tests.agent_fixtures import SMALL_RUN_FLAGS, load_script
+from tests.agent_fixtures import SMALL_RUN_FLAGS
 from trainers import evaluate as evaluate_cli
 from trainers import harc as harc_cli
 from trainers import record_demos as record_cli

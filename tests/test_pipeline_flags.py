@@ -255,7 +255,11 @@ def test_release_guard_keeps_the_gripper_closed_on_a_held_object_off_its_goal():
     assert op.correct(held_off, {"arm": arm, "gripper": 2}) is None  # not an opening
     with pytest.raises(ValueError, match="over_goal"):
         op.correct({**held_off, "over_goal": float("nan")}, {"arm": arm, "gripper": 0})
+    op.reset()  # a world that cannot say where its goal is: refused at the episode's first step
+    with pytest.raises(ValueError, match="over_goal"):
+        op.act({"progress": 0.0, "object_in_workspace": 1.0, "stage": 0})
     off = ScriptedOperator(_Expert(), OperatorConfig(patience=50, takeover=5), max_steps=50)
+    assert off.act({"progress": 0.0, "object_in_workspace": 1.0, "stage": 0}) is None
     assert off.correct(held_off, {"arm": arm, "gripper": 0}) is None
     from harc_marl.config import RunConfig, validate
 
@@ -363,7 +367,7 @@ def test_the_intervention_penalty_falls_on_the_policy_step_before_a_takeover():
     hb = to_torch(hand_batch(), core.device)  # row 1: the operator took over at its s'
     r = core.critic_batch(hb)["r_task"]
     assert r.tolist() == [0.0, -0.5, 1.0, 0.0, 0.0, 1.0]
-    assert "diag/takeover_share" in core.critic_step(hb)
+    assert core.critic_step(hb)["diag/takeover_share"].item() == pytest.approx(1 / 6)
     del hb["next_intervened"]
     with pytest.raises(ValueError, match="next_intervened"):
         core.critic_batch(hb)

@@ -14,8 +14,9 @@ import envs
 from envs.pettingzoo_env import HarcParallelEnv
 from harc_marl.agents import AgentCore
 from harc_marl.agents.methods import apply_presets, make_method
+from harc_marl.cli import load_script
 from harc_marl.config import CONFIG_VERSION, AgentConfig, EnvConfig, RunConfig, validate
-from tests.agent_fixtures import STATE_SPEC, load_script, random_obs, tiny_config
+from tests.agent_fixtures import STATE_SPEC, random_obs, tiny_config
 from trainers.common import REWARD_FIELDS
 
 ROOT = Path(__file__).resolve().parents[1]

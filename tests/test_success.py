@@ -11,12 +11,13 @@ import torch
 import envs
 from envs.real.server import ServerThread
 from envs.real.sim_server import build_server
+from harc_marl.cli import load_script
 from harc_marl.data import checkpoint
 from harc_marl.hil.claims import ClaimReview, KeyConfirmer, load_training_frames, save_training_frames
 from harc_marl.hil.classifier import SuccessClassifier, SuccessNet, train_classifier
 from harc_marl.hil.success import ClassifierSuccess, HumanSuccess, make_detector
 from harc_marl.runtime.metrics import read_jsonl
-from tests.agent_fixtures import SMALL_RUN_FLAGS, load_script
+from tests.agent_fixtures import SMALL_RUN_FLAGS
 from trainers import harc as harc_cli
 from trainers import train_classifier as clf_cli
 

@@ -8,6 +8,7 @@ import pytest
 import torch
 
 import envs
+from harc_marl.cli import load_script
 from harc_marl.config import OperatorConfig
 from harc_marl.data import checkpoint
 from harc_marl.data.demos import DemoWriter, load_demos, read_header
@@ -15,7 +16,7 @@ from harc_marl.data.replay import MixedSampler, ReplayBuffer
 from harc_marl.hil.operator import ScriptedOperator, with_task_defaults
 from harc_marl.runtime.loop import InProcessTransport, Learner
 from harc_marl.runtime.outcomes import FAILURES, OUTCOMES, episode_outcome
-from tests.agent_fixtures import SMALL_RUN_FLAGS, STATE_SPEC, load_script, tiny_core
+from tests.agent_fixtures import SMALL_RUN_FLAGS, STATE_SPEC, tiny_core
 from trainers import harc as harc_cli
 from trainers.common import REWARD_FIELDS, record_demos
 

@@ -92,8 +92,9 @@ class AgentCore(nn.Module):
         without, r_grasp and the bootstrap mask (`batch.LossBatch`)."""
         obs = self.features(b["obs"])
         with torch.no_grad():
-            if self.cfg.intervention_penalty:
-                b = {**b, "r_task": b["r_task"] - self.cfg.intervention_penalty * self.takeover_steps(b)}
+            if self.cfg.intervention_penalty:  # `takeover` stays in the batch for critic_step's metric
+                takeover = self.takeover_steps(b)
+                b = {**b, "takeover": takeover, "r_task": b["r_task"] - self.cfg.intervention_penalty * takeover}
             next_obs, next_target = self.features(b["next_obs"]), self.features(b["next_obs"], target=True)
             return LossBatch(b, obs, next_obs, next_target, self.grasp_reward(b), self.bootstrap_mask(b))
 
@@ -158,7 +159,8 @@ class AgentCore(nn.Module):
             raise NonFiniteLossError(f"non-finite loss {bad} at critic step {self.critic_steps}")
 
     def critic_step(self, b: dict) -> dict:
-        losses, metrics = self.method.critic_loss(self, self.critic_batch(b))
+        lb = self.critic_batch(b)
+        losses, metrics = self.method.critic_loss(self, lb)
         self._check(losses)
         self.opt_critic.zero_grad(set_to_none=True)
         sum(losses.values()).backward()
@@ -166,7 +168,7 @@ class AgentCore(nn.Module):
         self.polyak()
         self.critic_steps += 1
         if self.cfg.intervention_penalty:  # how much of the batch carries the penalty
-            metrics["diag/takeover_share"] = self.takeover_steps(b).mean()
+            metrics["diag/takeover_share"] = lb["takeover"].mean()
         return {**{f"loss/{k}": v.detach() for k, v in losses.items()}, **metrics}
 
     GRIPPER_LOSSES = ("gripper", "alpha_d")  # the gripper actor's part of the actor losses

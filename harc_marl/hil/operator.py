@@ -151,6 +151,8 @@ class ScriptedOperator:
 
     def act(self, info: dict) -> dict | None:
         self.steps += 1
+        if self.steps == 1 and self.cfg.guard_release:
+            self._needs_over_goal(info)  # at the first step, before a corrected step is recorded
         if self.cfg.deadline and not self.to_the_end and self.max_steps - self.steps < self.cfg.deadline:
             self.to_the_end = True  # this step and every later one: the operator finishes the episode
             if self.remaining == 0:
@@ -182,13 +184,21 @@ class ScriptedOperator:
             return None
         if int(info.get("stage", 0)) % 2 == 0:  # nothing held
             return None
-        over = float(info.get("over_goal", float("nan")))
-        if over != over:  # NaN: this world cannot say where its goal is
-            raise ValueError("the operator's release guard needs info['over_goal'] from the world (sim ground truth)")
+        over = self._needs_over_goal(info)
         if over > 0.5 or (self.cfg.budget >= 0 and self.used >= self.cfg.budget):
             return None
         self.used += 1
         return {"arm": action["arm"], "gripper": STAY}
+
+    @staticmethod
+    def _needs_over_goal(info: dict) -> float:
+        over = float(info.get("over_goal", float("nan")))
+        if over != over:  # NaN: this world cannot say where its goal is (a real robot's driver)
+            raise ValueError(
+                "the operator's release guard (--guard-release) needs info['over_goal'] from the world "
+                "(sim ground truth); this world gives none"
+            )
+        return over
 
     def state_dict(self) -> dict:
         expert = self.expert.state_dict() if hasattr(self.expert, "state_dict") else {}

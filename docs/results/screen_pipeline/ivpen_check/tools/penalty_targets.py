@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from harc_marl.agents.base import to_torch
+from harc_marl.agents.core import AgentCore
 from harc_marl.data.replay import ReplayBuffer
 from harc_marl.runtime.trainer import load_run
 
@@ -21,7 +22,7 @@ def main(run_dir: Path, step: int) -> None:
     core = load_run(run_dir).core
     pol = ReplayBuffer.load(run_dir / f"policy_buffer_{step:09d}.npz")
     b = to_torch(pol.sample(4096, np.random.default_rng(1)), "cpu")
-    takeover = (1 - b["intervened"]) * b["next_intervened"] > 0
+    takeover = AgentCore.takeover_steps(b) > 0  # the rows the penalty falls on, as the learner finds them
     stored = b["r_task"][takeover].unique()
     print(f"takeover rows {int(takeover.sum())} of {len(takeover)}; their stored r_task {stored}")
     r_task = {}

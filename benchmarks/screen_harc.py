@@ -155,6 +155,12 @@ VARIANTS: dict[str, Variant] = {
     # the grasp head in the gripper's objective (issue 23 item 4, the paper's HRA): HARC's choice, HIL-SERL has none
     "p_gval03": Variant(("harc",), ("--grasp-value-coef", "0.3"), "the gripper weighs its grasp head, lambda_g 0.3"),
     "p_gval1": Variant(("harc",), ("--grasp-value-coef", "1"), "the gripper weighs its grasp head, lambda_g 1"),
+    # the best combination (issue 22 item 3): the two single changes that read best on banana seed 0
+    "p_repair20_gval03": Variant(
+        ("harc",),
+        ("--loss-patience", "20", "--grasp-value-coef", "0.3"),
+        "p_repair20 and p_gval03 together (lambda_g 0.3 is HARC's; HIL-SERL's form is p_repair20)",
+    ),
     # joint-critic forms against the partner mechanism (issue 23, docs/design.md §3.3): the paper's form
     # (joint critic, lambda_g 1 in both actors) with one change each, then all of them
     "j_paper": Variant(("harc_joint",), PAPER_LAMBDA, "the paper's joint critic, lambda_g 1"),

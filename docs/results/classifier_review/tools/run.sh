@@ -8,7 +8,8 @@ set -u
 wt=${REVIEW_WT:-/work/review_wt}
 py=${REVIEW_PY:-/work/main/.venv/bin/python}
 out=${REVIEW_OUT:-/work/review_runs}
-clf=${REVIEW_CLF:-$out/classifier/tennis_ball_pnp_v0.pt}
+# the classifier every run shares: the committed one (trained once by the line below, seed 0, then kept)
+clf=${REVIEW_CLF:-$(cd "$(dirname "$0")/.." && pwd)/classifier/tennis_ball_pnp_v0.pt}
 cd "$wt"
 export PYTHONPATH="$wt" MUJOCO_GL=egl OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 if [ ! -f "$clf" ]; then

@@ -149,6 +149,9 @@ VARIANTS: dict[str, Variant] = {
     "p_repair20": Variant(
         ("harc",), ("--loss-patience", "20"), "operator: waits 20 steps below the stage reached before repairing", True
     ),
+    "p_hilserl_repair20": Variant(
+        ("hilserl",), ("--loss-patience", "20"), "HIL-SERL with the operator of p_repair20", shared=True
+    ),
     "p_ivpen": Variant(  # RLIF (Luo et al. 2024): an intervention is a negative reward; release_costs.py
         ("harc",), ("--intervention-penalty", "0.5"), "r_task - 0.5 on the policy's step before a takeover", True
     ),

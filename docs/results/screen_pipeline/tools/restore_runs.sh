@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
-# Copy the committed screening runs (logs, and the checkpoints of unfinished ones) back to $SCREEN_OUT,
-# where run_variant.sh resumes them; files already there are kept.
+# Copy committed runs (logs, and the checkpoints of unfinished ones) back to where they resume; files
+# already there are kept.
+#   restore_runs.sh [SRC DST]   (default: ../runs -> $SCREEN_OUT or /work/screen_runs/pipeline)
 set -eu
-out=${SCREEN_OUT:-/work/screen_runs/pipeline}
+src=${1:-$(cd "$(dirname "$0")/.." && pwd)/runs}
+out=${2:-${SCREEN_OUT:-/work/screen_runs/pipeline}}
 mkdir -p "$out"
-cp -rn "$(cd "$(dirname "$0")/.." && pwd)/runs/." "$out/"
+cp -rn "$src/." "$out/"
 echo "restored into $out"

@@ -4,13 +4,16 @@ The operator's rule (DESIGN §2.4) decides whether a training episode can succee
 learned. This measures it with policies that learn nothing: `passive` (arm still, gripper "stay"),
 `random` (uniform arm and gripper actions), `drift` (one uniform arm action held for the whole
 episode, uniform gripper actions: a young policy with a biased mean), `expert50` (each step the
-scripted expert's action with probability 0.5, else a random one) and `expert` (the scripted expert
-itself), per task and rule
-setting. Targets: random + default rule >= 80 % success on every task, passive >= 90 %, and the
-operator's share falls as the policy improves (0 for the expert: it never takes over from progress).
+scripted expert's action with probability 0.5, else a random one), `early_release` (the expert, but while
+it holds an object off the goal it opens the gripper with probability 0.05 per step: the learned
+policies' commonest failure, `failure_modes.py`) and `expert` (the scripted expert itself), per task and
+rule setting (`--loss-patience`, `--deadline`: the operator's repair delay and end-of-episode takeover).
+Targets: random + default rule >= 80 % success on every task, passive >= 90 %, and the operator's share
+falls as the policy improves (0 for the expert: it never takes over from progress).
 
     python benchmarks/operator_success.py                       # every task, the default (stage) rule
     python benchmarks/operator_success.py --env block_relocation_v0 --release steps --takeover 20 40
+    python benchmarks/operator_success.py --env block_relocation_v0 --policy early_release --loss-patience 3 20
 """
 
 from __future__ import annotations
@@ -21,15 +24,21 @@ import itertools
 import numpy as np
 
 import envs
+from envs.interfaces import OPEN
 from harc_marl.cli import HelpFormatter
 from harc_marl.config import OperatorConfig
 from harc_marl.hil.operator import ScriptedOperator, with_task_defaults
 from harc_marl.runtime.rollout import run_episode
 
-POLICIES = ("passive", "random", "drift", "expert50", "expert")
+POLICIES = ("passive", "random", "drift", "expert50", "early_release", "expert")
+EARLY_RELEASE_P = 0.05  # early_release: chance per step of opening on a held object off the goal
 
 
-def _policy_action(policy: str, expert, rng: np.random.Generator, drift: np.ndarray) -> dict:
+def _policy_action(policy: str, expert, rng: np.random.Generator, drift: np.ndarray, info: dict) -> dict:
+    if policy == "early_release":
+        action = expert.act()  # the expert's step is always taken, so its plan stays in step with the world
+        held_off_goal = int(info.get("stage", 0)) % 2 == 1 and float(info.get("over_goal", 1.0)) <= 0.5
+        return {**action, "gripper": OPEN} if held_off_goal and rng.random() < EARLY_RELEASE_P else action
     if policy == "passive":
         return {"arm": np.zeros(6, np.float32), "gripper": 1}
     if policy == "drift":
@@ -45,7 +54,7 @@ def assisted_episodes(env_id: str, policy: str, rule: OperatorConfig, episodes: 
         raise ValueError(f"unknown policy {policy!r}; known: {', '.join(POLICIES)}")
     env = envs.make(env_id, obs_mode="state")
     rule = with_task_defaults(rule, env.operator_defaults)
-    operator = ScriptedOperator(envs.make_expert(env), rule)
+    operator = ScriptedOperator(envs.make_expert(env), rule, max_steps=env.max_cycles)
     own_expert = envs.make_expert(env)  # the policy's own copy (its wait counter is its own)
     rng = np.random.default_rng(seed)
     successes, shares, steps = [], [], []
@@ -58,7 +67,7 @@ def assisted_episodes(env_id: str, policy: str, rule: OperatorConfig, episodes: 
         def act(obs, info, drift=drift, intervened=intervened):
             action = operator.act(info)
             if action is None:
-                return _policy_action(policy, own_expert, rng, drift)
+                return _policy_action(policy, own_expert, rng, drift, info)
             intervened[0] += 1
             return action
 
@@ -73,6 +82,8 @@ def assisted_episodes(env_id: str, policy: str, rule: OperatorConfig, episodes: 
         "episode_steps": float(np.mean(steps)),
         "patience": rule.patience,
         "takeover": rule.takeover,
+        "loss_patience": rule.loss_patience,
+        "deadline": rule.deadline,
     }
 
 
@@ -83,21 +94,30 @@ def main(argv=None) -> list[dict]:
     p.add_argument("--release", nargs="*", default=["stage"], choices=["stage", "steps"], help="hand-back rules")
     p.add_argument("--takeover", nargs="*", type=int, default=[0], help="takeover lengths (0: the task's default)")
     p.add_argument("--patience", nargs="*", type=int, default=[0], help="patience values (0: the task's default)")
+    default = OperatorConfig()
+    p.add_argument(
+        "--loss-patience", nargs="*", type=int, default=[default.loss_patience], help="repair delays (steps)"
+    )
+    p.add_argument("--deadline", nargs="*", type=int, default=[default.deadline], help="end takeovers (0: none)")
     p.add_argument("--episodes", type=int, default=20, help="seeded episodes per setting (seeds 0..N-1)")
     args = p.parse_args(argv)
     rows = []
     print(
-        "| env | policy | release | takeover | patience | success | operator share | episode steps |\n"
-        "|---|---|---|---|---|---|---|---|"
+        "| env | policy | release | takeover | patience | loss patience | deadline | success | operator share "
+        "| episode steps |\n|---|---|---|---|---|---|---|---|---|---|"
     )
-    settings = itertools.product(args.env, args.release, args.takeover, args.patience, args.policy)
-    for env_id, release, takeover, patience, policy in settings:
-        rule = OperatorConfig(patience=patience, takeover=takeover, release=release)
+    settings = itertools.product(
+        args.env, args.release, args.takeover, args.patience, args.loss_patience, args.deadline, args.policy
+    )
+    for env_id, release, takeover, patience, loss_patience, deadline, policy in settings:
+        rule = OperatorConfig(
+            patience=patience, takeover=takeover, release=release, loss_patience=loss_patience, deadline=deadline
+        )
         r = assisted_episodes(env_id, policy, rule, args.episodes)
         rows.append({"env": env_id, "policy": policy, "release": release, **r})
         print(
-            f"| `{env_id}` | {policy} | {release} | {r['takeover']} | {r['patience']} | {r['success_rate']:.2f} | "
-            f"{r['intervention_rate']:.2f} | {r['episode_steps']:.0f} |",
+            f"| `{env_id}` | {policy} | {release} | {r['takeover']} | {r['patience']} | {r['loss_patience']} | "
+            f"{r['deadline']} | {r['success_rate']:.2f} | {r['intervention_rate']:.2f} | {r['episode_steps']:.0f} |",
             flush=True,
         )
     print(targets_line(rows))

@@ -549,6 +549,15 @@ def test_operator_success_measures_what_the_rule_alone_achieves(capsys):
     )
     assert [(r["policy"], r["takeover"], r["patience"]) for r in rows] == [("random", 5, 20)]
     assert "| `tennis_ball_pnp_v0` | random | steps | 5 | 20 |" in capsys.readouterr().out
+    # a policy that lets go off the goal: the operator repairs it after loss_patience steps, not before
+    quick, slow = (
+        bench.assisted_episodes("banana_pnp_v0", "early_release", OperatorConfig(loss_patience=n), 2) for n in (3, 20)
+    )
+    assert quick["intervention_rate"] > 0.05 and slow["intervention_rate"] < quick["intervention_rate"]
+    assert (quick["loss_patience"], slow["loss_patience"]) == (3, 20)
+    # the end-of-episode takeover: with a deadline of the whole episode the operator has every step
+    whole = bench.assisted_episodes("tennis_ball_pnp_v0", "passive", OperatorConfig(deadline=10_000), 1)
+    assert whole["deadline"] == 10_000 and whole["intervention_rate"] == 1.0 and whole["success_rate"] == 1.0
     rows = [{"env": "t", "policy": "random", "release": "stage", "success_rate": 0.75}]
     assert bench.targets_line(rows) == "targets (random >= 0.80, passive >= 0.90): missed: t random 0.75"
     rows[0]["success_rate"] = 0.8

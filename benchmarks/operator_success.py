@@ -27,7 +27,7 @@ import envs
 from envs.interfaces import OPEN
 from harc_marl.cli import HelpFormatter
 from harc_marl.config import OperatorConfig
-from harc_marl.hil.operator import ScriptedOperator, with_task_defaults
+from harc_marl.hil.operator import ScriptedOperator, holding_off_goal, with_task_defaults
 from harc_marl.runtime.rollout import run_episode
 
 POLICIES = ("passive", "random", "drift", "expert50", "early_release", "expert")
@@ -37,8 +37,7 @@ EARLY_RELEASE_P = 0.05  # early_release: chance per step of opening on a held ob
 def _policy_action(policy: str, expert, rng: np.random.Generator, drift: np.ndarray, info: dict) -> dict:
     if policy == "early_release":
         action = expert.act()  # the expert's step is always taken, so its plan stays in step with the world
-        held_off_goal = int(info.get("stage", 0)) % 2 == 1 and float(info.get("over_goal", 1.0)) <= 0.5
-        return {**action, "gripper": OPEN} if held_off_goal and rng.random() < EARLY_RELEASE_P else action
+        return {**action, "gripper": OPEN} if holding_off_goal(info) and rng.random() < EARLY_RELEASE_P else action
     if policy == "passive":
         return {"arm": np.zeros(6, np.float32), "gripper": 1}
     if policy == "drift":

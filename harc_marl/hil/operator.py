@@ -73,6 +73,24 @@ class StuckRule:
         self.best, self.since_improvement = float(s["best"]), int(s["since"])
 
 
+def needs_over_goal(info: dict) -> float:
+    """`info["over_goal"]` (1 over the object's goal, else 0), which the release guard needs; a world that
+    cannot say (NaN or absent: a real robot's driver) is refused."""
+    over = float(info.get("over_goal", float("nan")))
+    if over != over:
+        raise ValueError(
+            "the operator's release guard (--guard-release) needs info['over_goal'] from the world "
+            "(sim ground truth); this world gives none"
+        )
+    return over
+
+
+def holding_off_goal(info: dict) -> bool:
+    """Whether the gripper holds an object (an odd stage, docs/design.md §2.4) away from its goal: where
+    opening is an early release."""
+    return int(info.get("stage", 0)) % 2 == 1 and needs_over_goal(info) <= 0.5
+
+
 class ScriptedOperator:
     """Plays the human with a scripted expert (DESIGN §2.4), with one of two hand-back rules.
 
@@ -152,7 +170,7 @@ class ScriptedOperator:
     def act(self, info: dict) -> dict | None:
         self.steps += 1
         if self.steps == 1 and self.cfg.guard_release:
-            self._needs_over_goal(info)  # at the first step, before a corrected step is recorded
+            needs_over_goal(info)  # at the first step, before a corrected step is recorded
         if self.cfg.deadline and not self.to_the_end and self.max_steps - self.steps < self.cfg.deadline:
             self.to_the_end = True  # this step and every later one: the operator finishes the episode
             if self.remaining == 0:
@@ -182,23 +200,10 @@ class ScriptedOperator:
         """The policy's action with an early release undone (`guard_release`), or None to let it be."""
         if not self.cfg.guard_release or int(action["gripper"]) != OPEN:
             return None
-        if int(info.get("stage", 0)) % 2 == 0:  # nothing held
-            return None
-        over = self._needs_over_goal(info)
-        if over > 0.5 or (self.cfg.budget >= 0 and self.used >= self.cfg.budget):
+        if not holding_off_goal(info) or (self.cfg.budget >= 0 and self.used >= self.cfg.budget):
             return None
         self.used += 1
         return {"arm": action["arm"], "gripper": STAY}
-
-    @staticmethod
-    def _needs_over_goal(info: dict) -> float:
-        over = float(info.get("over_goal", float("nan")))
-        if over != over:  # NaN: this world cannot say where its goal is (a real robot's driver)
-            raise ValueError(
-                "the operator's release guard (--guard-release) needs info['over_goal'] from the world "
-                "(sim ground truth); this world gives none"
-            )
-        return over
 
     def state_dict(self) -> dict:
         expert = self.expert.state_dict() if hasattr(self.expert, "state_dict") else {}

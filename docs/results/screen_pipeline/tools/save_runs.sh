@@ -15,7 +15,7 @@ find "$src" -path '*/s[0-9]*/config.json' | sort | while read -r cfg; do
   out="$dst/$rel"
   mkdir -p "$out"
   cp "$run/config.json" "$run/metrics.jsonl" "$out/"
-  for f in classifier_retrained.pt; do [ -f "$run/$f" ] && cp "$run/$f" "$out/"; done
+  [ -f "$run/classifier_retrained.pt" ] && cp "$run/classifier_retrained.pt" "$out/"
   rm -f "$out"/checkpoint.pt "$out"/demo_buffer_*.npz "$out"/policy_buffer_*.npz "$out"/demos.npz
   if [ -f "$run/eval.json" ]; then
     cp "$run/eval.json" "$out/"

@@ -8,7 +8,8 @@ scripted expert's action with probability 0.5, else a random one), `early_releas
 it holds an object off the goal it opens the gripper with probability 0.05 per step: the learned
 policies' commonest failure, `failure_modes.py`) and `expert` (the scripted expert itself), per task and
 rule setting (`--loss-patience`, `--deadline`: the operator's repair delay and end-of-episode takeover).
-Targets: random + default rule >= 80 % success on every task, passive >= 90 %, and the operator's share
+Targets: random + default rule >= 80 % success on every task, passive, expert50 and early_release
+>= 90 %, and the operator's share
 falls as the policy improves (0 for the expert: it never takes over from progress).
 
     python benchmarks/operator_success.py                       # every task, the default (stage) rule
@@ -123,18 +124,22 @@ def main(argv=None) -> list[dict]:
     return rows
 
 
-TARGETS = {"random": 0.8, "passive": 0.9}  # success the default rule must reach against these policies
+# success the default rule must reach against these policies (a task's repair delay, TaskConfig's
+# operator_loss_patience, is the longer one only where every target still holds with it)
+TARGETS = {"random": 0.8, "passive": 0.9, "expert50": 0.9, "early_release": 0.9}
 
 
 def targets_line(rows: list[dict]) -> str:
-    """Whether each measured (task, policy) with a target reaches it: random >= 0.80, passive >= 0.90."""
+    """Whether each measured (task, policy) with a target reaches it: random >= 0.80, passive, expert50 and
+    early_release >= 0.90."""
     checked = [r for r in rows if r["policy"] in TARGETS and r["release"] == "stage"]
     if not checked:
         return "targets: none measured (they apply to the passive and random policies with --release stage)"
     misses = [
         f"{r['env']} {r['policy']} {r['success_rate']:.2f}" for r in checked if r["success_rate"] < TARGETS[r["policy"]]
     ]
-    return f"targets (random >= 0.80, passive >= 0.90): {'all met' if not misses else 'missed: ' + ', '.join(misses)}"
+    head = "targets (random >= 0.80, passive, expert50, early_release >= 0.90)"
+    return f"{head}: {'all met' if not misses else 'missed: ' + ', '.join(misses)}"
 
 
 if __name__ == "__main__":

@@ -121,7 +121,11 @@ class HarcParallelEnv(ParallelEnv):
     def operator_defaults(self) -> dict:
         """The task's defaults for the scripted operator's rule (DESIGN §2.4)."""
         c = self.task.config
-        return {"patience": c.operator_patience, "takeover": c.operator_takeover}
+        return {
+            "patience": c.operator_patience,
+            "takeover": c.operator_takeover,
+            "loss_patience": c.operator_loss_patience,
+        }
 
     # ------------------------------------------------------------------ spaces
     @staticmethod

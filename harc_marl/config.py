@@ -149,10 +149,9 @@ class OperatorConfig:
     )
     min_improvement: float = _f(0.01, "progress must rise by this much to count as an improvement", advanced=True)
     loss_patience: int = _f(
-        3,
-        "release=stage: take over once the stage has stayed below its best for this many steps",
-        limits="[1, inf)",
-        advanced=True,
+        0,
+        "release=stage: take over once the stage has stayed below its best for this many steps (0: the task's default)",
+        limits="[0, inf)",
     )
     budget: int = _f(-1, "max intervened steps per episode (-1: unlimited)", limits="[-1, inf)")
     deadline: int = _f(
@@ -285,8 +284,9 @@ class EnvConfig:
 # What config.json's `version` means: 1 (no field) the first layouts; 2 adds `version` itself; 3 drops the
 # agent's `critic` field (the method names its critic: harc_joint, harc_joint_no_hra); 4 moves the joint
 # critic's own choices from agent fields into `agent.joint` (agents/harc_joint.py `JointOptions`); 5 adds the
-# classifier's `confirm_window` (older runs ran without it: 0).
-CONFIG_VERSION = 5
+# classifier's `confirm_window` (older runs ran without it: 0); 6 makes the operator's `loss_patience` a
+# task default (0; every older run that had the field wrote its number, the rule before it used 3).
+CONFIG_VERSION = 6
 
 # The agent fields version 4 moved into `agent.joint`, with the defaults they had (a value equal to its
 # default is dropped: the joint dict holds only what differs).
@@ -365,13 +365,16 @@ class RunConfig:
             agent = _migrate_agent(agent)
         if version < 5:
             env.setdefault("confirm_window", 0)
+        operator = dict(d["operator"])
+        if version < 6:
+            operator.setdefault("loss_patience", 3)
         if version < 4:
             moved = {k: agent.pop(k) for k in _V3_JOINT_FIELDS if k in agent}
             agent["joint"] = {k: v for k, v in moved.items() if v != _V3_JOINT_FIELDS[k]}
         return cls(
             train=TrainConfig(**train),
             agent=AgentConfig(**agent),
-            operator=OperatorConfig(**d["operator"]),
+            operator=OperatorConfig(**operator),
             env=EnvConfig(**env),
         )
 

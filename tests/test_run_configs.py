@@ -150,3 +150,15 @@ def test_runs_before_version_5_ran_the_classifier_without_confirmation(tmp_path)
     assert success_detector(cfg).confirm_window == 20  # the trainers build the detector with it
     cfg.env.confirm_window = 0
     assert success_detector(cfg).confirm_window == 0
+
+
+def test_runs_before_version_6_keep_the_repair_delay_they_ran_with():
+    """Version 6 makes the operator's loss_patience a task default (0); an older config without the field
+    ran the rule's 3 steps, and one with it keeps its number."""
+    d = RunConfig().to_dict()
+    d["version"] = 5
+    del d["operator"]["loss_patience"]
+    assert RunConfig.from_dict(d).operator.loss_patience == 3
+    d["operator"]["loss_patience"] = 20
+    assert RunConfig.from_dict(d).operator.loss_patience == 20
+    assert RunConfig().operator.loss_patience == 0  # a new run takes its task's

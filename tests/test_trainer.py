@@ -280,19 +280,34 @@ def test_scripted_operator_stage_rule_hands_back_at_a_new_stage_and_catches_loss
     assert [step(3.0, 0) for _ in range(3)] == [False, True, True]  # dropped: a loss, after 2 steps
     assert step(3.0, 1) and step(3.0, 0)  # re-grasped: not new (1 was reached), so it keeps control
     assert not step(3.0, 2)  # placed: new, handed back
-    limited = ScriptedOperator(_FakeExpert(), OperatorConfig(patience=1, takeover=4))
+    limited = ScriptedOperator(_FakeExpert(), OperatorConfig(patience=1, takeover=4, loss_patience=3))
     limited.reset()
     held = [limited.act({"progress": 0.0, "object_in_workspace": 1.0, "stage": 0.0}) is not None for _ in range(8)]
     assert held[:6] == [False, True, True, True, True, False]  # the step limit ends a takeover with no new stage
     with pytest.raises(ValueError, match="task's defaults"):
         ScriptedOperator(_FakeExpert(), OperatorConfig())  # 0 = the task's default, unresolved
+    with pytest.raises(ValueError, match="loss_patience"):
+        ScriptedOperator(_FakeExpert(), OperatorConfig(patience=3, takeover=4))  # the repair delay unresolved
 
 
 def test_operator_defaults_come_from_the_task():
     env = envs.make("block_relocation_v0", obs_mode="state")
     cfg = with_task_defaults(OperatorConfig(), env.operator_defaults)
-    assert (cfg.patience, cfg.takeover) == (env.task.config.operator_patience, env.task.config.operator_takeover)
+    c = env.task.config
+    assert (cfg.patience, cfg.takeover, cfg.loss_patience) == (
+        c.operator_patience,
+        c.operator_takeover,
+        c.operator_loss_patience,
+    )
     assert with_task_defaults(OperatorConfig(patience=7, takeover=9), env.operator_defaults).patience == 7
+    assert with_task_defaults(OperatorConfig(loss_patience=5), env.operator_defaults).loss_patience == 5
+    # the repair delay: 20 only where the operator's targets hold with it (banana), docs/design.md §2.4
+    delays = {}
+    for env_id in envs.ENV_IDS:
+        other = envs.make(env_id, obs_mode="state")
+        delays[env_id] = with_task_defaults(OperatorConfig(), other.operator_defaults).loss_patience
+        other.close()
+    assert delays == {"banana_pnp_v0": 20, "tennis_ball_pnp_v0": 3, "pot_reset_v0": 3, "block_relocation_v0": 3}
     with pytest.raises(ValueError, match="names no default"):
         with_task_defaults(OperatorConfig(), {})
     env.close()
@@ -558,9 +573,12 @@ def test_operator_success_measures_what_the_rule_alone_achieves(capsys):
     # the end-of-episode takeover: with a deadline of the whole episode the operator has every step
     whole = bench.assisted_episodes("tennis_ball_pnp_v0", "passive", OperatorConfig(deadline=10_000), 1)
     assert whole["deadline"] == 10_000 and whole["intervention_rate"] == 1.0 and whole["success_rate"] == 1.0
-    rows = [{"env": "t", "policy": "random", "release": "stage", "success_rate": 0.75}]
-    assert bench.targets_line(rows) == "targets (random >= 0.80, passive >= 0.90): missed: t random 0.75"
-    rows[0]["success_rate"] = 0.8
+    rows = [
+        {"env": "t", "policy": "random", "release": "stage", "success_rate": 0.75},
+        {"env": "t", "policy": "expert50", "release": "stage", "success_rate": 0.85},
+    ]
+    assert bench.targets_line(rows).endswith("missed: t random 0.75, t expert50 0.85")
+    rows[0]["success_rate"], rows[1]["success_rate"] = 0.8, 0.9
     assert bench.targets_line(rows).endswith("all met")
 
 

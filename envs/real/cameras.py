@@ -47,10 +47,15 @@ class CameraReader(Camera):
 
     def __init__(self, spec: CameraSpec, loop: bool = False, open_timeout: float = 5.0):
         self.spec, self.loop = spec, loop
+        self._is_file = isinstance(spec.source, str) and "://" not in spec.source
+        end = time.monotonic() + open_timeout
         self._cap = cv2.VideoCapture(spec.source)
+        # a stream or device may need a moment (its server starting, a busy host); a file is there or not
+        while not self._cap.isOpened() and not self._is_file and time.monotonic() < end:
+            time.sleep(0.1)
+            self._cap = cv2.VideoCapture(spec.source)
         if not self._cap.isOpened():
             raise CameraError(f"camera {spec.name!r}: cannot open source {spec.source!r}")
-        self._is_file = isinstance(spec.source, str) and "://" not in spec.source
         fps = self._cap.get(cv2.CAP_PROP_FPS)
         self._period = 1.0 / fps if self._is_file and fps and fps > 0 else 0.0
         self._frame: np.ndarray | None = None
@@ -61,7 +66,6 @@ class CameraReader(Camera):
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"camera-{spec.name}", daemon=True)
         self._thread.start()
-        end = time.monotonic() + open_timeout
         while self._frame is None and self.error is None and time.monotonic() < end:
             time.sleep(0.005)
 

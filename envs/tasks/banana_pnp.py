@@ -34,6 +34,7 @@ class BananaConfig(TaskConfig):
     gripper_force_in_proprio: bool = False
     # closure (m): the expert holds the banana at opening ~0.65 (closure ~2.2 cm); empty closures end near 0
     grasp_bands: tuple[GraspBand, ...] = (GraspBand(opening=(0.55, 0.78), bounds=(0.006, 0.016)),)
+    operator_loss_patience: int = 20  # the operator's targets hold with it (TaskConfig); screened: 47 -> 67 %
 
 
 SIDE_CAMERA = CameraSpec("side", pos=(1.05, -0.3, 0.7), target=(0.5, 0.08, 0.0), fovy=55.0)

@@ -58,6 +58,11 @@ class TaskConfig:
     # the scripted operator's rule (DESIGN §2.4): its defaults for this task, and its stages
     operator_patience: int = 20  # steps without progress before it takes over
     operator_takeover: int = 60  # most steps one takeover lasts (it hands back at the next stage)
+    # steps the stage may stay below the policy's best before the operator repairs a drop (docs/design.md
+    # §2.4): 20 (screened on banana: an early release then costs in the data) where the operator still
+    # meets benchmarks/operator_success.py's targets under every probe policy with it (40 episodes), else 3
+    # (docs/results/screen_pipeline/operator_repair_delay.txt)
+    operator_loss_patience: int = 3
 
 
 def band_potential(bands, opening: float, x: float, held=None) -> float:

@@ -119,9 +119,10 @@ class ScriptedOperator:
     FLOOR_WINDOW = 20
 
     def __init__(self, expert, cfg: OperatorConfig, max_steps: int | None = None):
-        if cfg.patience < 1 or cfg.takeover < 1:
+        if cfg.patience < 1 or cfg.takeover < 1 or (cfg.release == "stage" and cfg.loss_patience < 1):
             raise ValueError(
-                f"the operator needs patience and takeover >= 1 (got {cfg.patience}, {cfg.takeover}): "
+                "the operator needs patience, takeover and loss_patience >= 1 "
+                f"(got {cfg.patience}, {cfg.takeover}, {cfg.loss_patience}): "
                 "resolve the task's defaults first (with_task_defaults)"
             )
         if cfg.deadline and not max_steps:
@@ -234,9 +235,14 @@ class ScriptedOperator:
 
 
 def with_task_defaults(cfg: OperatorConfig, defaults: dict) -> OperatorConfig:
-    """`cfg` with its 0 (= task default) fields taken from the task's `defaults` (`patience`, `takeover`)."""
+    """`cfg` with its 0 (= task default) fields taken from the task's `defaults` (`patience`, `takeover`,
+    `loss_patience`)."""
     values = dataclasses.asdict(cfg)
-    for name in ("patience", "takeover"):  # floor_patience 0 means the patience the task's default gives
+    for name in (
+        "patience",
+        "takeover",
+        "loss_patience",
+    ):  # floor_patience 0 means the patience the task's default gives
         if values[name] == 0:
             if name not in defaults:
                 raise ValueError(f"operator {name} is 0 (the task's default) but the env names no default")

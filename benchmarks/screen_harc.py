@@ -164,6 +164,29 @@ VARIANTS: dict[str, Variant] = {
         ("--loss-patience", "20", "--grasp-value-coef", "0.3"),
         "p_repair20 and p_gval03 together (lambda_g 0.3 is HARC's; HIL-SERL's form is p_repair20)",
     ),
+    # one change at a time from the new default on banana (its repair delay 20, p_repair20's setting, is the
+    # task's default since 8ffcd06; written out so that the runs mean the same at any commit)
+    "p_r20_trunk": Variant(
+        ("harc",), ("--loss-patience", "20", "--critic-trunk", "shared"), "p_repair20 + both heads on one trunk", True
+    ),
+    "p_r20_ens4": Variant(
+        ("harc",),
+        ("--loss-patience", "20", "--ensemble-size", "4", "--target-subset", "2"),
+        "p_repair20 + 4 critics, min of 2 (REDQ)",
+        True,
+    ),
+    "p_r20_utd4": Variant(
+        ("harc",),
+        ("--loss-patience", "20", "--utd", "4", "--actor-update-every", "8"),
+        "p_repair20 + UTD 4, actors as often as at UTD 2",
+        True,
+    ),
+    "p_r20_floor": Variant(
+        ("harc",),
+        ("--loss-patience", "20", "--success-floor", "0.5", "--floor-patience", "5"),
+        "p_repair20 + operator patience 5 below 50 % success",
+        True,
+    ),
     # joint-critic forms against the partner mechanism (issue 23, docs/design.md §3.3): the paper's form
     # (joint critic, lambda_g 1 in both actors) with one change each, then all of them
     "j_paper": Variant(("harc_joint",), PAPER_LAMBDA, "the paper's joint critic, lambda_g 1"),

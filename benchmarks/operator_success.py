@@ -130,15 +130,14 @@ TARGETS = {"random": 0.8, "passive": 0.9, "expert50": 0.9, "early_release": 0.9}
 
 
 def targets_line(rows: list[dict]) -> str:
-    """Whether each measured (task, policy) with a target reaches it: random >= 0.80, passive, expert50 and
-    early_release >= 0.90."""
+    """Whether each measured (task, policy) with a target (`TARGETS`) reaches it."""
     checked = [r for r in rows if r["policy"] in TARGETS and r["release"] == "stage"]
     if not checked:
-        return "targets: none measured (they apply to the passive and random policies with --release stage)"
+        return f"targets: none measured (they apply to the policies {', '.join(TARGETS)} with --release stage)"
     misses = [
         f"{r['env']} {r['policy']} {r['success_rate']:.2f}" for r in checked if r["success_rate"] < TARGETS[r["policy"]]
     ]
-    head = "targets (random >= 0.80, passive, expert50, early_release >= 0.90)"
+    head = "targets (" + ", ".join(f"{policy} >= {share:.2f}" for policy, share in TARGETS.items()) + ")"
     return f"{head}: {'all met' if not misses else 'missed: ' + ', '.join(misses)}"
 
 

@@ -55,6 +55,7 @@ class Variant(NamedTuple):
 
 NO_GRASP_VALUE = ("--grasp-value-coef", "0", "--arm-grasp-value-coef", "0")
 PAPER_LAMBDA = ("--grasp-value-coef", "1", "--arm-grasp-value-coef", "1")
+REPAIR20 = ("--loss-patience", "20")  # the operator's 20-step repair delay (banana's default since 8ffcd06)
 # The screening of issue #11 ran before HARC's defaults were chosen: its joint-critic runs (today's
 # `harc_joint`) sit in folders named `harc`, its per-agent runs (today's `harc`) in `harc_independent`;
 # every flag is spelled out so the runs stay the same.
@@ -147,11 +148,9 @@ VARIANTS: dict[str, Variant] = {
         ("harc",), ("--guard-release",), "operator: keeps the gripper closed off the goal (failure_modes.py)", True
     ),
     "p_repair20": Variant(
-        ("harc",), ("--loss-patience", "20"), "operator: waits 20 steps below the stage reached before repairing", True
+        ("harc",), REPAIR20, "operator: waits 20 steps below the stage reached before repairing", True
     ),
-    "p_hilserl_repair20": Variant(
-        ("hilserl",), ("--loss-patience", "20"), "HIL-SERL with the operator of p_repair20", shared=True
-    ),
+    "p_hilserl_repair20": Variant(("hilserl",), REPAIR20, "HIL-SERL with the operator of p_repair20", shared=True),
     "p_ivpen": Variant(  # RLIF (Luo et al. 2024): an intervention is a negative reward; release_costs.py
         ("harc",), ("--intervention-penalty", "0.5"), "r_task - 0.5 on the policy's step before a takeover", True
     ),
@@ -161,29 +160,29 @@ VARIANTS: dict[str, Variant] = {
     # the best combination (issue 22 item 3): the two single changes that read best on banana seed 0
     "p_repair20_gval03": Variant(
         ("harc",),
-        ("--loss-patience", "20", "--grasp-value-coef", "0.3"),
+        (*REPAIR20, "--grasp-value-coef", "0.3"),
         "p_repair20 and p_gval03 together (lambda_g 0.3 is HARC's; HIL-SERL's form is p_repair20)",
     ),
     # one change at a time from the new default on banana (its repair delay 20, p_repair20's setting, is the
     # task's default since 8ffcd06; written out so that the runs mean the same at any commit)
     "p_r20_trunk": Variant(
-        ("harc",), ("--loss-patience", "20", "--critic-trunk", "shared"), "p_repair20 + both heads on one trunk", True
+        ("harc",), (*REPAIR20, "--critic-trunk", "shared"), "p_repair20 + both heads on one trunk", True
     ),
     "p_r20_ens4": Variant(
         ("harc",),
-        ("--loss-patience", "20", "--ensemble-size", "4", "--target-subset", "2"),
+        (*REPAIR20, "--ensemble-size", "4", "--target-subset", "2"),
         "p_repair20 + 4 critics, min of 2 (REDQ)",
         True,
     ),
     "p_r20_utd4": Variant(
         ("harc",),
-        ("--loss-patience", "20", "--utd", "4", "--actor-update-every", "8"),
+        (*REPAIR20, "--utd", "4", "--actor-update-every", "8"),
         "p_repair20 + UTD 4, actors as often as at UTD 2",
         True,
     ),
     "p_r20_floor": Variant(
         ("harc",),
-        ("--loss-patience", "20", "--success-floor", "0.5", "--floor-patience", "5"),
+        (*REPAIR20, "--success-floor", "0.5", "--floor-patience", "5"),
         "p_repair20 + operator patience 5 below 50 % success",
         True,
     ),

@@ -234,15 +234,14 @@ class ScriptedOperator:
             self.expert.load_state_dict(s["expert"])
 
 
+# the rule's fields whose 0 means the task's default (floor_patience 0 means the patience that default gives)
+TASK_DEFAULT_FIELDS = ("patience", "takeover", "loss_patience")
+
+
 def with_task_defaults(cfg: OperatorConfig, defaults: dict) -> OperatorConfig:
-    """`cfg` with its 0 (= task default) fields taken from the task's `defaults` (`patience`, `takeover`,
-    `loss_patience`)."""
+    """`cfg` with its 0 (= task default) fields, `TASK_DEFAULT_FIELDS`, taken from the task's `defaults`."""
     values = dataclasses.asdict(cfg)
-    for name in (
-        "patience",
-        "takeover",
-        "loss_patience",
-    ):  # floor_patience 0 means the patience the task's default gives
+    for name in TASK_DEFAULT_FIELDS:
         if values[name] == 0:
             if name not in defaults:
                 raise ValueError(f"operator {name} is 0 (the task's default) but the env names no default")

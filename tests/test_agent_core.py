@@ -149,3 +149,30 @@ def test_state_spec_keys_are_sorted_union():
     assert STATE_SPEC.all_keys == ("proprio", "scene_state", "wrist_state")
     with pytest.raises(ValueError, match="missing"):
         type(STATE_SPEC)({"proprio": (3,)}, ("proprio", "side"), ("proprio",))
+
+
+def test_hidden_tanh_is_torch_tanh_in_value_and_gradient():
+    """nets.tanh (2 sigmoid(2x) - 1 on CPU, for speed) is tanh: outputs and input gradients agree to float
+    rounding over the whole range, saturation and NaN included, and it is the one the MLPs use."""
+    from harc_marl.agents import nets
+
+    g = torch.Generator().manual_seed(0)
+    x = torch.linspace(-30, 30, 20001)
+    x = torch.cat([x, torch.randn(4096, generator=g) * 3, torch.tensor([0.0, -1e-8, 1e-8])])
+    a, b = x.clone().requires_grad_(), x.clone().requires_grad_()
+    ya, yb = torch.tanh(a), nets.tanh(b)
+    assert torch.allclose(ya, yb, rtol=0, atol=3e-7)
+    w = torch.randn(x.shape, generator=g)
+    (ya * w).sum().backward()
+    (yb * w).sum().backward()
+    assert ((a.grad - b.grad).abs() <= 1e-6 * w.abs()).all()  # w (1 - y^2): y within 3e-7
+    x = torch.randn(4096, generator=g)
+    assert torch.allclose(torch.tanh(x), nets.tanh(x), rtol=0, atol=3e-7)
+    assert nets.tanh(torch.tensor([float("inf"), -float("inf")])).tolist() == [1.0, -1.0]
+    assert torch.isnan(nets.tanh(torch.tensor([float("nan")]))).all()
+    m = nets.EnsembleMLP(2, 5, 8, 1, "rms")
+    h = torch.randn(7, 5, generator=g)
+    with torch.no_grad():
+        ref = torch.tanh(m.n2(m.l2(torch.tanh(m.n1(m.l1(h))))))
+        assert torch.allclose(m.out.forward(ref), m(h), atol=1e-6)
+    assert any(isinstance(mod, nets.Tanh) for mod in nets.mlp(3, 4, 1, "rms"))

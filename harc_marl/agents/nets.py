@@ -14,6 +14,36 @@ import torch.nn.functional as F  # noqa: N812
 from torch import nn
 
 
+class _SigmoidTanh(torch.autograd.Function):
+    """tanh(x) computed as 2 sigmoid(2x) - 1; its gradient from the output, 1 - tanh(x)^2 (torch's own)."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor) -> torch.Tensor:
+        y = torch.sigmoid(x * 2).mul_(2).sub_(1)
+        ctx.save_for_backward(y)
+        return y
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+        (y,) = ctx.saved_tensors
+        return torch.ops.aten.tanh_backward(grad, y)
+
+
+def tanh(x: torch.Tensor) -> torch.Tensor:
+    """The hidden layers' tanh. On CPU as 2 sigmoid(2x) - 1, the same function to within float rounding
+    (|difference| <= 2.4e-7, absolute: tiny inputs lose their relative precision, as a next layer does
+    not see), because torch's CPU tanh kernel is 4-7x slower than its sigmoid here (0.7-0.9 vs 0.1-0.16 ms
+    for 262k floats, AVX-512) and was ~13 % of a learner iteration (benchmarks/learner_throughput.py)."""
+    return _SigmoidTanh.apply(x) if x.device.type == "cpu" else torch.tanh(x)
+
+
+class Tanh(nn.Module):
+    """`tanh` above as a module, for `nn.Sequential` (no parameters: checkpoints are unchanged)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return tanh(x)
+
+
 def make_norm(kind: str, dim: int) -> nn.Module:
     if kind == "rms":
         return nn.RMSNorm(dim, eps=1e-6)
@@ -29,7 +59,7 @@ def mlp(in_dim: int, hidden: int, out_dim: int, norm: str, layers: int = 2) -> n
     mods: list[nn.Module] = []
     d = in_dim
     for _ in range(layers):
-        mods += [nn.Linear(d, hidden), make_norm(norm, hidden), nn.Tanh()]
+        mods += [nn.Linear(d, hidden), make_norm(norm, hidden), Tanh()]
         d = hidden
     mods.append(nn.Linear(d, out_dim))
     return nn.Sequential(*mods)
@@ -41,7 +71,7 @@ class VectorEncoder(nn.Module):
 
     def __init__(self, in_dim: int, out_dim: int, norm: str):
         super().__init__()
-        self.net = nn.Sequential(nn.Linear(in_dim, out_dim), make_norm(norm, out_dim), nn.Tanh())
+        self.net = nn.Sequential(nn.Linear(in_dim, out_dim), make_norm(norm, out_dim), Tanh())
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(x)
@@ -130,7 +160,7 @@ class ImageEncoder(nn.Module):
         with torch.no_grad():
             h = self.cnn(torch.zeros(1, 3, image_size, image_size)).shape[-1]
         self.pool = SpatialEmbedding(self.cnn.out_channels, h, h)
-        self.head = nn.Sequential(nn.Linear(self.cnn.out_channels * 8, out_dim), make_norm(norm, out_dim), nn.Tanh())
+        self.head = nn.Sequential(nn.Linear(self.cnn.out_channels * 8, out_dim), make_norm(norm, out_dim), Tanh())
         self.bf16 = bf16  # bfloat16 autocast + channels-last for the convolutions only (DESIGN §7)
         if bf16:
             self.cnn.to(memory_format=torch.channels_last)
@@ -241,8 +271,8 @@ class EnsembleMLP(nn.Module):
         """(M, B, out), or (members, B, out) for the first `members` members only."""
         if self.masked:  # (M, B, in); else l1 broadcasts x (B, in) to every member
             x = x.unsqueeze(0) * self.input_mask[:members]
-        x = torch.tanh(self.n1(self.l1(x, members)))
-        x = torch.tanh(self.n2(self.l2(x, members)))
+        x = tanh(self.n1(self.l1(x, members)))
+        x = tanh(self.n2(self.l2(x, members)))
         return self.out(x, members)
 
 

@@ -176,3 +176,34 @@ def test_hidden_tanh_is_torch_tanh_in_value_and_gradient():
         ref = torch.tanh(m.n2(m.l2(torch.tanh(m.n1(m.l1(h))))))
         assert torch.allclose(m.out.forward(ref), m(h), atol=1e-6)
     assert any(isinstance(mod, nets.Tanh) for mod in nets.mlp(3, 4, 1, "rms"))
+
+
+def test_ensemble_rms_norm_backward_is_autograds():
+    """EnsembleNorm('rms') with its written-out backward (CPU, grad on) gives autograd's gradients through
+    F.rms_norm(x) * w: for x and the weight, for the first members only, and with the weight frozen."""
+    import torch.nn.functional as F  # noqa: N812
+
+    from harc_marl.agents import nets
+
+    g = torch.Generator().manual_seed(0)
+    norm = nets.EnsembleNorm(3, 16, "rms")
+    with torch.no_grad():
+        norm.weight.copy_(torch.rand(3, 1, 16, generator=g) + 0.5)
+    for members, frozen_weight in ((3, False), (2, False), (3, True)):
+        norm.weight.grad = None
+        norm.weight.requires_grad_(not frozen_weight)
+        x = (torch.randn(members, 9, 16, generator=g) * 3).requires_grad_()
+        up = torch.randn(members, 9, 16, generator=g)
+        norm(x).backward(up)
+        x_ref = x.detach().clone().requires_grad_()
+        w_ref = norm.weight.detach()[:members].clone().requires_grad_(not frozen_weight)
+        y_ref = F.rms_norm(x_ref, (16,), eps=1e-6) * w_ref
+        y_ref.backward(up)
+        assert torch.allclose(norm(x), y_ref, atol=1e-6)
+        assert torch.allclose(x.grad, x_ref.grad, atol=1e-5)
+        if frozen_weight:
+            assert norm.weight.grad is None
+        else:
+            assert torch.allclose(norm.weight.grad[:members], w_ref.grad, atol=1e-5)
+            assert not norm.weight.grad[members:].any()  # members not asked for get no gradient
+    norm.weight.requires_grad_(True)

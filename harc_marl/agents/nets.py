@@ -232,6 +232,31 @@ class EnsembleLinear(nn.Module):
         return torch.baddbmm(b, x, w)
 
 
+class _EnsembleRMSNorm(torch.autograd.Function):
+    """y = x r w with r = rsqrt(mean(x^2) + eps) per row and a weight (M, 1, D) per member, with its
+    backward written out: dx = r (g w - x_hat mean(g w x_hat)), dw = sum over rows of g x_hat. The same
+    gradients as autograd's through `F.rms_norm(x) * w` (to float rounding), in half the passes over
+    (M, B, D) on CPU (benchmarks/learner_throughput.py)."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor, w: torch.Tensor, eps: float) -> torch.Tensor:
+        r = torch.rsqrt(torch.linalg.vecdot(x, x).div_(x.shape[-1]).add_(eps)).unsqueeze(-1)
+        x_hat = x * r
+        ctx.save_for_backward(x_hat, r, w)
+        return x_hat * w
+
+    @staticmethod
+    def backward(ctx, g: torch.Tensor):
+        x_hat, r, w = ctx.saved_tensors
+        gw = g * w
+        s = torch.linalg.vecdot(gw, x_hat).div_(x_hat.shape[-1]).unsqueeze(-1)
+        dx = torch.addcmul(gw, x_hat, s, value=-1).mul_(r) if ctx.needs_input_grad[0] else None
+        dw = None
+        if ctx.needs_input_grad[1]:
+            dw = torch.linalg.vecdot(g.transpose(1, 2), x_hat.transpose(1, 2)).unsqueeze(1)
+        return dx, dw, None
+
+
 class EnsembleNorm(nn.Module):
     """RMSNorm / LayerNorm over the last axis with a separate affine scale (and shift) per member."""
 
@@ -247,8 +272,11 @@ class EnsembleNorm(nn.Module):
         if self.kind == "none":
             return x
         m = x.shape[0]  # the first m members (all, unless the MLP was asked for fewer)
-        if self.kind == "rms":  # x * rsqrt(mean(x^2) + eps) * weight, the normalization in one fused kernel
-            return F.rms_norm(x, x.shape[-1:], eps=1e-6) * self.weight[:m]
+        if self.kind == "rms":  # x * rsqrt(mean(x^2) + eps) * weight
+            w = self.weight[:m]
+            if x.device.type == "cpu" and x.dtype == w.dtype and torch.is_grad_enabled():
+                return _EnsembleRMSNorm.apply(x, w, 1e-6)
+            return F.rms_norm(x, x.shape[-1:], eps=1e-6) * w  # the normalization in one fused kernel
         return F.layer_norm(x, x.shape[-1:], eps=1e-5) * self.weight[:m] + self.bias[:m]
 
 

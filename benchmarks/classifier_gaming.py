@@ -3,6 +3,13 @@ run's env; for every episode the classifier ended, what ground truth saw (ball t
 speed, finger contacts), and the camera frame of the first three false ones (/tmp/fool<N>.png).
 
     python benchmarks/classifier_gaming.py RUN_DIR [EPISODES]
+    python benchmarks/classifier_gaming.py RUN_DIR [EPISODES] --claim-lengths 3,5,10
+
+`--claim-lengths` lets the classifier end no episode: per episode, the step at which a claim of each length
+(positive frames in a row, gripper open, the grasp confirmation of the run) would have come, whether ground
+truth held at that step and the ball's speed, and the first step of a true success. It shows whether the
+false claims are premature ones (a ball that comes to rest on the goal a few steps later) and what a longer
+claim would change.
 """
 
 import argparse
@@ -25,6 +32,7 @@ def main(argv=None) -> list:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("run", help="run directory of a --reward classifier run (its checkpoint and config)")
     p.add_argument("episodes", type=int, nargs="?", default=20, help="policy episodes (seeds 20000..)")
+    p.add_argument("--claim-lengths", default="", help="e.g. 3,5,10: probe these claim lengths, end no episode")
     a = p.parse_args(argv)
     args = [a.run, a.episodes]
     run = load_run(args[0])
@@ -36,6 +44,14 @@ def main(argv=None) -> list:
         env.success_detector.classifier = SuccessClassifier.load(retrained)
     env.success_detector.review = None  # the policy's episodes here are not the run's claims
     claim_rates(Path(args[0]))
+    if a.claim_lengths:
+        try:
+            lengths = sorted({int(k) for k in a.claim_lengths.split(",")})
+        except ValueError:
+            p.error(f"--claim-lengths takes integers like 3,5,10, got {a.claim_lengths!r}")
+        if lengths[0] < 1:
+            p.error(f"--claim-lengths must be >= 1, got {a.claim_lengths!r}")
+        return claim_lengths(run, env, a.episodes, lengths)
     task, clf = env.task, env.success_detector.classifier
     rows = []
     for ep in range(int(args[1])):
@@ -63,6 +79,62 @@ def main(argv=None) -> list:
                 cv2.imwrite(f"/tmp/fool{len(rows)}.png", big)
     print(f"episodes: {args[1]}; ended by the classifier: {len(rows)}; truly successful: {sum(r[0] for r in rows)}")
     print("(true success, ball-goal xy m, ball z m, ball speed m/s, finger contacts):", rows)
+    return rows
+
+
+class ClaimProbe:
+    """Stands in for the run's `ClassifierSuccess` (same classifier, threshold and grasp confirmation) and
+    never ends an episode: it notes when a streak first reached each length and what ground truth said."""
+
+    def __init__(self, detector, lengths: list[int]):
+        self.detector, self.lengths = detector, lengths
+        self.reset()
+
+    def reset(self) -> None:
+        self.t, self.streak, self.since_held, self.first, self.first_true = 0, 0, None, {}, None
+
+    def check(self, env) -> None:
+        self.detector.check(env)
+
+    def __call__(self, env) -> bool:
+        det, clf = self.detector, self.detector.classifier
+        self.t += 1
+        held = env.world.held_reading() > 0.0
+        self.since_held = 0 if held else (None if self.since_held is None else self.since_held + 1)
+        confirmed = not det.confirm_window or (self.since_held is not None and self.since_held <= det.confirm_window)
+        frame, _ = env.world.camera(clf.camera, clf.frame_size).read()
+        wrist = env.world.camera("wrist", clf.image_size).read()[0] if clf.wrist else None
+        positive = float(clf.probability(clf.preprocess(frame, wrist))) > clf.threshold
+        self.streak = self.streak + 1 if positive and not env.gripper_closed and confirmed else 0
+        truth = bool(env.world.success())
+        if truth and self.first_true is None:
+            self.first_true = self.t
+        for k in self.lengths:
+            if self.streak >= k and k not in self.first:
+                self.first[k] = (self.t, truth, round(env.task.object_speed(0), 3))
+        return False
+
+
+def claim_lengths(run, env, episodes: int, lengths: list[int]) -> list[tuple]:
+    probe = ClaimProbe(env.success_detector, lengths)
+    env.success_detector = probe
+    rows = []
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=20000 + ep)
+        probe.reset()
+        while env.agents:
+            a_c, a_d = run.policy.act(obs["arm"], obs["gripper"], greedy_gripper=True)
+            obs, _, _, _, _ = env.step({"arm": a_c, "gripper": a_d})
+        rows.append((ep, probe.first_true, dict(probe.first)))
+    print("(episode, first step of a true success, {claim length: (step, true then, ball speed m/s)}):")
+    for r in rows:
+        if r[1] is not None or r[2]:
+            print("  ", r)
+    for k in lengths:
+        claims = [r[2][k] for r in rows if k in r[2]]
+        true = sum(c[1] for c in claims)
+        print(f"claim length {k}: {len(claims)} claims, {true} true at the claim, {len(claims) - true} false")
+    print(f"episodes with a true success at some step: {sum(r[1] is not None for r in rows)} of {episodes}")
     return rows
 
 

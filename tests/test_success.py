@@ -236,11 +236,18 @@ def test_classifier_gaming_reports_what_ended_a_classifier_runs_episodes(tmp_pat
     )
     rows = load_script("benchmarks/classifier_gaming.py").main([str(run), "2"])
     assert len(rows) == 2 and all(r[0] == 0 and r[1] > 0.05 for r in rows)  # ended at once, far from the goal
+    # --claim-lengths ends no episode: claims of 3 and 5 frames come at steps 3 and 5, all false
+    probe = load_script("benchmarks/classifier_gaming.py").main([str(run), "2", "--claim-lengths", "5,3"])
+    assert [r[2] for r in probe] == [{3: (3, False, r[2][3][2]), 5: (5, False, r[2][5][2])} for r in probe]
+    with pytest.raises(SystemExit):
+        load_script("benchmarks/classifier_gaming.py").main([str(run), "2", "--claim-lengths", "3,x"])
     # the default window: nothing was held, so the same classifier ends no episode
     harc_cli.main(
         ["--out", str(tmp_path / "held"), *SMALL_RUN_FLAGS, *flags, "--eval-every", "0", "--eval-episodes", "1"]
     )
     assert load_script("benchmarks/classifier_gaming.py").main([str(tmp_path / "held"), "2"]) == []
+    held = load_script("benchmarks/classifier_gaming.py").main([str(tmp_path / "held"), "1", "--claim-lengths", "3"])
+    assert held == [(0, None, {})]
 
 
 class _Held:

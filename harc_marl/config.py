@@ -261,6 +261,12 @@ class EnvConfig:
         "before (0: the picture alone)",
         limits="[0, inf)",
     )
+    claim_frames: int = _f(
+        3,
+        "reward classifier: positive frames in a row (gripper open) that make a success claim; a ball still "
+        "rolling onto the goal passes a short streak (classifier_gaming.py --claim-lengths)",
+        limits="[1, inf)",
+    )
     # docs/design.md §6: hard negatives from training itself (harc_marl/hil/claims.py)
     review_rate: float = _f(
         0.0,
@@ -459,6 +465,8 @@ def validate(cfg: RunConfig) -> None:
         )
     if e.review_rate and e.reward != "classifier":
         raise ValueError("review_rate reviews the success classifier's claims: it needs --reward classifier")
+    if e.claim_frames != EnvConfig.claim_frames and e.reward != "classifier":
+        raise ValueError("claim_frames counts the success classifier's frames: it needs --reward classifier")
     if e.review_rate and t.actors:
         raise ValueError(
             "review_rate with --actors: the claims are made in the actor processes and the classifier is "

@@ -152,6 +152,32 @@ def test_runs_before_version_5_ran_the_classifier_without_confirmation(tmp_path)
     assert success_detector(cfg).confirm_window == 0
 
 
+def test_claim_frames_reach_the_classifier_detector_and_need_a_classifier(tmp_path):
+    """claim_frames (3, as every run before it ran) is the detector's streak length; a run without the
+    classifier reward refuses it; a config without the field loads with 3."""
+    from harc_marl.config import validate
+    from tests.test_success import rigged
+    from trainers.common import success_detector
+
+    d = RunConfig().to_dict()
+    del d["env"]["claim_frames"]
+    assert RunConfig.from_dict(d).env.claim_frames == 3
+    cfg = RunConfig()
+    cfg.env.reward, cfg.env.classifier = "classifier", rigged(tmp_path / "c.pt", 1.0)
+    assert success_detector(cfg).consecutive == 3
+    cfg.env.claim_frames = 10
+    validate(cfg)
+    assert success_detector(cfg).consecutive == 10
+    plain = RunConfig()
+    plain.env.claim_frames = 10
+    with pytest.raises(ValueError, match="claim_frames .*needs --reward classifier"):
+        validate(plain)
+    plain.env.claim_frames = 0
+    plain.env.reward, plain.env.classifier = "classifier", cfg.env.classifier
+    with pytest.raises(ValueError, match="claim_frames"):
+        validate(plain)
+
+
 def test_runs_before_version_6_keep_the_repair_delay_they_ran_with():
     """Version 6 makes the operator's loss_patience a task default (0); an older config without the field
     ran the rule's 3 steps, and one with it keeps its number."""

@@ -193,6 +193,7 @@ REWARD_FIELDS = (
     "reward",
     "classifier",
     "confirm_window",
+    "claim_frames",
     "review_rate",
     "review_by",
     "retrain_every",
@@ -216,7 +217,9 @@ def success_detector(cfg: RunConfig, for_eval: bool = False):
     if e.review_rate and not for_eval:  # the training env's claims are reviewed (harc_marl/hil/claims.py)
         confirmer = TruthConfirmer() if e.review_by == "truth" else KeyConfirmer()
         review = ClaimReview(confirmer, e.review_rate, e.retrain_every, e.retrain_epochs, seed=cfg.train.seed + 7)
-    return make_detector(e.reward, e.classifier, confirm_window=e.confirm_window, review=review)
+    return make_detector(
+        e.reward, e.classifier, confirm_window=e.confirm_window, claim_frames=e.claim_frames, review=review
+    )
 
 
 VIDEO_RENDER_SIZE = (240, 320)  # the third-person camera of evaluation videos (--eval-video)

@@ -112,16 +112,21 @@ class HumanSuccess:
             self._listener.stop()
 
 
-def make_detector(reward: str, classifier: str = "", human_key: str = "s", confirm_window: int = 0, review=None):
-    """None for ground truth, else the detector of `reward` (`confirm_window`, `review`: `ClassifierSuccess`'s)."""
+def make_detector(
+    reward: str, classifier: str = "", human_key: str = "s", confirm_window: int = 0, claim_frames: int = 3, review=None
+):
+    """None for ground truth, else the detector of `reward` (`confirm_window`, `claim_frames` (its
+    `consecutive`), `review`: `ClassifierSuccess`'s)."""
     if reward not in REWARD_SOURCES:
         raise ValueError(f"reward must be one of {REWARD_SOURCES}, got {reward!r}")
     if reward == "classifier":
         if not classifier:
             raise ValueError("reward='classifier' needs classifier=<path> (python -m trainers.train_classifier)")
-        return ClassifierSuccess(classifier, confirm_window=confirm_window, review=review)
+        return ClassifierSuccess(classifier, claim_frames, confirm_window=confirm_window, review=review)
     if classifier:
         raise ValueError(f"classifier={classifier!r} is only used with reward='classifier' (got reward={reward!r})")
+    if claim_frames != 3:
+        raise ValueError(f"claim_frames={claim_frames} counts the classifier's frames: it needs reward='classifier'")
     if review is not None:
         raise ValueError("reviewing claims needs reward='classifier'")
     if reward == "human":

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # One run of the classifier-reward target (issue 25 item 1), resumable, one torch thread:
-#   run.sh truth|classifier SEED
+#   run.sh truth|classifier|classifier10 SEED
 # truth: ground-truth r_task; classifier: the success classifier with the grasp confirmation (window 20)
 # and every claim reviewed by ground truth (--review-rate 1), retrained every 20 labels. Same seed, env,
 # operator, demos and learner settings otherwise. From a worktree pinned at a commit ($REVIEW_WT).
@@ -16,7 +16,10 @@ if [ ! -f "$clf" ]; then
   "$py" -m trainers.train_classifier --env tennis_ball_pnp_v0 --out "$clf" || exit 1
 fi
 extra=()
-[ "$1" = classifier ] && extra=(--reward classifier --classifier "$clf" --review-rate 1 --retrain-every 20)
+review=(--reward classifier --classifier "$clf" --review-rate 1 --retrain-every 20)
+[ "$1" = classifier ] && extra=("${review[@]}")
+# classifier10: the same with a claim of 10 frames in a row (--claim-frames 10; from 2026-12-19, REVIEW_WT at 5b1f1a8 or later)
+[ "$1" = classifier10 ] && extra=("${review[@]}" --claim-frames 10)
 run="$out/$1/s$2"
 flags=(--env tennis_ball_pnp_v0 --steps 20000 --eval-every 5000 --seed "$2" --threads 1 --no-progress --out "$run")
 if [ -f "$run/eval.json" ]; then echo "$run finished"; exit 0; fi

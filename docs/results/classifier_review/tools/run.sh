@@ -18,7 +18,7 @@ fi
 extra=()
 review=(--reward classifier --classifier "$clf" --review-rate 1 --retrain-every 20)
 [ "$1" = classifier ] && extra=("${review[@]}")
-# classifier10: the same with a claim of 10 frames in a row (--claim-frames 10; from 2026-12-19, REVIEW_WT at 5b1f1a8 or later)
+# classifier10: the same with a claim of 10 frames in a row (--claim-frames 10; from 2026-12-19, REVIEW_WT at 500f8ff or later)
 [ "$1" = classifier10 ] && extra=("${review[@]}" --claim-frames 10)
 run="$out/$1/s$2"
 flags=(--env tennis_ball_pnp_v0 --steps 20000 --eval-every 5000 --seed "$2" --threads 1 --no-progress --out "$run")

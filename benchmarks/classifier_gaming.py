@@ -83,29 +83,25 @@ def main(argv=None) -> list:
 
 
 class ClaimProbe:
-    """Stands in for the run's `ClassifierSuccess` (same classifier, threshold and grasp confirmation) and
-    never ends an episode: it notes when a streak first reached each length and what ground truth said."""
+    """Stands in for the run's `ClassifierSuccess` (its classifier, threshold and grasp confirmation, read
+    by the detector itself) and never ends an episode: it notes when a confirmed streak of positive frames
+    first reached each length and what ground truth said then."""
 
     def __init__(self, detector, lengths: list[int]):
         self.detector, self.lengths = detector, lengths
         self.reset()
 
     def reset(self) -> None:
-        self.t, self.streak, self.since_held, self.first, self.first_true = 0, 0, None, {}, None
+        self.detector.reset()
+        self.t, self.streak, self.first, self.first_true = 0, 0, {}, None
 
     def check(self, env) -> None:
         self.detector.check(env)
 
     def __call__(self, env) -> bool:
-        det, clf = self.detector, self.detector.classifier
         self.t += 1
-        held = env.world.held_reading() > 0.0
-        self.since_held = 0 if held else (None if self.since_held is None else self.since_held + 1)
-        confirmed = not det.confirm_window or (self.since_held is not None and self.since_held <= det.confirm_window)
-        frame, _ = env.world.camera(clf.camera, clf.frame_size).read()
-        wrist = env.world.camera("wrist", clf.image_size).read()[0] if clf.wrist else None
-        positive = float(clf.probability(clf.preprocess(frame, wrist))) > clf.threshold
-        self.streak = self.streak + 1 if positive and not env.gripper_closed and confirmed else 0
+        positive, _ = self.detector.read(env)
+        self.streak = self.streak + 1 if positive and self.detector.confirmed() else 0
         truth = bool(env.world.success())
         if truth and self.first_true is None:
             self.first_true = self.t
@@ -120,8 +116,7 @@ def claim_lengths(run, env, episodes: int, lengths: list[int]) -> list[tuple]:
     env.success_detector = probe
     rows = []
     for ep in range(episodes):
-        obs, _ = env.reset(seed=20000 + ep)
-        probe.reset()
+        obs, _ = env.reset(seed=20000 + ep)  # resets the probe too
         while env.agents:
             a_c, a_d = run.policy.act(obs["arm"], obs["gripper"], greedy_gripper=True)
             obs, _, _, _, _ = env.step({"arm": a_c, "gripper": a_d})

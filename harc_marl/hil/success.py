@@ -53,10 +53,10 @@ class ClassifierSuccess:
     def reset(self) -> None:
         self.last_probability, self.streak, self.since_held = 0.0, 0, None
 
-    def __call__(self, env) -> bool:
+    def read(self, env):
+        """This step's reading: whether the frame is positive (P(success) over the threshold, the gripper
+        commanded open) and the classifier's input; counts the steps since the grasp reading was positive."""
         clf = self.classifier
-        if self.review is not None:
-            self.review.tick()
         if self.confirm_window:
             held = env.world.held_reading() > 0.0
             self.since_held = 0 if held else (None if self.since_held is None else self.since_held + 1)
@@ -64,7 +64,16 @@ class ClassifierSuccess:
         wrist = env.world.camera("wrist", clf.image_size).read()[0] if clf.wrist else None
         x = clf.preprocess(frame, wrist)
         self.last_probability = float(clf.probability(x))
-        positive = self.last_probability > clf.threshold and not env.gripper_closed
+        return self.last_probability > clf.threshold and not env.gripper_closed, x
+
+    def confirmed(self) -> bool:
+        """The robot's own state agrees: something was held within the last `confirm_window` steps."""
+        return not self.confirm_window or (self.since_held is not None and self.since_held <= self.confirm_window)
+
+    def __call__(self, env) -> bool:
+        if self.review is not None:
+            self.review.tick()
+        positive, x = self.read(env)
         self.streak = self.streak + 1 if positive else 0
         if self.streak < self.consecutive:
             return False
@@ -72,7 +81,7 @@ class ClassifierSuccess:
             self.claims += 1
             if self.review is not None:
                 self.review.claim(env, x)
-        if self.confirm_window and (self.since_held is None or self.since_held > self.confirm_window):
+        if not self.confirmed():
             if self.streak == self.consecutive:
                 self.refused += 1  # nothing was held just before: the picture alone does not count
             return False

@@ -156,9 +156,11 @@ def test_claim_frames_reach_the_classifier_detector_and_need_a_classifier(tmp_pa
     """claim_frames (3, as every run before it ran) is the detector's streak length; a run without the
     classifier reward refuses it; a config without the field loads with 3."""
     from harc_marl.config import validate
+    from harc_marl.hil.success import CLAIM_FRAMES
     from tests.test_success import rigged
     from trainers.common import success_detector
 
+    assert RunConfig().env.claim_frames == CLAIM_FRAMES == 3  # config.py imports nothing of the package
     d = RunConfig().to_dict()
     del d["env"]["claim_frames"]
     assert RunConfig.from_dict(d).env.claim_frames == 3

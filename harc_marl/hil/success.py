@@ -15,6 +15,7 @@ from __future__ import annotations
 import threading
 
 REWARD_SOURCES = ("sim", "classifier", "human")
+CLAIM_FRAMES = 3  # positive frames in a row that make a claim, unless a run asks for more (EnvConfig.claim_frames)
 
 
 class ClassifierSuccess:
@@ -25,7 +26,7 @@ class ClassifierSuccess:
     alone can be fooled by the policy (an empty gripper parked on the goal, a ball pushed there): those
     claims are refused and counted (`claims`, `refused`)."""
 
-    def __init__(self, path: str, consecutive: int = 3, confirm_window: int = 0, review=None):
+    def __init__(self, path: str, consecutive: int = CLAIM_FRAMES, confirm_window: int = 0, review=None):
         from harc_marl.hil.classifier import SuccessClassifier  # torch only where a classifier is used
 
         if consecutive < 1:
@@ -122,7 +123,12 @@ class HumanSuccess:
 
 
 def make_detector(
-    reward: str, classifier: str = "", human_key: str = "s", confirm_window: int = 0, claim_frames: int = 3, review=None
+    reward: str,
+    classifier: str = "",
+    human_key: str = "s",
+    confirm_window: int = 0,
+    claim_frames: int = CLAIM_FRAMES,
+    review=None,
 ):
     """None for ground truth, else the detector of `reward` (`confirm_window`, `claim_frames` (its
     `consecutive`), `review`: `ClassifierSuccess`'s)."""
@@ -134,7 +140,7 @@ def make_detector(
         return ClassifierSuccess(classifier, claim_frames, confirm_window=confirm_window, review=review)
     if classifier:
         raise ValueError(f"classifier={classifier!r} is only used with reward='classifier' (got reward={reward!r})")
-    if claim_frames != 3:
+    if claim_frames != CLAIM_FRAMES:
         raise ValueError(f"claim_frames={claim_frames} counts the classifier's frames: it needs reward='classifier'")
     if review is not None:
         raise ValueError("reviewing claims needs reward='classifier'")

@@ -180,6 +180,12 @@ VARIANTS: dict[str, Variant] = {
         "p_repair20 + UTD 4, actors as often as at UTD 2",
         True,
     ),
+    "p_r20_bf16": Variant(  # a precision change, not the same math: screened like any other change
+        ("harc",),
+        (*REPAIR20, "--critic-matmul", "bfloat16"),
+        "p_repair20 + the critics' hidden matmuls in bfloat16 (1.5-1.7x the learner here)",
+        True,
+    ),
     "p_r20_floor": Variant(
         ("harc",),
         (*REPAIR20, "--success-floor", "0.5", "--floor-patience", "5"),

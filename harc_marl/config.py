@@ -132,6 +132,11 @@ class AgentConfig:
     bf16_autocast: bool = _f(
         False, "bfloat16 autocast + channels-last for the conv encoders (fast on AMX CPUs, GPUs)", advanced=True
     )
+    critic_matmul: str = _f(
+        "float32",
+        "dtype of the critics' hidden-layer matmuls: bfloat16 rounds their inputs, keeps float32 products",
+        ("float32", "bfloat16"),
+    )
 
 
 @dataclass

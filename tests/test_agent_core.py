@@ -207,3 +207,47 @@ def test_ensemble_rms_norm_backward_is_autograds():
             assert torch.allclose(norm.weight.grad[:members], w_ref.grad, atol=1e-5)
             assert not norm.weight.grad[members:].any()  # members not asked for get no gradient
     norm.weight.requires_grad_(True)
+
+
+def test_critic_matmul_bfloat16_rounds_only_the_hidden_matmuls():
+    """critic_matmul='bfloat16': every critic's (and its target's) hidden layers multiply bfloat16-rounded
+    inputs, the output layers and parameters stay float32; values and gradients move by bfloat16's
+    rounding (not more, and not 0: the flag acts); checkpoints keep their keys. HIL-SERL's critics too."""
+    from harc_marl.agents import nets
+    from harc_marl.agents.core import AgentCore
+    from harc_marl.agents.methods import apply_presets
+
+    for method in ("harc", "hilserl"):
+        ref, low = (
+            AgentCore(STATE_SPEC, apply_presets(tiny_config(method=method, critic_matmul=m)))
+            for m in ("float32", "bfloat16")
+        )
+        low.load_state_dict(ref.state_dict())
+        assert list(low.state_dict()) == list(ref.state_dict())
+        mlps = [m for c in (low.critics, low.target_critics) for m in c.modules() if isinstance(m, nets.EnsembleMLP)]
+        assert mlps and all(m.l1.matmul_dtype == m.l2.matmul_dtype == torch.bfloat16 for m in mlps)
+        assert all(m.out.matmul_dtype is None for m in mlps)
+        assert all(m.l1.matmul_dtype is None for m in ref.critics.modules() if isinstance(m, nets.EnsembleMLP))
+        assert all(p.dtype == torch.float32 for p in low.parameters())
+    g = torch.Generator().manual_seed(0)
+    mlp = nets.EnsembleMLP(3, 40, 256, 3, "rms")
+    x = torch.randn(64, 40, generator=g)
+    up = torch.randn(3, 64, 3, generator=g)
+    outs, grads = [], []
+    for name in ("float32", "bfloat16"):
+        nets.set_matmul_dtype(mlp, name)
+        xi = x.clone().requires_grad_()
+        mlp.zero_grad()
+        y = mlp(xi)
+        y.backward(up)
+        assert y.dtype == torch.float32
+        outs.append(y.detach())
+        grads.append([xi.grad, *(p.grad.clone() for p in mlp.parameters())])
+    diff = (outs[1] - outs[0]).abs().max() / outs[0].abs().max()
+    assert 0 < diff < 2e-2
+    for a, b in zip(*grads, strict=True):
+        assert torch.nn.functional.cosine_similarity(a.flatten(), b.flatten(), dim=0) > 0.999
+    sub = mlp(x, members=2)  # the first members alone give the full call's values
+    assert torch.allclose(sub, mlp(x)[:2])
+    with pytest.raises(ValueError, match="critic matmul dtype"):
+        nets.set_matmul_dtype(mlp, "float16")

@@ -17,7 +17,7 @@ from harc_marl.agents.augment import random_shift
 from harc_marl.agents.base import CLOSE, OPEN, AgentSpec, NonFiniteLossError, frozen, resolve_device, to_torch
 from harc_marl.agents.batch import Features, LossBatch
 from harc_marl.agents.methods import make_method
-from harc_marl.agents.nets import ObservationEncoder, Temperature
+from harc_marl.agents.nets import ObservationEncoder, Temperature, set_matmul_dtype
 from harc_marl.agents.policy import build_actor_side
 from harc_marl.config import AgentConfig
 
@@ -38,6 +38,7 @@ class AgentCore(nn.Module):
             actor_side["gripper"],
         )
         self.critics = self.method.build_critics(spec, cfg, self.encoder)  # ModuleDict
+        set_matmul_dtype(self.critics, cfg.critic_matmul)  # before the targets copy it
         self.alpha_c = Temperature(cfg.init_alpha_c)
         self.alpha_d = Temperature(cfg.init_alpha_d)
         self.target_encoder = copy.deepcopy(self.encoder).requires_grad_(False)

@@ -223,13 +223,39 @@ class EnsembleLinear(nn.Module):
         bound = 1.0 / math.sqrt(in_dim)
         self.weight = nn.Parameter(torch.empty(members, in_dim, out_dim).uniform_(-bound, bound))
         self.bias = nn.Parameter(torch.empty(members, 1, out_dim).uniform_(-bound, bound))
+        self.matmul_dtype: torch.dtype | None = None  # None: the parameters' dtype (`set_matmul_dtype`)
 
     def forward(self, x: torch.Tensor, members: int | None = None) -> torch.Tensor:
         """`members`: only the first that many members (their outputs are the same as in a full call)."""
         w, b = (self.weight, self.bias) if members is None else (self.weight[:members], self.bias[:members])
         if x.dim() == 2:
             x = x.unsqueeze(0).expand(w.shape[0], -1, -1)
+        if self.matmul_dtype is not None and self.matmul_dtype != x.dtype:
+            return _LowPrecisionBmm.apply(x, w, b, self.matmul_dtype)
         return torch.baddbmm(b, x, w)
+
+
+class _LowPrecisionBmm(torch.autograd.Function):
+    """x @ w + b with x, w (and, in the backward, the output's gradient) rounded to a lower dtype and
+    each product returned in x's dtype: the forward and both backward matmuls at the low dtype's rate.
+    The backward multiplies by a contiguous transposed copy of w (a transposed operand runs at half the
+    rate here)."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor, w: torch.Tensor, b: torch.Tensor, low: torch.dtype) -> torch.Tensor:
+        xl, wl = x.to(low), w.to(low)
+        ctx.save_for_backward(xl, wl)
+        ctx.out_dtype = x.dtype
+        return torch.bmm(xl, wl).to(x.dtype).add_(b)
+
+    @staticmethod
+    def backward(ctx, g: torch.Tensor):
+        xl, wl = ctx.saved_tensors
+        gl, dt = g.to(xl.dtype), ctx.out_dtype
+        dx = torch.bmm(gl, wl.transpose(1, 2).contiguous()).to(dt) if ctx.needs_input_grad[0] else None
+        dw = torch.bmm(xl.transpose(1, 2), gl).to(dt) if ctx.needs_input_grad[1] else None
+        db = g.sum(1, keepdim=True) if ctx.needs_input_grad[2] else None
+        return dx, dw, db, None
 
 
 class _EnsembleRMSNorm(torch.autograd.Function):
@@ -302,6 +328,22 @@ class EnsembleMLP(nn.Module):
         x = tanh(self.n1(self.l1(x, members)))
         x = tanh(self.n2(self.l2(x, members)))
         return self.out(x, members)
+
+
+MATMUL_DTYPES = {"float32": None, "bfloat16": torch.bfloat16}
+
+
+def set_matmul_dtype(module: nn.Module, name: str) -> None:
+    """The hidden layers' matmuls of every `EnsembleMLP` in `module` in `name` (docs/design.md §7):
+    "bfloat16" rounds their inputs (activations, weights; gradients in the backward) to bfloat16 and
+    returns the products in float32, ~5x the float32 matmul rate on this machine's AVX-512 BF16 CPU
+    (and tensor cores on a GPU). Parameters, the optimizer, normalization, activations and each MLP's
+    output layer (the values themselves) stay float32. "float32": torch's float32 matmuls."""
+    if name not in MATMUL_DTYPES:
+        raise ValueError(f"critic matmul dtype must be one of {sorted(MATMUL_DTYPES)}, got {name!r}")
+    for m in module.modules():
+        if isinstance(m, EnsembleMLP):
+            m.l1.matmul_dtype = m.l2.matmul_dtype = MATMUL_DTYPES[name]
 
 
 class Critic(nn.Module):

@@ -15,12 +15,22 @@ falls as the policy improves (0 for the expert: it never takes over from progres
     python benchmarks/operator_success.py                       # every task, the default (stage) rule
     python benchmarks/operator_success.py --env block_relocation_v0 --release steps --takeover 20 40
     python benchmarks/operator_success.py --env block_relocation_v0 --policy early_release --loss-patience 3 20
+
+`--run RUN_DIR ...` adds a trained run's own policy (its checkpoint's actors, acting as in its training:
+arm sampled, the gripper as `gripper_collect` says) on the run's env: the operator's rule against the
+policy whose training data it shaped, e.g. a block run at 30k whose assisted success fell with the
+policy's share, under other rules, without training again:
+
+    python benchmarks/operator_success.py --run runs/block-s0 --deadline 0 100 --patience 0 10
 """
 
 from __future__ import annotations
 
 import argparse
 import itertools
+import json
+import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -48,11 +58,36 @@ def _policy_action(policy: str, expert, rng: np.random.Generator, drift: np.ndar
     return {"arm": rng.uniform(-1, 1, 6).astype(np.float32), "gripper": int(rng.integers(3))}
 
 
-def assisted_episodes(env_id: str, policy: str, rule: OperatorConfig, episodes: int, seed: int = 0) -> dict:
-    """Success rate and operator share of `episodes` seeded episodes of `policy` under the scripted operator."""
-    if policy not in POLICIES:
+def run_policy(run_dir, seed: int):
+    """A trained run's env and its policy as it acts in training: `act(obs) -> action`."""
+    from harc_marl.runtime.trainer import load_run  # torch and the learner only when a run is asked for
+    from trainers.common import make_env
+
+    run = load_run(run_dir)
+    if run.cfg.env.backend != "sim":
+        raise SystemExit(f"{run_dir}: the scripted operator needs the sim (backend {run.cfg.env.backend!r})")
+    run.policy.seed(seed)
+    greedy = run.cfg.agent.gripper_collect == "greedy"
+
+    def act(obs: dict) -> dict:
+        a_c, a_d = run.policy.act(obs["arm"], obs["gripper"], greedy_gripper=greedy)
+        return {"arm": a_c, "gripper": a_d}
+
+    return make_env(run.cfg), act
+
+
+def assisted_episodes(
+    env_id: str, policy: str, rule: OperatorConfig, episodes: int, seed: int = 0, run_dir=None
+) -> dict:
+    """Success rate and operator share of `episodes` seeded episodes of `policy` under the scripted operator
+    (with `run_dir`: that run's policy on its env; `env_id` and `policy` are then only labels)."""
+    run_act = None
+    if run_dir is not None:
+        env, run_act = run_policy(run_dir, seed)
+    elif policy not in POLICIES:
         raise ValueError(f"unknown policy {policy!r}; known: {', '.join(POLICIES)}")
-    env = envs.make(env_id, obs_mode="state")
+    else:
+        env = envs.make(env_id, obs_mode="state")
     rule = with_task_defaults(rule, env.operator_defaults)
     operator = ScriptedOperator(envs.make_expert(env), rule, max_steps=env.max_cycles)
     own_expert = envs.make_expert(env)  # the policy's own copy (its wait counter is its own)
@@ -67,7 +102,7 @@ def assisted_episodes(env_id: str, policy: str, rule: OperatorConfig, episodes: 
         def act(obs, info, drift=drift, intervened=intervened):
             action = operator.act(info)
             if action is None:
-                return _policy_action(policy, own_expert, rng, drift, info)
+                return run_act(obs) if run_act else _policy_action(policy, own_expert, rng, drift, info)
             intervened[0] += 1
             return action
 
@@ -100,20 +135,32 @@ def main(argv=None) -> list[dict]:
     )
     p.add_argument("--deadline", nargs="*", type=int, default=[default.deadline], help="end takeovers (0: none)")
     p.add_argument("--episodes", type=int, default=20, help="seeded episodes per setting (seeds 0..N-1)")
+    p.add_argument(
+        "--run", nargs="*", default=[], metavar="RUN_DIR", help="trained runs whose policies to measure (their envs)"
+    )
     args = p.parse_args(argv)
+    measured = [(env_id, policy, None) for env_id in args.env for policy in args.policy]
+    if args.run:  # the runs' policies; the built-in ones only where --policy names them
+        given = argv if argv is not None else sys.argv[1:]
+        measured = [m for m in measured if "--policy" in given]
+        for run_dir in args.run:
+            if not (Path(run_dir) / "checkpoint.pt").is_file():
+                p.error(f"--run {run_dir}: no checkpoint.pt there (a run folder of trainers.harc / trainers.hilserl)")
+            cfg = json.loads((Path(run_dir) / "config.json").read_text())
+            measured.append((cfg["train"]["env"], f"run:{run_dir}", run_dir))
     rows = []
     print(
         "| env | policy | release | takeover | patience | loss patience | deadline | success | operator share "
         "| episode steps |\n|---|---|---|---|---|---|---|---|---|---|"
     )
-    settings = itertools.product(
-        args.env, args.release, args.takeover, args.patience, args.loss_patience, args.deadline, args.policy
-    )
-    for env_id, release, takeover, patience, loss_patience, deadline, policy in settings:
+    settings = itertools.product(args.release, args.takeover, args.patience, args.loss_patience, args.deadline)
+    for (release, takeover, patience, loss_patience, deadline), (env_id, policy, run_dir) in itertools.product(
+        settings, measured
+    ):
         rule = OperatorConfig(
             patience=patience, takeover=takeover, release=release, loss_patience=loss_patience, deadline=deadline
         )
-        r = assisted_episodes(env_id, policy, rule, args.episodes)
+        r = assisted_episodes(env_id, policy, rule, args.episodes, run_dir=run_dir)
         rows.append({"env": env_id, "policy": policy, "release": release, **r})
         print(
             f"| `{env_id}` | {policy} | {release} | {r['takeover']} | {r['patience']} | {r['loss_patience']} | "

@@ -582,6 +582,35 @@ def test_operator_success_measures_what_the_rule_alone_achieves(capsys):
     assert bench.targets_line(rows).endswith("all met")
 
 
+def test_operator_success_measures_a_trained_runs_policy(tmp_path, capsys):
+    """--run: the run's own policy (as it acts in training) on the run's env under each operator rule."""
+    from harc_marl.runtime.trainer import load_run
+
+    bench = _benchmark("operator_success")
+    run = tmp_path / "run"
+    flags = ["--steps", "40", "--num-demos", "1", "--eval-every", "0", "--eval-episodes", "1"]
+    harc_cli.main(["--out", str(run), *SMALL_RUN_FLAGS, *flags, "--training-starts", "20"])
+    env, act = bench.run_policy(run, seed=5)
+    obs, _ = env.reset(seed=0)
+    ref = load_run(run).policy
+    ref.seed(5)
+    a_c, a_d = ref.act(obs["arm"], obs["gripper"])
+    action = act(obs)
+    assert np.array_equal(action["arm"], a_c) and action["gripper"] == a_d
+    env.close()
+    rows = bench.main(["--run", str(run), "--episodes", "1", "--patience", "10000", "--deadline", "0", "10000"])
+    assert [(r["env"], r["policy"], r["deadline"]) for r in rows] == [
+        ("tennis_ball_pnp_v0", f"run:{run}", 0),
+        ("tennis_ball_pnp_v0", f"run:{run}", 10_000),
+    ]
+    assert rows[0]["intervention_rate"] == 0.0  # the policy alone: the operator never lost patience
+    assert rows[1]["intervention_rate"] == 1.0 and rows[1]["success_rate"] == 1.0  # the operator's every step
+    assert f"run:{run}" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        bench.main(["--run", str(tmp_path)])
+    assert "no checkpoint.pt there" in capsys.readouterr().err
+
+
 def test_compare_summary_gives_the_change_relative_to_hilserl():
     compare = _benchmark("compare_hilserl")
 

@@ -186,6 +186,12 @@ VARIANTS: dict[str, Variant] = {
         "p_repair20 + the critics' hidden matmuls in bfloat16 (1.5-1.7x the learner here)",
         True,
     ),
+    "p_r20_ens4_bf16": Variant(  # the combination, if both single changes hold on three seeds
+        ("harc",),
+        (*REPAIR20, "--ensemble-size", "4", "--target-subset", "2", "--critic-matmul", "bfloat16"),
+        "p_r20_ens4 with the critics' hidden matmuls in bfloat16",
+        True,
+    ),
     "p_r20_floor": Variant(
         ("harc",),
         (*REPAIR20, "--success-floor", "0.5", "--floor-patience", "5"),

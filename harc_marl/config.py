@@ -267,9 +267,9 @@ class EnvConfig:
         limits="[0, inf)",
     )
     claim_frames: int = _f(
-        3,
+        10,
         "reward classifier: positive frames in a row (gripper open) that make a success claim; a ball still "
-        "rolling onto the goal passes a short streak (classifier_gaming.py --claim-lengths)",
+        "rolling onto the goal passes a short streak (classifier_gaming.py --claim-lengths; 3 before version 7)",
         limits="[1, inf)",
     )
     # docs/design.md §6: hard negatives from training itself (harc_marl/hil/claims.py)
@@ -296,8 +296,10 @@ class EnvConfig:
 # agent's `critic` field (the method names its critic: harc_joint, harc_joint_no_hra); 4 moves the joint
 # critic's own choices from agent fields into `agent.joint` (agents/harc_joint.py `JointOptions`); 5 adds the
 # classifier's `confirm_window` (older runs ran without it: 0); 6 makes the operator's `loss_patience` a
-# task default (0; every older run that had the field wrote its number, the rule before it used 3).
-CONFIG_VERSION = 6
+# task default (0; every older run that had the field wrote its number, the rule before it used 3); 7 makes
+# the classifier's `claim_frames` 10 (older classifier runs claimed after 3; the field means nothing without
+# the classifier reward, where older files' 3 is dropped).
+CONFIG_VERSION = 7
 
 # The agent fields version 4 moved into `agent.joint`, with the defaults they had (a value equal to its
 # default is dropped: the joint dict holds only what differs).
@@ -376,6 +378,11 @@ class RunConfig:
             agent = _migrate_agent(agent)
         if version < 5:
             env.setdefault("confirm_window", 0)
+        if version < 7:  # the 3-frame claim every older classifier run made; meaningless for the others
+            if env.get("reward", "sim") == "classifier":
+                env.setdefault("claim_frames", 3)
+            else:
+                env.pop("claim_frames", None)
         operator = dict(d["operator"])
         if version < 6:
             operator.setdefault("loss_patience", 3)

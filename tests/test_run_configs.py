@@ -153,25 +153,33 @@ def test_runs_before_version_5_ran_the_classifier_without_confirmation(tmp_path)
 
 
 def test_claim_frames_reach_the_classifier_detector_and_need_a_classifier(tmp_path):
-    """claim_frames (3, as every run before it ran) is the detector's streak length; a run without the
-    classifier reward refuses it; a config without the field loads with 3."""
+    """claim_frames (10; 3 before config version 7) is the detector's streak length; a run without the
+    classifier reward refuses another; an older classifier config without the field loads with the 3 it
+    ran with, an older sim-reward one (which wrote 3, meaningless there) with the default."""
     from harc_marl.config import validate
     from harc_marl.hil.success import CLAIM_FRAMES
     from tests.test_success import rigged
     from trainers.common import success_detector
 
-    assert RunConfig().env.claim_frames == CLAIM_FRAMES == 3  # config.py imports nothing of the package
-    d = RunConfig().to_dict()
-    del d["env"]["claim_frames"]
-    assert RunConfig.from_dict(d).env.claim_frames == 3
+    assert RunConfig().env.claim_frames == CLAIM_FRAMES == 10  # config.py imports nothing of the package
     cfg = RunConfig()
     cfg.env.reward, cfg.env.classifier = "classifier", rigged(tmp_path / "c.pt", 1.0)
-    assert success_detector(cfg).consecutive == 3
-    cfg.env.claim_frames = 10
-    validate(cfg)
+    d = {**cfg.to_dict(), "version": 6}
+    del d["env"]["claim_frames"]
+    assert RunConfig.from_dict(d).env.claim_frames == 3
+    d["env"]["claim_frames"] = 5
+    assert RunConfig.from_dict(d).env.claim_frames == 5
+    d = {**RunConfig().to_dict(), "version": 6}
+    d["env"]["claim_frames"] = 3  # what a version-6 sim run wrote
+    validate(old := RunConfig.from_dict(d))
+    assert old.env.claim_frames == 10
+    assert RunConfig.from_dict(RunConfig().to_dict()).env.claim_frames == 10
     assert success_detector(cfg).consecutive == 10
+    cfg.env.claim_frames = 3
+    validate(cfg)
+    assert success_detector(cfg).consecutive == 3
     plain = RunConfig()
-    plain.env.claim_frames = 10
+    plain.env.claim_frames = 3
     with pytest.raises(ValueError, match="claim_frames .*needs --reward classifier"):
         validate(plain)
     plain.env.claim_frames = 0

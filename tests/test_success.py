@@ -15,7 +15,7 @@ from harc_marl.cli import load_script
 from harc_marl.data import checkpoint
 from harc_marl.hil.claims import ClaimReview, KeyConfirmer, load_training_frames, save_training_frames
 from harc_marl.hil.classifier import SuccessClassifier, SuccessNet, train_classifier
-from harc_marl.hil.success import ClassifierSuccess, HumanSuccess, make_detector
+from harc_marl.hil.success import CLAIM_FRAMES, ClassifierSuccess, HumanSuccess, make_detector
 from harc_marl.runtime.metrics import read_jsonl
 from tests.agent_fixtures import SMALL_RUN_FLAGS
 from trainers import harc as harc_cli
@@ -74,14 +74,14 @@ def test_classifier_learns_and_round_trips_with_weights_only(tmp_path):
 def test_the_classifier_gives_r_task_and_ends_the_episode(tmp_path):
     always = envs.make("tennis_ball_pnp_v0", obs_mode="state", success=ClassifierSuccess(rigged(tmp_path / "a.pt", 10)))
     always.reset(seed=0)
-    for _ in range(2):  # success needs 3 positive frames in a row
+    for _ in range(CLAIM_FRAMES - 1):  # success needs CLAIM_FRAMES (10) positive frames in a row
         _, _, terms, _, _ = always.step({"arm": np.zeros(6, np.float32), **STAY})
         assert not terms["arm"]
     _, rewards, terms, _, infos = always.step({"arm": np.zeros(6, np.float32), **STAY})
     assert terms["arm"] and infos["arm"]["reward_task"] == 1.0 and infos["arm"]["true_success"] == 0.0
     assert not always.agents
     always.reset(seed=1)  # ... and the gripper commanded open: a closed gripper holds the object
-    for _ in range(5):
+    for _ in range(CLAIM_FRAMES + 2):
         _, _, terms, _, _ = always.step({"arm": np.zeros(6, np.float32), "gripper": np.int64(2)})
         assert not terms["arm"]
     never = envs.make("tennis_ball_pnp_v0", obs_mode="state", success=ClassifierSuccess(rigged(tmp_path / "n.pt", -10)))
@@ -270,7 +270,7 @@ def test_a_classifier_success_needs_the_grasp_reading_just_before(tmp_path):
     zero = {"arm": np.zeros(6, np.float32), **STAY}
 
     def steps_to_success(readings, window=5, steps=12):
-        detector = ClassifierSuccess(path, confirm_window=window)
+        detector = ClassifierSuccess(path, 3, confirm_window=window)  # a 3-frame claim
         env = envs.make("tennis_ball_pnp_v0", obs_mode="state", success=detector)
         env.reset(seed=0)
         env.world = _Held(env.world, readings)
@@ -424,7 +424,17 @@ def test_a_classifier_run_reviews_its_claims_retrains_and_resumes_exactly(tmp_pa
     clf = rigged(tmp_path / "always.pt", 10)  # every claim is false: the ball is never on the goal at once
     rng = np.random.default_rng(0)
     save_training_frames(clf, *squares(200, rng))
-    flags = [*SMALL_RUN_FLAGS, "--reward", "classifier", "--classifier", clf, "--confirm-window", "0"]
+    flags = [
+        *SMALL_RUN_FLAGS,
+        "--reward",
+        "classifier",
+        "--classifier",
+        clf,
+        "--confirm-window",
+        "0",
+        "--claim-frames",
+        "3",
+    ]
     flags += ["--num-demos", "0", "--review-rate", "1", "--retrain-every", "2", "--eval-every", "0"]
     flags += ["--eval-episodes", "1", "--checkpoint-every", "0", "--log-every", "0", "--training-starts", "20"]
     straight, split = tmp_path / "straight", tmp_path / "split"

@@ -15,7 +15,7 @@ from __future__ import annotations
 import threading
 
 REWARD_SOURCES = ("sim", "classifier", "human")
-CLAIM_FRAMES = 3  # positive frames in a row that make a claim, unless a run asks for more (EnvConfig.claim_frames)
+CLAIM_FRAMES = 10  # positive frames in a row that make a claim (EnvConfig.claim_frames; 3 before config version 7)
 
 
 class ClassifierSuccess:

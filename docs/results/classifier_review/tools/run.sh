@@ -18,6 +18,8 @@ fi
 extra=()
 review=(--reward classifier --classifier "$clf" --review-rate 1 --retrain-every 20)
 [ "$1" = classifier ] && extra=("${review[@]}")
+# the 3-frame claim, written out where the worktree knows the flag (its default from config version 7 is 10)
+[ "$1" = classifier ] && grep -q claim_frames "$wt/harc_marl/config.py" && extra+=(--claim-frames 3)
 # classifier10: the same with a claim of 10 frames in a row (--claim-frames 10; from 2026-12-19, REVIEW_WT at 500f8ff or later)
 [ "$1" = classifier10 ] && extra=("${review[@]}" --claim-frames 10)
 run="$out/$1/s$2"

@@ -144,6 +144,9 @@ VARIANTS: dict[str, Variant] = {
         ("harc",), ("--success-floor", "0.5", "--floor-patience", "5"), "operator: patience 5 below 50 % success", True
     ),
     "p_deadline": Variant(("harc",), ("--deadline", "100"), "operator: finishes the last 100 steps", True),
+    "p_pat5": Variant(  # from operator_success.py --run on p_deadline's block policy at 30k (0.62 -> 0.88)
+        ("harc",), ("--patience", "5"), "operator: takes over after 5 steps without progress", True
+    ),
     "p_guard": Variant(
         ("harc",), ("--guard-release",), "operator: keeps the gripper closed off the goal (failure_modes.py)", True
     ),

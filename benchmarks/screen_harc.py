@@ -147,6 +147,12 @@ VARIANTS: dict[str, Variant] = {
     "p_pat5": Variant(  # from operator_success.py --run on p_deadline's block policy at 30k (0.62 -> 0.88)
         ("harc",), ("--patience", "5"), "operator: takes over after 5 steps without progress", True
     ),
+    "p_floor80": Variant(  # p_pat5 only while needed: patience 5 takes 40 % of the expert's own steps on block
+        ("harc",),
+        ("--success-floor", "0.8", "--floor-patience", "5"),
+        "operator: patience 5 while fewer than 80 % of the last 20 episodes succeeded",
+        True,
+    ),
     "p_guard": Variant(
         ("harc",), ("--guard-release",), "operator: keeps the gripper closed off the goal (failure_modes.py)", True
     ),

@@ -29,7 +29,6 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -125,7 +124,9 @@ def assisted_episodes(
 def main(argv=None) -> list[dict]:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--env", nargs="*", default=list(envs.ENV_IDS), help="env ids (default: all)")
-    p.add_argument("--policy", nargs="*", default=list(POLICIES), choices=POLICIES, help="policies (default: all)")
+    p.add_argument(
+        "--policy", nargs="*", default=None, choices=POLICIES, help="policies (default: all; with --run: none)"
+    )
     p.add_argument("--release", nargs="*", default=["stage"], choices=["stage", "steps"], help="hand-back rules")
     p.add_argument("--takeover", nargs="*", type=int, default=[0], help="takeover lengths (0: the task's default)")
     p.add_argument("--patience", nargs="*", type=int, default=[0], help="patience values (0: the task's default)")
@@ -139,15 +140,13 @@ def main(argv=None) -> list[dict]:
         "--run", nargs="*", default=[], metavar="RUN_DIR", help="trained runs whose policies to measure (their envs)"
     )
     args = p.parse_args(argv)
-    measured = [(env_id, policy, None) for env_id in args.env for policy in args.policy]
-    if args.run:  # the runs' policies; the built-in ones only where --policy names them
-        given = argv if argv is not None else sys.argv[1:]
-        measured = [m for m in measured if "--policy" in given]
-        for run_dir in args.run:
-            if not (Path(run_dir) / "checkpoint.pt").is_file():
-                p.error(f"--run {run_dir}: no checkpoint.pt there (a run folder of trainers.harc / trainers.hilserl)")
-            cfg = json.loads((Path(run_dir) / "config.json").read_text())
-            measured.append((cfg["train"]["env"], f"run:{run_dir}", run_dir))
+    policies = args.policy if args.policy is not None else ([] if args.run else list(POLICIES))
+    measured = [(env_id, policy, None) for env_id in args.env for policy in policies]
+    for run_dir in args.run:  # the runs' policies, each on its own env
+        if not (Path(run_dir) / "checkpoint.pt").is_file():
+            p.error(f"--run {run_dir}: no checkpoint.pt there (a run folder of trainers.harc / trainers.hilserl)")
+        cfg = json.loads((Path(run_dir) / "config.json").read_text())
+        measured.append((cfg["train"]["env"], f"run:{run_dir}", run_dir))
     rows = []
     print(
         "| env | policy | release | takeover | patience | loss patience | deadline | success | operator share "

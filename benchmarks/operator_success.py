@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 from pathlib import Path
 
 import numpy as np
@@ -57,14 +56,11 @@ def _policy_action(policy: str, expert, rng: np.random.Generator, drift: np.ndar
     return {"arm": rng.uniform(-1, 1, 6).astype(np.float32), "gripper": int(rng.integers(3))}
 
 
-def run_policy(run_dir, seed: int):
-    """A trained run's env and its policy as it acts in training: `act(obs) -> action`."""
-    from harc_marl.runtime.trainer import load_run  # torch and the learner only when a run is asked for
-    from trainers.common import make_env
+def run_policy(run, seed: int):
+    """A trained run's (`trainer.load_run`) env and its policy as it acts in training, its sampling
+    stream seeded with `seed`: `act(obs) -> action`."""
+    from trainers.common import make_env  # torch and the learner only when a run is asked for
 
-    run = load_run(run_dir)
-    if run.cfg.env.backend != "sim":
-        raise SystemExit(f"{run_dir}: the scripted operator needs the sim (backend {run.cfg.env.backend!r})")
     run.policy.seed(seed)
     greedy = run.cfg.agent.gripper_collect == "greedy"
 
@@ -75,14 +71,12 @@ def run_policy(run_dir, seed: int):
     return make_env(run.cfg), act
 
 
-def assisted_episodes(
-    env_id: str, policy: str, rule: OperatorConfig, episodes: int, seed: int = 0, run_dir=None
-) -> dict:
+def assisted_episodes(env_id: str, policy: str, rule: OperatorConfig, episodes: int, seed: int = 0, run=None) -> dict:
     """Success rate and operator share of `episodes` seeded episodes of `policy` under the scripted operator
-    (with `run_dir`: that run's policy on its env; `env_id` and `policy` are then only labels)."""
+    (with `run`, a loaded run: its policy on its env; `env_id` and `policy` are then only labels)."""
     run_act = None
-    if run_dir is not None:
-        env, run_act = run_policy(run_dir, seed)
+    if run is not None:
+        env, run_act = run_policy(run, seed)
     elif policy not in POLICIES:
         raise ValueError(f"unknown policy {policy!r}; known: {', '.join(POLICIES)}")
     else:
@@ -142,24 +136,28 @@ def main(argv=None) -> list[dict]:
     args = p.parse_args(argv)
     policies = args.policy if args.policy is not None else ([] if args.run else list(POLICIES))
     measured = [(env_id, policy, None) for env_id in args.env for policy in policies]
-    for run_dir in args.run:  # the runs' policies, each on its own env
+    for run_dir in args.run:  # the runs' policies, each on its own env, loaded once
         if not (Path(run_dir) / "checkpoint.pt").is_file():
             p.error(f"--run {run_dir}: no checkpoint.pt there (a run folder of trainers.harc / trainers.hilserl)")
-        cfg = json.loads((Path(run_dir) / "config.json").read_text())
-        measured.append((cfg["train"]["env"], f"run:{run_dir}", run_dir))
+        from harc_marl.runtime.trainer import load_run  # torch and the learner only when a run is asked for
+
+        run = load_run(run_dir)
+        if run.cfg.env.backend != "sim":
+            p.error(f"--run {run_dir}: the scripted operator needs the sim (backend {run.cfg.env.backend!r})")
+        measured.append((run.cfg.train.env, f"run:{run_dir}", run))
     rows = []
     print(
         "| env | policy | release | takeover | patience | loss patience | deadline | success | operator share "
         "| episode steps |\n|---|---|---|---|---|---|---|---|---|---|"
     )
     settings = itertools.product(args.release, args.takeover, args.patience, args.loss_patience, args.deadline)
-    for (release, takeover, patience, loss_patience, deadline), (env_id, policy, run_dir) in itertools.product(
+    for (release, takeover, patience, loss_patience, deadline), (env_id, policy, run) in itertools.product(
         settings, measured
     ):
         rule = OperatorConfig(
             patience=patience, takeover=takeover, release=release, loss_patience=loss_patience, deadline=deadline
         )
-        r = assisted_episodes(env_id, policy, rule, args.episodes, run_dir=run_dir)
+        r = assisted_episodes(env_id, policy, rule, args.episodes, run=run)
         rows.append({"env": env_id, "policy": policy, "release": release, **r})
         print(
             f"| `{env_id}` | {policy} | {release} | {r['takeover']} | {r['patience']} | {r['loss_patience']} | "

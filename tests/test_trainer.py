@@ -590,7 +590,7 @@ def test_operator_success_measures_a_trained_runs_policy(tmp_path, capsys):
     run = tmp_path / "run"
     flags = ["--steps", "40", "--num-demos", "1", "--eval-every", "0", "--eval-episodes", "1"]
     harc_cli.main(["--out", str(run), *SMALL_RUN_FLAGS, *flags, "--training-starts", "20"])
-    env, act = bench.run_policy(run, seed=5)
+    env, act = bench.run_policy(load_run(run), seed=5)
     obs, _ = env.reset(seed=0)
     ref = load_run(run).policy
     ref.seed(5)

@@ -241,7 +241,8 @@ def run_summary(run: Path) -> dict | None:
         return None
     recs = read_jsonl(run / "metrics.jsonl")
     evals = [r for r in recs if r["kind"] == "eval"]
-    last = [r for r in recs if r["kind"] == "episode"][-20:]
+    episodes = [r for r in recs if r["kind"] == "episode"]
+    last = episodes[-20:]
     learner = ([r for r in recs if r["kind"] == "learner"] or [{}])[-1]
     final = evals[-1] if evals else {}
     return {
@@ -254,12 +255,26 @@ def run_summary(run: Path) -> dict | None:
         "last_two": float(np.mean([r["success_rate"] for r in evals[-2:]])) if len(evals) >= 2 else None,
         "finished": (run / "eval.json").exists(),
         "train_success": float(np.mean([e["success"] for e in last])) if last else None,
+        # operator-assisted training success of the episodes ending in each 5k window (block's test: >= 0.8)
+        "train_windows": window_means(episodes, "success"),
         "operator_share": float(np.mean([e["intervention_rate"] for e in last])) if last else None,
         "q_grasp_plus_phi": learner.get("bound/q_grasp_plus_phi"),
         "demo_start_value": learner.get("value/demo_start_task"),
         "outcomes": {k.split("/", 1)[1]: v for k, v in final.items() if k.startswith("outcome/")},
         "failures": {k.split("/", 1)[1]: v for k, v in final.items() if k.startswith("failure/") and v},
     }
+
+
+def window_means(episodes: list[dict], key: str, window: int = 5000) -> list[float | None]:
+    """The mean of `key` over the episodes ending in each `window` env steps (None: no episode ended there)."""
+    if not episodes:
+        return []
+    sums = np.zeros(int(max(e["step"] - 1 for e in episodes)) // window + 1)
+    counts = np.zeros_like(sums)
+    for e in episodes:
+        sums[(e["step"] - 1) // window] += e[key]
+        counts[(e["step"] - 1) // window] += 1
+    return [float(t / n) if n else None for t, n in zip(sums, counts)]
 
 
 def _fmt(values: list, spec: str = ".2f") -> str:
@@ -270,7 +285,7 @@ def table(out: Path, variants: list[str], tasks: list[str], seeds: list[int]) ->
     """The markdown table of every (variant, method, task) and the numbers behind it."""
     head = ["variant", "method", "task", "eval per seed", "eval mean +- std", "last two evals mean +- std"]
     head += ["evals per seed (every eval)", "env steps", "minutes"]
-    head += ["learner it/s", "train success (last 20)"]
+    head += ["learner it/s", "train success (last 20)", "train success per 5k (assisted)"]
     head += ["operator share", "Q_grasp+Phi", "V_task(demo s0)", "outcomes (last eval, summed)"]
     head += ["failures (last eval, summed)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -313,6 +328,8 @@ def table(out: Path, variants: list[str], tasks: list[str], seeds: list[int]) ->
                     _fmt([r["minutes"] for r in rows], ".0f"),
                     _fmt([r["updates_per_s"] for r in rows], ".1f"),
                     _fmt([r["train_success"] for r in rows]),
+                    "; ".join("/".join("-" if x is None else f"{x:.2f}".lstrip("0") for x in r["train_windows"]) for r in rows)
+                    or "-",
                     _fmt([r["operator_share"] for r in rows]),
                     _fmt([r["q_grasp_plus_phi"] for r in rows], "+.2f"),
                     _fmt([r["demo_start_value"] for r in rows]),

@@ -740,9 +740,22 @@ def test_the_screening_table_gives_every_evaluation_and_the_mean_of_the_last_two
     (run / "eval.json").write_text("{}")
     summary = screen.run_summary(run)
     assert summary["curve"] == [0, 0.6, 0.2] and summary["last_two"] == pytest.approx(0.4)
+    assert summary["train_windows"] == []  # no training episodes logged
     text, _ = screen.table(tmp_path, ["p_default"], ["banana_pnp_v0"], [0])
     assert "| 0.20 | 20 +- 0 (1 seeds) | 40 +- 0 | .00/.60/.20 | 15000 |" in text
     assert text.splitlines()[2].endswith("| - | - |")  # no outcome or failure counts in these records
+
+
+def test_the_screening_table_gives_the_assisted_training_success_per_5k_window(tmp_path):
+    screen = _benchmark("screen_harc")
+    run = tmp_path / "p_floor80" / "block_relocation_v0" / "harc" / "s0"
+    run.mkdir(parents=True)
+    ends = [(1200, 1.0), (5000, 0.0), (5001, 1.0), (9000, 1.0), (16000, 0.0)]  # 5000 closes the first window
+    rows = [{"kind": "episode", "step": t, "success": v, "intervention_rate": 0.5} for t, v in ends]
+    (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    assert screen.run_summary(run)["train_windows"] == [0.5, 1.0, None, 0.0]
+    text, _ = screen.table(tmp_path, ["p_floor80"], ["block_relocation_v0"], [0])
+    assert "| .50/1.00/-/.00 |" in text
 
 
 def test_learner_throughput_times_every_method_side_by_side(capsys):

@@ -274,7 +274,11 @@ def window_means(episodes: list[dict], key: str, window: int = 5000) -> list[flo
     for e in episodes:
         sums[(e["step"] - 1) // window] += e[key]
         counts[(e["step"] - 1) // window] += 1
-    return [float(t / n) if n else None for t, n in zip(sums, counts)]
+    return [float(t / n) if n else None for t, n in zip(sums, counts, strict=True)]
+
+
+def _windows(values: list) -> str:
+    return "/".join("-" if x is None else f"{x:.2f}".lstrip("0") for x in values)
 
 
 def _fmt(values: list, spec: str = ".2f") -> str:
@@ -328,8 +332,7 @@ def table(out: Path, variants: list[str], tasks: list[str], seeds: list[int]) ->
                     _fmt([r["minutes"] for r in rows], ".0f"),
                     _fmt([r["updates_per_s"] for r in rows], ".1f"),
                     _fmt([r["train_success"] for r in rows]),
-                    "; ".join("/".join("-" if x is None else f"{x:.2f}".lstrip("0") for x in r["train_windows"]) for r in rows)
-                    or "-",
+                    "; ".join(_windows(r["train_windows"]) for r in rows) or "-",
                     _fmt([r["operator_share"] for r in rows]),
                     _fmt([r["q_grasp_plus_phi"] for r in rows], "+.2f"),
                     _fmt([r["demo_start_value"] for r in rows]),

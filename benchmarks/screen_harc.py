@@ -232,6 +232,18 @@ VARIANTS: dict[str, Variant] = {
         ),
         "data's next a_d, executed a_c, no gripper entropy",
     ),
+    # the paper's HRA claim in its own conditions (issue 23 item 4a): sensor noise on every proprio and
+    # privileged-state entry (as docs/results/final/noise), the grasp head's weight in the gripper's objective
+    **{
+        f"n{level}_g{tag}": Variant(
+            ("harc",),
+            ("--proprio-noise-std", f"0.0{level}", "--state-noise-std", f"0.0{level}", "--grasp-value-coef", coef),
+            f"sensor noise 0.0{level}, the gripper's lambda_g {coef}",
+            True,
+        )
+        for level in (1, 3)
+        for tag, coef in (("0", "0"), ("03", "0.3"), ("1", "1"))
+    },
 }
 
 

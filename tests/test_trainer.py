@@ -722,7 +722,8 @@ def test_every_screening_variant_parses_and_changes_its_methods_config():
 
     screen = _benchmark("screen_harc")
     for name, v in screen.VARIANTS.items():
-        if not name.startswith(("p_", "j_")):  # the earlier screenings' variants restate choices now default
+        # the earlier screenings' variants restate choices now default
+        if not name.startswith(("p_", "j_", "n1_", "n3_")):
             continue
         for method in v.methods:
             default = config_from_args(build_parser("x", "", v.methods).parse_args(["--method", method]))

@@ -36,7 +36,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from harc_marl.agents.base import OPEN, STAY  # noqa: E402
+from envs.geometry import rotation_error, yaw_mat  # noqa: E402
+from harc_marl.agents.base import CLOSE, OPEN, STAY  # noqa: E402
 from harc_marl.cli import HelpFormatter, load_script  # noqa: E402
 from harc_marl.runtime.outcomes import FAILURES, EpisodeTrace  # noqa: E402
 from harc_marl.runtime.rollout import run_episode  # noqa: E402
@@ -47,6 +48,23 @@ from trainers.common import make_env  # noqa: E402
 def distance_to_goal(task) -> float:
     """The active object's horizontal distance to where it goes (ground truth)."""
     return float(np.linalg.norm(task.object_pos(task.active_object())[:2] - task.place_object_pos()[:2]))
+
+
+def approach(env) -> dict:
+    """Where the TCP is against the active object's grasp pose (ground truth, the scripted expert's own
+    measures: it closes within `align_tol` horizontally, `grasp_tol` above, `yaw_tol` rad of orientation)."""
+    grasp_pos, grasp_yaw = env.task.grasp_pose()
+    tcp = env.robot.tcp_pos
+    turn = np.linalg.norm(rotation_error(yaw_mat(grasp_yaw) @ env.home_mat, env.robot.tcp_mat))
+    return {
+        "off_xy": float(np.linalg.norm(tcp[:2] - grasp_pos[:2])),
+        "above": float(tcp[2] - grasp_pos[2]),
+        "turn_deg": float(np.degrees(turn)),
+        "reach": float(np.linalg.norm(tcp - grasp_pos)),
+    }
+
+
+NO_GRASP = ("never_closed", "closed_without_grasp")
 
 
 @torch.no_grad()
@@ -86,17 +104,21 @@ def diagnose(run_dir: Path, episodes: int, seed: int, deterministic_arm: bool = 
 
     rows = []
     for k in range(episodes):
-        trace, dist, states = EpisodeTrace(), [], []
+        trace, dist, states, poses, closes = EpisodeTrace(), [], [], [], []
 
-        def reset(obs, info, trace=trace, dist=dist, states=states):
+        def reset(obs, info, trace=trace, dist=dist, states=states, poses=poses):
             trace.start(info)
             dist.append(distance_to_goal(env.task))
             states.append(obs if values else None)
+            poses.append(approach(env))
 
-        def step(obs, action, _r, _te, _tr, info, trace=trace, dist=dist, states=states):
+        def step(obs, action, _r, _te, _tr, info, trace=trace, dist=dist, states=states, poses=poses, closes=closes):
+            if int(action["gripper"]) == CLOSE:
+                closes.append(len(poses) - 1)  # the pose the policy saw when it commanded close
             trace.step(action["gripper"], info)
             dist.append(distance_to_goal(env.task))
             states.append(obs if values else None)
+            poses.append(approach(env))
 
         info, n = run_episode(env, act, seed=seed + k, on_reset=reset, on_step=step)
         success = info.get("is_success", 0.0) > 0.5
@@ -106,6 +128,10 @@ def diagnose(run_dir: Path, episodes: int, seed: int, deterministic_arm: bool = 
             row["distance"] = dist[-1]
         elif trace.loss is not None and outcome != "success":
             row["distance"] = dist[trace.loss[2]]
+        if outcome in NO_GRASP:  # the arm's approach: the closest it came, and where it first closed
+            row["closest"] = min(pose["reach"] for pose in poses)
+            if closes:
+                row["at_close"] = poses[closes[0]]
         if values and outcome == "opened_off_the_goal":
             row.update(gripper_choice(run.core, states[trace.loss[2]]))
         rows.append(row)
@@ -140,6 +166,16 @@ def main(argv=None) -> dict:
         if mine:
             grasp, dist = _median([r.get("first_grasp") for r in mine]), _median([r.get("distance") for r in mine])
             print(f"{outcome:22s} {len(mine):8d} {grasp:>26s} {dist:>28s}")
+    missed = [r for r in rows if r["outcome"] in NO_GRASP]
+    if missed:
+        closed = [r["at_close"] for r in missed if "at_close" in r]
+        closest = _median([r["closest"] for r in missed])
+        line = f"no grasp ({len(missed)} episodes): closest TCP to the grasp pose, median {closest} m"
+        if closed:
+            off, above, turn = (_median([c[k] for c in closed]) for k in ("off_xy", "above", "turn_deg"))
+            line += f"; at the first close ({len(closed)}), median {off} m off horizontally, {above} m above,"
+            line += f" {turn} deg off the grasp's orientation"
+        print(line)
     early = [r for r in rows if "open_minus_stay" in r]
     if early:
         gap = np.array([r["open_minus_stay"] for r in early])

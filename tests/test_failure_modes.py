@@ -68,6 +68,30 @@ def test_the_trace_reads_a_sim_episode():
     env.close()
 
 
+@pytest.mark.parametrize("task", ["tennis_ball_pnp_v0", "block_relocation_v0"])
+def test_the_approach_measures_are_the_experts_own(task):
+    """Where the scripted expert first commands close, `approach` finds the TCP within the expert's own
+    tolerances of the grasp pose; at the reset it is far from it."""
+    modes = load_script("benchmarks/failure_modes.py")
+    env = envs.make(task)
+    expert = envs.make_expert(env)
+    env.reset(seed=5)
+    expert.reset()
+    start = modes.approach(env)
+    assert start["reach"] > 0.05
+    for _ in range(150):
+        action = expert.act()
+        if int(action["gripper"]) == CLOSE:
+            break
+        env.step(action)
+    else:
+        pytest.fail("the expert never closed")
+    at = modes.approach(env)
+    assert at["off_xy"] <= expert.align_tol and at["above"] <= expert.grasp_tol
+    assert math.radians(at["turn_deg"]) <= expert.yaw_tol and at["reach"] < start["reach"]
+    env.close()
+
+
 def test_failure_modes_reads_a_run_and_counts_every_episode(tmp_path, capsys):
     modes = load_script("benchmarks/failure_modes.py")
     run = tmp_path / "run"
@@ -75,6 +99,9 @@ def test_failure_modes_reads_a_run_and_counts_every_episode(tmp_path, capsys):
     harc_cli.main(["--out", str(run), *SMALL_RUN_FLAGS, *flags, "--training-starts", "20"])
     result = modes.main([str(run), "--episodes", "2"])
     assert sum(result["counts"].values()) == 2
+    for row in result["rows"]:  # every episode without a grasp says how close the arm came
+        assert (row["outcome"] in modes.NO_GRASP) == ("closest" in row)
+        assert ("at_close" in row) <= (row["outcome"] == "closed_without_grasp")
     assert set(result["counts"]) <= {"success", *modes.FAILURES}
     assert "outcome" in capsys.readouterr().out
     env = envs.make("tennis_ball_pnp_v0")

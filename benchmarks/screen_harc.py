@@ -207,6 +207,12 @@ VARIANTS: dict[str, Variant] = {
         "p_repair20 + operator patience 5 below 50 % success",
         True,
     ),
+    # behaviour cloning on the expert's rows for the arm (TD3+BC, ConRFT): block's arm critic is flat in a_c
+    # at the start states (docs/design.md §3.6), so the arm drives away from the cube below it
+    "p_bc01": Variant(("harc",), ("--arm-bc-coef", "0.1"), "the arm's loss + 0.1 x its gap to the expert's a_c", True),
+    "p_r20_bc01": Variant(
+        ("harc",), (*REPAIR20, "--arm-bc-coef", "0.1"), "p_repair20 + the arm's BC term, beta 0.1", True
+    ),
     # joint-critic forms against the partner mechanism (issue 23, docs/design.md §3.3): the paper's form
     # (joint critic, lambda_g 1 in both actors) with one change each, then all of them
     "j_paper": Variant(("harc_joint",), PAPER_LAMBDA, "the paper's joint critic, lambda_g 1"),

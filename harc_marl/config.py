@@ -121,6 +121,12 @@ class AgentConfig:
         "subtracted from r_task of the policy's last step before an operator takeover (RLIF; 0: none)",
         limits="[0, inf)",
     )
+    arm_bc_coef: float = _f(
+        0.0,
+        "beta: the arm actor's loss adds beta x the mean squared gap of its mean action to the expert's on the "
+        "batch's demo-buffer and intervention rows (TD3+BC, ConRFT; 0: none)",
+        limits="[0, inf)",
+    )
     bootstrap_truncation: bool = _f(True, "bootstrap through time-limit truncation (False: HIL-SERL)", advanced=True)
     log_std_min: float = _f(-11.5129, "arm actor log-std lower clip (std 1e-5)", advanced=True)
     log_std_max: float = _f(1.6094, "arm actor log-std upper clip (std 5)", advanced=True)

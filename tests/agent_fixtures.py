@@ -83,6 +83,7 @@ def hand_batch(spec=STATE_SPEC, n=6, seed=0) -> dict:
         "terminated": np.array([0, 0, 1, 0, 0, 1][:n], np.bool_),
         "truncated": np.array([0, 0, 0, 1, 0, 0][:n], np.bool_),
         "intervened": np.zeros(n, np.bool_),
+        "from_demo": np.array([1, 1, 1, 0, 0, 0][:n], np.bool_),  # MixedSampler: the demo buffer's rows first
         # the actions the data executed at s' (row 2 and 5 end their episodes, row 3 is the buffer's newest)
         "next_a_c": rng.uniform(-1, 1, (n, 6)).astype(np.float32),
         "next_a_d": np.array([2, 1, 0, 0, 2, 1][:n], np.int64),

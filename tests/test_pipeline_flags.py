@@ -42,6 +42,7 @@ ALTERNATIVES = {
     "gripper_objective": "executed",
     "critic_trunk": "shared",
     "intervention_penalty": 0.5,
+    "arm_bc_coef": 0.5,
 }
 
 
@@ -54,7 +55,7 @@ def _losses(cfg) -> dict[str, float]:
     b = to_torch(hand_batch(), core.device)
     torch.manual_seed(1)
     critic, _ = core.method.critic_loss(core, core.critic_batch(b))
-    actor, _ = core.method.actor_losses(core, core.actor_batch(b))
+    actor, _ = core.actor_losses(core.actor_batch(b))  # the method's and the shared pipeline's
     return {k: float(v.detach()) for k, v in {**critic, **actor}.items()}
 
 
@@ -85,6 +86,50 @@ def test_every_loss_flag_changes_the_losses_or_is_refused(method):
             continue
         changed = _losses(cfg)
         assert changed != reference, f"{method}: {field}={value!r} leaves every loss unchanged"
+
+
+@pytest.mark.parametrize("method", ["harc", "hilserl"])
+def test_the_arm_bc_term_pulls_the_arm_mean_toward_the_expert_rows_only(method):
+    """arm_bc_coef: beta x the mean over expert rows (demo buffer's, intervened) of the per-dimension squared
+    gap of the arm's mean action to a_c, added to the arm's loss for every method (DESIGN §3.6)."""
+    torch.manual_seed(0)
+    cfg = apply_presets(tiny_config(method=method, arm_bc_coef=0.5))
+    core = AgentCore(STATE_SPEC, cfg)
+    raw = hand_batch()
+    raw["intervened"][4] = True  # rows 0-2 from the demo buffer, row 4 an intervention in the policy buffer
+    b = to_torch(raw, core.device)
+    lb = core.actor_batch(b)
+    losses, _ = core.actor_losses(lb)
+    with torch.no_grad():
+        mean, _ = core.arm_actor.sample(lb.obs.arm, deterministic=True)
+    gap = ((mean - b["a_c"]) ** 2).mean(-1).numpy()
+    assert float(losses["arm_bc"].detach()) == pytest.approx(0.5 * gap[[0, 1, 2, 4]].mean(), rel=1e-5)
+    other = {**raw, "a_c": raw["a_c"].copy()}
+    other["a_c"][[3, 5]] = 0.9  # the policy's own rows do not count
+    again, _ = core.actor_losses(core.actor_batch(to_torch(other, core.device)))
+    assert float(again["arm_bc"]) == pytest.approx(float(losses["arm_bc"]), rel=1e-6)
+    core.actor_step(b)  # one step lowers it: the term has a gradient into the arm actor
+    after, _ = core.actor_losses(core.actor_batch(b))
+    assert float(after["arm_bc"]) < float(losses["arm_bc"])
+    no_rows = {**raw, "from_demo": np.zeros(6, np.bool_), "intervened": np.zeros(6, np.bool_)}
+    assert float(core.actor_losses(core.actor_batch(to_torch(no_rows, core.device)))[0]["arm_bc"]) == 0.0
+    with pytest.raises(ValueError, match="from_demo"):
+        core.actor_losses(core.actor_batch(to_torch({k: v for k, v in raw.items() if k != "from_demo"}, "cpu")))
+
+
+def test_mixed_batches_mark_the_demo_buffer_rows():
+    from harc_marl.data.replay import MixedSampler, ReplayBuffer
+
+    spec = {"x": ((1,), np.float32)}
+    bufs = [ReplayBuffer(8, spec), ReplayBuffer(8, spec)]
+    fields = {"a_c": np.zeros(6, np.float32), "a_d": 1, "potential": 0.0, "next_potential": 0.0}
+    fields.update(switch_penalty=0.0, terminated=False, truncated=False, intervened=False)
+    for value, buf in zip((1.0, 2.0), bufs, strict=True):
+        buf.start_episode({"x": np.full(1, value, np.float32)})
+        for _ in range(3):
+            buf.add({"x": np.full(1, value, np.float32)}, r_task=0.0, **fields)
+    batch = MixedSampler(*bufs, 4, 0.5, np.random.default_rng(0)).sample()
+    assert batch["from_demo"].tolist() == (batch["obs"]["x"][:, 0] == 1.0).tolist() == [True, True, False, False]
 
 
 def test_target_subset_takes_the_min_over_random_members():

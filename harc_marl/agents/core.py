@@ -174,9 +174,27 @@ class AgentCore(nn.Module):
 
     GRIPPER_LOSSES = ("gripper", "alpha_d")  # the gripper actor's part of the actor losses
 
+    def actor_losses(self, lb: LossBatch) -> tuple[dict, dict]:
+        """The method's actor losses and the shared pipeline's own: the arm's behaviour-cloning term."""
+        losses, metrics = self.method.actor_losses(self, lb)
+        if self.cfg.arm_bc_coef:
+            losses["arm_bc"] = self.cfg.arm_bc_coef * self.arm_bc_loss(lb)
+        return losses, metrics
+
+    def arm_bc_loss(self, lb: LossBatch) -> torch.Tensor:
+        """Mean over the batch's expert rows (the demo buffer's: demonstrations and interventions; and the
+        policy buffer's intervened ones) of the squared gap, per action dimension, between the arm's mean
+        action and the executed a_c (TD3+BC's term; DESIGN §3.6); 0 without such rows."""
+        if "from_demo" not in lb:
+            raise ValueError("arm_bc_coef needs the batch's from_demo rows (MixedSampler batches carry them)")
+        expert = torch.clamp(lb["from_demo"].float() + lb["intervened"].float(), 0, 1)
+        a_c, _ = self.arm_actor.sample(lb.obs.arm, deterministic=True)
+        gap = (a_c - lb["a_c"]).pow(2).mean(-1)
+        return (gap * expert).sum() / expert.sum().clamp(min=1.0)
+
     def actor_step(self, b: dict, arm: bool = True, gripper: bool = True) -> dict:
         """Update the actors and temperatures; `arm` / `gripper` pick which agent's losses are used."""
-        losses, metrics = self.method.actor_losses(self, self.actor_batch(b))
+        losses, metrics = self.actor_losses(self.actor_batch(b))
         losses = {k: v for k, v in losses.items() if (gripper if k in self.GRIPPER_LOSSES else arm)}
         self._check(losses)
         opts = [o for o in (self.opt_arm, self.opt_gripper, self.opt_temp) if o is not None]

@@ -211,7 +211,8 @@ class ReplayBuffer:
 
 
 class MixedSampler:
-    """RLPD batches: `demo_fraction` of each batch from the demo buffer, the rest from the policy buffer.
+    """RLPD batches: `demo_fraction` of each batch from the demo buffer, the rest from the policy buffer
+    (`from_demo` marks the rows of the demo buffer: demonstrations and interventions).
 
     With an empty demo buffer (or `demo_fraction` 0) the whole batch comes from the policy buffer,
     and vice versa while the policy buffer is empty.
@@ -235,9 +236,9 @@ class MixedSampler:
         n_demo, n_pol = self.split()
         parts = []
         if n_demo:
-            parts.append(self.demo.sample(n_demo, self.rng))
+            parts.append({**self.demo.sample(n_demo, self.rng), "from_demo": np.ones(n_demo, np.bool_)})
         if n_pol:
-            parts.append(self.policy.sample(n_pol, self.rng))
+            parts.append({**self.policy.sample(n_pol, self.rng), "from_demo": np.zeros(n_pol, np.bool_)})
         return concat_batches(parts)
 
 

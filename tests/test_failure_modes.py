@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+import torch
 
 import envs
 from harc_marl.cli import load_script
@@ -13,6 +14,7 @@ from harc_marl.runtime.rollout import run_episode
 from harc_marl.runtime.trainer import load_run
 from tests.agent_fixtures import SMALL_RUN_FLAGS
 from trainers import harc as harc_cli
+from trainers import hilserl as hilserl_cli
 
 OPEN = 0
 
@@ -115,6 +117,40 @@ def test_failure_modes_reads_a_run_and_counts_every_episode(tmp_path, capsys):
     ev = evaluate_cli.main(["--run", str(run), "--episodes", "2"])  # the trainer's evaluation counts the same
     assert sum(v for k, v in ev.items() if k.startswith("failure/")) == 2 - ev["outcome/success"]
     env.close()
+
+
+@pytest.mark.parametrize("cli", [harc_cli, hilserl_cli])
+def test_arm_values_reads_each_head_at_the_reset_states(tmp_path, capsys, cli):
+    values = load_script("benchmarks/arm_values.py")
+    run = tmp_path / "run"
+    flags = ["--steps", "40", "--num-demos", "1", "--eval-every", "0", "--eval-episodes", "1"]
+    cli.main(["--out", str(run), *SMALL_RUN_FLAGS, *flags, "--training-starts", "20"])
+    rows = values.main([str(run), "--episodes", "2", "--random", "8"])
+    heads = {"task", "grasp"} if cli is harc_cli else {"task"}
+    assert len(rows) == 2 and heads <= set(rows[0])
+    for row in rows:
+        for head in heads:
+            named = [row[head][a] for a in values.ACTIONS]
+            assert np.all(np.isfinite(named)) and row[head]["spread"] >= 0
+        policy_q = values.head_values(load_run(run).core.eval(), *_reset(run, row["episode"]))["task"][0]
+        assert policy_q == pytest.approx(row["task"]["policy"], abs=1e-5)  # the same state, the same action
+    assert "median spread" in capsys.readouterr().out
+
+
+def _reset(run, seed):
+    """The run's env at the reset state of `seed`, and the arm actor's mean action there (1, 6)."""
+    from trainers.common import make_env
+
+    loaded = load_run(run)
+    env = make_env(loaded.cfg, for_eval=True)
+    obs, _ = env.reset(seed=seed)
+    core = loaded.core.eval()
+    joint = {**obs["arm"], **obs["gripper"]}
+    with torch.no_grad():
+        feats = core.features({k: torch.as_tensor(np.asarray(joint[k])[None]) for k in core.spec.all_keys})
+        own, _ = core.arm_actor.sample(feats.arm, deterministic=True)
+    env.close()
+    return obs, own
 
 
 def test_release_costs_reads_what_followed_each_release_in_the_training_data(tmp_path, capsys):

@@ -52,10 +52,15 @@ def distance_to_goal(task) -> float:
 
 def approach(env) -> dict:
     """Where the TCP is against the active object's grasp pose (ground truth, the scripted expert's own
-    measures: it closes within `align_tol` horizontally, `grasp_tol` above, `yaw_tol` rad of orientation)."""
+    measures: it closes within `align_tol` horizontally, `grasp_tol` above, `yaw_tol` rad of orientation;
+    the orientation up to the gripper's half-turn symmetry)."""
     grasp_pos, grasp_yaw = env.task.grasp_pose()
     tcp = env.robot.tcp_pos
-    turn = np.linalg.norm(rotation_error(yaw_mat(grasp_yaw) @ env.home_mat, env.robot.tcp_mat))
+    # a parallel gripper grasps the same way turned by half a turn about its axis
+    turn = min(
+        np.linalg.norm(rotation_error(yaw_mat(grasp_yaw + half) @ env.home_mat, env.robot.tcp_mat))
+        for half in (0.0, np.pi)
+    )
     return {
         "off_xy": float(np.linalg.norm(tcp[:2] - grasp_pos[:2])),
         "above": float(tcp[2] - grasp_pos[2]),

@@ -213,6 +213,20 @@ VARIANTS: dict[str, Variant] = {
     "p_r20_bc01": Variant(
         ("harc",), (*REPAIR20, "--arm-bc-coef", "0.1"), "p_repair20 + the arm's BC term, beta 0.1", True
     ),
+    # the candidate default (p_r20_ens4_bf16 without the repair delay written out: 20 is banana's task default,
+    # block keeps its 3) and the BC term on it, for block
+    "p_e4b": Variant(
+        ("harc",),
+        ("--ensemble-size", "4", "--target-subset", "2", "--critic-matmul", "bfloat16"),
+        "4 critics, min of 2, bfloat16 matmuls (the candidate default)",
+        True,
+    ),
+    "p_e4b_bc01": Variant(
+        ("harc",),
+        ("--ensemble-size", "4", "--target-subset", "2", "--critic-matmul", "bfloat16", "--arm-bc-coef", "0.1"),
+        "p_e4b + the arm's BC term, beta 0.1",
+        True,
+    ),
     # joint-critic forms against the partner mechanism (issue 23, docs/design.md §3.3): the paper's form
     # (joint critic, lambda_g 1 in both actors) with one change each, then all of them
     "j_paper": Variant(("harc_joint",), PAPER_LAMBDA, "the paper's joint critic, lambda_g 1"),

@@ -227,6 +227,22 @@ VARIANTS: dict[str, Variant] = {
         "p_e4b + the arm's BC term, beta 0.1",
         True,
     ),
+    # block with its operator default from the screening (the deadline: docs/results/screen_pipeline), written out
+    "p_e4b_dl100": Variant(
+        ("harc",),
+        ("--ensemble-size", "4", "--target-subset", "2", "--critic-matmul", "bfloat16", "--deadline", "100"),
+        "p_e4b with the operator finishing the last 100 steps (block's)",
+        True,
+    ),
+    "p_e4b_dl100_bc01": Variant(
+        ("harc",),
+        (
+            *("--ensemble-size", "4", "--target-subset", "2", "--critic-matmul", "bfloat16", "--deadline", "100"),
+            *("--arm-bc-coef", "0.1"),
+        ),
+        "p_e4b_dl100 + the arm's BC term, beta 0.1",
+        True,
+    ),
     # joint-critic forms against the partner mechanism (issue 23, docs/design.md §3.3): the paper's form
     # (joint critic, lambda_g 1 in both actors) with one change each, then all of them
     "j_paper": Variant(("harc_joint",), PAPER_LAMBDA, "the paper's joint critic, lambda_g 1"),

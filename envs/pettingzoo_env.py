@@ -125,6 +125,7 @@ class HarcParallelEnv(ParallelEnv):
             "patience": c.operator_patience,
             "takeover": c.operator_takeover,
             "loss_patience": c.operator_loss_patience,
+            "deadline": c.operator_deadline,
         }
 
     # ------------------------------------------------------------------ spaces

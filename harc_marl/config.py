@@ -166,7 +166,9 @@ class OperatorConfig:
     )
     budget: int = _f(-1, "max intervened steps per episode (-1: unlimited)", limits="[-1, inf)")
     deadline: int = _f(
-        0, "take over for the rest of an episode once at most this many steps remain (0: never)", limits="[0, inf)"
+        -1,
+        "take over for the rest of an episode once at most this many steps remain (0: never, -1: the task's default)",
+        limits="[-1, inf)",
     )
     success_floor: float = _f(
         0.0,
@@ -304,8 +306,9 @@ class EnvConfig:
 # classifier's `confirm_window` (older runs ran without it: 0); 6 makes the operator's `loss_patience` a
 # task default (0; every older run that had the field wrote its number, the rule before it used 3); 7 makes
 # the classifier's `claim_frames` 10 (older classifier runs claimed after 3; the field means nothing without
-# the classifier reward, where older files' 3 is dropped).
-CONFIG_VERSION = 7
+# the classifier reward, where older files' 3 is dropped); 8 makes the operator's `deadline` a task default
+# (-1; block's 100): older runs wrote their 0 (never), which keeps its meaning.
+CONFIG_VERSION = 8
 
 # The agent fields version 4 moved into `agent.joint`, with the defaults they had (a value equal to its
 # default is dropped: the joint dict holds only what differs).
@@ -392,6 +395,8 @@ class RunConfig:
         operator = dict(d["operator"])
         if version < 6:
             operator.setdefault("loss_patience", 3)
+        if version < 8:  # the deadline became a task default (-1); older runs' 0 meant never, as it still does
+            operator.setdefault("deadline", 0)
         if version < 4:
             moved = {k: agent.pop(k) for k in _V3_JOINT_FIELDS if k in agent}
             agent["joint"] = {k: v for k, v in moved.items() if v != _V3_JOINT_FIELDS[k]}
@@ -493,7 +498,11 @@ def validate(cfg: RunConfig) -> None:
     o = cfg.operator
     scheduled = [
         n
-        for n, on in (("deadline", o.deadline), ("success_floor", o.success_floor), ("guard_release", o.guard_release))
+        for n, on in (
+            ("deadline", o.deadline > 0),
+            ("success_floor", o.success_floor),
+            ("guard_release", o.guard_release),
+        )
         if on
     ]
     if scheduled and t.operator != "scripted":

@@ -198,7 +198,7 @@ def test_deadline_hands_the_last_steps_to_the_operator():
 
 
 def test_success_floor_lowers_the_patience_until_the_episodes_succeed():
-    cfg = OperatorConfig(patience=20, takeover=10, loss_patience=3, success_floor=0.5, floor_patience=4)
+    cfg = OperatorConfig(deadline=0, patience=20, takeover=10, loss_patience=3, success_floor=0.5, floor_patience=4)
     op = ScriptedOperator(_Expert(), cfg, max_steps=50)
     op.reset()
     assert op.rule.patience == 4  # no episode yet: below the floor
@@ -291,7 +291,9 @@ def test_shared_trunk_gives_every_head_one_mlp_per_member():
 
 def test_release_guard_keeps_the_gripper_closed_on_a_held_object_off_its_goal():
     op = ScriptedOperator(
-        _Expert(), OperatorConfig(patience=50, takeover=5, loss_patience=3, guard_release=True), max_steps=50
+        _Expert(),
+        OperatorConfig(deadline=0, patience=50, takeover=5, loss_patience=3, guard_release=True),
+        max_steps=50,
     )
     op.reset()
     arm = np.full(6, 0.3, np.float32)
@@ -307,7 +309,9 @@ def test_release_guard_keeps_the_gripper_closed_on_a_held_object_off_its_goal():
     op.reset()  # a world that cannot say where its goal is: refused at the episode's first step
     with pytest.raises(ValueError, match="over_goal"):
         op.act({"progress": 0.0, "object_in_workspace": 1.0, "stage": 0})
-    off = ScriptedOperator(_Expert(), OperatorConfig(patience=50, takeover=5, loss_patience=3), max_steps=50)
+    off = ScriptedOperator(
+        _Expert(), OperatorConfig(deadline=0, patience=50, takeover=5, loss_patience=3), max_steps=50
+    )
     assert off.act({"progress": 0.0, "object_in_workspace": 1.0, "stage": 0}) is None
     assert off.correct(held_off, {"arm": arm, "gripper": 0}) is None
     from harc_marl.config import RunConfig, validate
@@ -348,7 +352,9 @@ def test_over_goal_is_where_the_expert_lets_go_and_the_guard_holds_on_elsewhere(
         info = infos["arm"]
     assert info["is_success"] > 0.5 and releases and all(r == 1.0 for r in releases)  # the expert opens over it
     op = ScriptedOperator(
-        _Expert(), OperatorConfig(patience=50, takeover=5, loss_patience=3, guard_release=True), max_steps=500
+        _Expert(),
+        OperatorConfig(deadline=0, patience=50, takeover=5, loss_patience=3, guard_release=True),
+        max_steps=500,
     )
     for guard in (True, False):  # from the first held step, a policy that opens at once and keeps the arm still
         info = _expert_to_first_hold(env, expert)
@@ -391,7 +397,9 @@ def test_the_actor_loop_files_a_corrected_step_as_an_intervention():
 
     for guard, executed in ((True, 1), (False, 0)):
         op = ScriptedOperator(
-            _Expert(), OperatorConfig(patience=50, takeover=5, loss_patience=3, guard_release=guard), max_steps=50
+            _Expert(),
+            OperatorConfig(deadline=0, patience=50, takeover=5, loss_patience=3, guard_release=guard),
+            max_steps=50,
         )
         transport, env = InProcessTransport(), Env()
         worker = ActorWorker(env, Opens(), op, transport, seed=0)

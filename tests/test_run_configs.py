@@ -74,6 +74,19 @@ def test_version_3_joint_fields_move_into_the_joint_dict():
     make_method(RunConfig.from_dict(d).agent)
 
 
+def test_configs_before_version_8_keep_their_operator_deadline():
+    """Version 8 made the deadline a task default (-1); an older file's 0 (or none) still means never."""
+    assert RunConfig().operator.deadline == -1
+    d = RunConfig().to_dict()
+    d["version"] = 7
+    del d["operator"]["deadline"]
+    assert RunConfig.from_dict(d).operator.deadline == 0
+    d["operator"]["deadline"] = 100
+    assert RunConfig.from_dict(d).operator.deadline == 100
+    block = ROOT / "docs/results/screen_pipeline/runs/p_floor80/block_relocation_v0/harc/s0/config.json"
+    assert RunConfig.from_dict(json.loads(block.read_text())).operator.deadline == 0  # ran without one
+
+
 def test_current_configs_round_trip_and_newer_ones_are_refused():
     cfg = RunConfig(agent=AgentConfig(grasp_value_coef=0.3, target_subset=2, ensemble_size=4))
     d = cfg.to_dict()

@@ -247,7 +247,9 @@ class _FakeExpert:
 def test_scripted_operator_stuck_rule():
     """The first version's rule (`release="steps"`): exactly `takeover` steps after `patience` without gain."""
     expert = _FakeExpert()
-    op = ScriptedOperator(expert, OperatorConfig(patience=3, takeover=2, min_improvement=0.01, release="steps"))
+    op = ScriptedOperator(
+        expert, OperatorConfig(deadline=0, patience=3, takeover=2, min_improvement=0.01, release="steps")
+    )
     op.reset()
     info = {"progress": 0.0, "object_in_workspace": 1.0, "stage": 0.0}
     acts = [op.act(dict(info, progress=0.0)) for _ in range(6)]
@@ -256,7 +258,9 @@ def test_scripted_operator_stuck_rule():
     improving = [op.act(dict(info, progress=0.1 * i)) for i in range(1, 6)]
     assert all(a is None for a in improving)
     assert op.act(dict(info, progress=10.0, object_in_workspace=0.0)) is not None  # object left: at once
-    budget = ScriptedOperator(_FakeExpert(), OperatorConfig(patience=1, takeover=5, budget=3, release="steps"))
+    budget = ScriptedOperator(
+        _FakeExpert(), OperatorConfig(deadline=0, patience=1, takeover=5, budget=3, release="steps")
+    )
     budget.reset()
     taken = sum(budget.act(dict(info)) is not None for _ in range(20))
     assert taken == 3
@@ -266,7 +270,7 @@ def test_scripted_operator_stage_rule_hands_back_at_a_new_stage_and_catches_loss
     """`release="stage"` (default): hold control until a stage the episode never reached, take over when the
     policy loses a stage for `loss_patience` steps, never while the policy makes progress (DESIGN §2.4)."""
     expert = _FakeExpert()
-    op = ScriptedOperator(expert, OperatorConfig(patience=3, takeover=50, loss_patience=2))
+    op = ScriptedOperator(expert, OperatorConfig(deadline=0, patience=3, takeover=50, loss_patience=2))
     op.reset()
 
     def step(progress, stage, workspace=1.0):
@@ -280,7 +284,7 @@ def test_scripted_operator_stage_rule_hands_back_at_a_new_stage_and_catches_loss
     assert [step(3.0, 0) for _ in range(3)] == [False, True, True]  # dropped: a loss, after 2 steps
     assert step(3.0, 1) and step(3.0, 0)  # re-grasped: not new (1 was reached), so it keeps control
     assert not step(3.0, 2)  # placed: new, handed back
-    limited = ScriptedOperator(_FakeExpert(), OperatorConfig(patience=1, takeover=4, loss_patience=3))
+    limited = ScriptedOperator(_FakeExpert(), OperatorConfig(deadline=0, patience=1, takeover=4, loss_patience=3))
     limited.reset()
     held = [limited.act({"progress": 0.0, "object_in_workspace": 1.0, "stage": 0.0}) is not None for _ in range(8)]
     assert held[:6] == [False, True, True, True, True, False]  # the step limit ends a takeover with no new stage
@@ -288,6 +292,8 @@ def test_scripted_operator_stage_rule_hands_back_at_a_new_stage_and_catches_loss
         ScriptedOperator(_FakeExpert(), OperatorConfig())  # 0 = the task's default, unresolved
     with pytest.raises(ValueError, match="loss_patience"):
         ScriptedOperator(_FakeExpert(), OperatorConfig(patience=3, takeover=4))  # the repair delay unresolved
+    with pytest.raises(ValueError, match="deadline -1"):  # the deadline unresolved
+        ScriptedOperator(_FakeExpert(), OperatorConfig(patience=3, takeover=4, loss_patience=3))
 
 
 def test_operator_defaults_come_from_the_task():
@@ -308,6 +314,14 @@ def test_operator_defaults_come_from_the_task():
         delays[env_id] = with_task_defaults(OperatorConfig(), other.operator_defaults).loss_patience
         other.close()
     assert delays == {"banana_pnp_v0": 20, "tennis_ball_pnp_v0": 3, "pot_reset_v0": 3, "block_relocation_v0": 3}
+    # the deadline: block's 100 (its assisted episodes ran out of time), never elsewhere; an explicit 0 stays 0
+    deadlines = {}
+    for env_id in envs.ENV_IDS:
+        other = envs.make(env_id, obs_mode="state")
+        deadlines[env_id] = with_task_defaults(OperatorConfig(), other.operator_defaults).deadline
+        assert with_task_defaults(OperatorConfig(deadline=0), other.operator_defaults).deadline == 0
+        other.close()
+    assert deadlines == {"banana_pnp_v0": 0, "tennis_ball_pnp_v0": 0, "pot_reset_v0": 0, "block_relocation_v0": 100}
     with pytest.raises(ValueError, match="names no default"):
         with_task_defaults(OperatorConfig(), {})
     env.close()

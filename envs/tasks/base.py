@@ -63,6 +63,9 @@ class TaskConfig:
     # meets benchmarks/operator_success.py's targets under every probe policy with it (40 episodes), else 3
     # (docs/results/screen_pipeline/operator_repair_delay.txt)
     operator_loss_patience: int = 3
+    # steps before an episode's end from which the operator finishes it (0: never; docs/design.md §2.4):
+    # block's assisted episodes ran out of time (screened: docs/results/screen_pipeline)
+    operator_deadline: int = 0
 
 
 def band_potential(bands, opening: float, x: float, held=None) -> float:

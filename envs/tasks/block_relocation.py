@@ -44,6 +44,7 @@ class BlockRelocationConfig(TaskConfig):
     rest_speed: float = 0.05
     object_orientation_in_state: tuple[bool, ...] = (True, True)
     operator_patience: int = 10  # two objects: 20 would spend most of 200 steps waiting (operator_success.py)
+    operator_deadline: int = 100  # assisted success 0.73 from 5k on vs 0.46-0.57 without (p_deadline)
     # normalized servo force: the large cube is held at opening ~0.55 (force saturates), the small one at
     # ~0.244 where the position servo pushes with only ~0.52 of its limit; the small cube's band is narrow
     # because a tilted closure on the container's 1.2 cm wall reads opening 0.20-0.22 with force ~0.45

@@ -125,6 +125,8 @@ class ScriptedOperator:
                 f"(got {cfg.patience}, {cfg.takeover}, {cfg.loss_patience}): "
                 "resolve the task's defaults first (with_task_defaults)"
             )
+        if cfg.deadline < 0:
+            raise ValueError("operator deadline -1 is the task's default: resolve it first (with_task_defaults)")
         if cfg.deadline and not max_steps:
             raise ValueError("operator deadline needs the env's episode length (max_steps)")
         self.expert, self.cfg, self.max_steps = expert, cfg, max_steps
@@ -241,6 +243,8 @@ TASK_DEFAULT_FIELDS = ("patience", "takeover", "loss_patience")
 def with_task_defaults(cfg: OperatorConfig, defaults: dict) -> OperatorConfig:
     """`cfg` with its 0 (= task default) fields, `TASK_DEFAULT_FIELDS`, taken from the task's `defaults`."""
     values = dataclasses.asdict(cfg)
+    if values["deadline"] < 0:  # -1: the task's (0, never, where it names none)
+        values["deadline"] = int(defaults.get("deadline", 0))
     for name in TASK_DEFAULT_FIELDS:
         if values[name] == 0:
             if name not in defaults:

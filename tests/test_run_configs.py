@@ -74,17 +74,28 @@ def test_version_3_joint_fields_move_into_the_joint_dict():
     make_method(RunConfig.from_dict(d).agent)
 
 
-def test_configs_before_version_8_keep_their_operator_deadline():
-    """Version 8 made the deadline a task default (-1); an older file's 0 (or none) still means never."""
-    assert RunConfig().operator.deadline == -1
+@pytest.mark.parametrize(
+    "version, field, ran_with, task_default",
+    [
+        (5, "loss_patience", 3, 0),  # version 6: the repair delay a task default; older runs ran the rule's 3
+        (7, "deadline", 0, -1),  # version 8: the deadline a task default; older runs' 0 (or none) means never
+    ],
+)
+def test_operator_fields_that_became_task_defaults_keep_what_older_runs_ran(version, field, ran_with, task_default):
+    """An older config without the field ran with `ran_with`, one with it keeps its number; a new run takes
+    its task's."""
     d = RunConfig().to_dict()
-    d["version"] = 7
-    del d["operator"]["deadline"]
-    assert RunConfig.from_dict(d).operator.deadline == 0
-    d["operator"]["deadline"] = 100
-    assert RunConfig.from_dict(d).operator.deadline == 100
+    d["version"] = version
+    del d["operator"][field]
+    assert getattr(RunConfig.from_dict(d).operator, field) == ran_with
+    d["operator"][field] = 20
+    assert getattr(RunConfig.from_dict(d).operator, field) == 20
+    assert getattr(RunConfig().operator, field) == task_default
+
+
+def test_a_committed_block_run_without_a_deadline_loads_with_none():
     block = ROOT / "docs/results/screen_pipeline/runs/p_floor80/block_relocation_v0/harc/s0/config.json"
-    assert RunConfig.from_dict(json.loads(block.read_text())).operator.deadline == 0  # ran without one
+    assert RunConfig.from_dict(json.loads(block.read_text())).operator.deadline == 0
 
 
 def test_current_configs_round_trip_and_newer_ones_are_refused():
@@ -199,15 +210,3 @@ def test_claim_frames_reach_the_classifier_detector_and_need_a_classifier(tmp_pa
     plain.env.reward, plain.env.classifier = "classifier", cfg.env.classifier
     with pytest.raises(ValueError, match="claim_frames"):
         validate(plain)
-
-
-def test_runs_before_version_6_keep_the_repair_delay_they_ran_with():
-    """Version 6 makes the operator's loss_patience a task default (0); an older config without the field
-    ran the rule's 3 steps, and one with it keeps its number."""
-    d = RunConfig().to_dict()
-    d["version"] = 5
-    del d["operator"]["loss_patience"]
-    assert RunConfig.from_dict(d).operator.loss_patience == 3
-    d["operator"]["loss_patience"] = 20
-    assert RunConfig.from_dict(d).operator.loss_patience == 20
-    assert RunConfig().operator.loss_patience == 0  # a new run takes its task's

@@ -61,12 +61,12 @@ class AgentConfig:
 
     method: str = _f("harc", "which losses: HARC or a baseline/ablation", METHODS)
     gamma: float = _f(0.97, "discount", limits="(0, 1)")
-    ensemble_size: int = _f(2, "critic ensemble members E per head", limits="[1, inf)")
+    ensemble_size: int = _f(4, "critic ensemble members E per head (2 before config version 9)", limits="[1, inf)")
     diagnostics_every: int = _f(
         50, "critic steps between the learner's diagnostics (0: never; DESIGN §5)", limits="[0, inf)", advanced=True
     )
     target_subset: int = _f(
-        0,
+        2,
         "the critic target's min over this many members drawn at random each critic step (REDQ; 0: all E)",
         limits="[0, inf)",
     )
@@ -139,7 +139,7 @@ class AgentConfig:
         False, "bfloat16 autocast + channels-last for the conv encoders (fast on AMX CPUs, GPUs)", advanced=True
     )
     critic_matmul: str = _f(
-        "float32",
+        "bfloat16",
         "dtype of the critics' hidden-layer matmuls: bfloat16 rounds their inputs, keeps float32 products",
         ("float32", "bfloat16"),
     )
@@ -307,8 +307,13 @@ class EnvConfig:
 # task default (0; every older run that had the field wrote its number, the rule before it used 3); 7 makes
 # the classifier's `claim_frames` 10 (older classifier runs claimed after 3; the field means nothing without
 # the classifier reward, where older files' 3 is dropped); 8 makes the operator's `deadline` a task default
-# (-1; block's 100): older runs wrote their 0 (never), which keeps its meaning.
-CONFIG_VERSION = 8
+# (-1; block's 100): older runs wrote their 0 (never), which keeps its meaning; 9 makes the screened critics
+# the default (four per head with the target's min over two, their hidden matmuls in bfloat16; older runs
+# ran two, the min over all, float32: `_V8_AGENT_DEFAULTS`).
+CONFIG_VERSION = 9
+
+# The agent fields version 9 changed the defaults of, with the values older runs had
+_V8_AGENT_DEFAULTS = {"ensemble_size": 2, "target_subset": 0, "critic_matmul": "float32"}
 
 # The agent fields version 4 moved into `agent.joint`, with the defaults they had (a value equal to its
 # default is dropped: the joint dict holds only what differs).
@@ -397,6 +402,9 @@ class RunConfig:
             operator.setdefault("loss_patience", 3)
         if version < 8:  # the deadline became a task default (-1); older runs' 0 meant never, as it still does
             operator.setdefault("deadline", 0)
+        if version < 9:
+            for k, v in _V8_AGENT_DEFAULTS.items():
+                agent.setdefault(k, v)
         if version < 4:
             moved = {k: agent.pop(k) for k in _V3_JOINT_FIELDS if k in agent}
             agent["joint"] = {k: v for k, v in moved.items() if v != _V3_JOINT_FIELDS[k]}

@@ -98,6 +98,24 @@ def test_a_committed_block_run_without_a_deadline_loads_with_none():
     assert RunConfig.from_dict(json.loads(block.read_text())).operator.deadline == 0
 
 
+def test_configs_before_version_9_keep_the_critics_they_ran_with():
+    """Version 9 made four critics, the min over two and bfloat16 hidden matmuls the defaults."""
+    now = AgentConfig()
+    assert (now.ensemble_size, now.target_subset, now.critic_matmul) == (4, 2, "bfloat16")
+    d = RunConfig().to_dict()
+    d["version"] = 8
+    for name in ("ensemble_size", "target_subset", "critic_matmul"):
+        del d["agent"][name]
+    old = RunConfig.from_dict(d).agent
+    assert (old.ensemble_size, old.target_subset, old.critic_matmul) == (2, 0, "float32")
+    runs = ROOT / "docs" / "results" / "screen_pipeline" / "runs"
+    for variant, expected in (("p_repair20", (2, 0, "float32")), ("p_r20_bf16", (2, 0, "bfloat16"))):
+        agent = RunConfig.from_dict(
+            json.loads((runs / variant / "banana_pnp_v0/harc/s0/config.json").read_text())
+        ).agent
+        assert (agent.ensemble_size, agent.target_subset, agent.critic_matmul) == expected, variant
+
+
 def test_current_configs_round_trip_and_newer_ones_are_refused():
     cfg = RunConfig(agent=AgentConfig(grasp_value_coef=0.3, target_subset=2, ensemble_size=4))
     d = cfg.to_dict()

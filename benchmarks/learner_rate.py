@@ -5,8 +5,11 @@ checkout, alternately, so another commit's learner is timed beside this one's on
     PYTHONPATH=CHECKOUT python benchmarks/learner_rate.py --mode state --steps 20
 
 Prints one JSON line: {"iterations_per_s", "harc_marl" (the package file it timed), ...}. It reads only
-what every commit's agent has had (`AgentCore(spec, AgentConfig(), device).update(sample)`), and its
-batches carry the union of the batch keys, so an older checkout takes them as they are.
+what every commit's agent has had (`AgentCore(spec, AgentConfig(...), device).update(sample)`), and its
+batches carry the union of the batch keys, so an older checkout takes them as they are. `--critics v8`
+(the default) times the critics every commit before config version 9 ran by default (E 2, the target's
+min over both, float32 matmuls: the fields a checkout has are set so, one without them had those), so
+two checkouts are timed on the same math; `--critics default` times the checkout's own default.
 """
 
 from __future__ import annotations
@@ -69,12 +72,30 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescript
     """Defaults shown, the docstring as written (harc_marl.cli's, which an older checkout may not have)."""
 
 
+V8_CRITICS = {"ensemble_size": 2, "target_subset": 0, "critic_matmul": "float32"}
+
+
+def critic_pins(critics: str) -> dict:
+    """The AgentConfig fields `--critics` sets, among those this checkout's AgentConfig has."""
+    import dataclasses
+
+    from harc_marl.config import AgentConfig
+
+    if critics == "default":
+        return {}
+    have = {f.name for f in dataclasses.fields(AgentConfig)}
+    return {k: v for k, v in V8_CRITICS.items() if k in have}
+
+
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--mode", default="state", choices=list(MODE_LAYOUTS), help="input kind")
     p.add_argument("--steps", type=int, default=20, help="learner iterations per measurement")
     p.add_argument("--warmup", type=int, default=5, help="iterations before the measurement")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    p.add_argument(
+        "--critics", default="v8", choices=["v8", "default"], help="v8: E 2, min of all, float32 (the same math)"
+    )
     args = p.parse_args(argv)
     import torch
 
@@ -86,7 +107,7 @@ def main(argv=None) -> dict:
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
     shapes, arm_keys, gripper_keys = MODE_LAYOUTS[args.mode]
-    core = AgentCore(AgentSpec(shapes, arm_keys, gripper_keys), AgentConfig(), "cpu")
+    core = AgentCore(AgentSpec(shapes, arm_keys, gripper_keys), AgentConfig(**critic_pins(args.critics)), "cpu")
     batches = [make_batch(shapes, 256, rng) for _ in range(3)]
     calls = [0]
 
@@ -104,6 +125,8 @@ def main(argv=None) -> dict:
         "harc_marl": harc_marl.__file__,
         "mode": args.mode,
         "steps": args.steps,
+        "critics": args.critics,
+        "ensemble_size": getattr(getattr(core, "cfg", None), "ensemble_size", None),
     }
     print(json.dumps(out))
     return out

@@ -3,7 +3,7 @@
 Both sides run the *same* HARC update (same losses, schedule, batch) in the same process, alternating,
 on the current device. The reference is what one would write first: one `nn.Sequential` per ensemble
 member called in a Python loop, fp32, default memory format. The optimized side is the library's
-default agent (vectorized ensemble: one batched matmul per layer for all heads x members), plus, for
+default agent in float32 (vectorized ensemble: one batched matmul per layer for all heads x members), plus, for
 pixel inputs, bfloat16 autocast with channels-last convolutions, and optionally `torch.compile`.
 
     python benchmarks/learner_throughput.py [--modes state pixels64 pixels128] [--compile] [--device auto]
@@ -23,7 +23,8 @@ beside today's default, the column "vs" relative to the first variant named.
 `--against REV_OR_DIR` times the default learner of another commit (a git revision, exported with
 `git archive`, or a checkout's folder) beside this checkout's: `learner_rate.py` in one process per side,
 alternating, best of --repeats. It is how a speed-up of the same update over an earlier commit is
-measured (`--against befceee --only-against`: the code issue #22 started from).
+measured (`--against befceee --only-against`: the code issue #22 started from); both sides time the
+critics of config version 8 (E 2, min of all, float32: `learner_rate.py --critics v8`), the same math.
 """
 
 from __future__ import annotations
@@ -60,6 +61,11 @@ def sibling(name: str):
     return load_script(Path(__file__).with_name(f"{name}.py"))
 
 
+# the reference-vs-ours table compares the same math: the reference's loop critics are float32, so the
+# vectorized side's hidden matmuls are too (the default's bfloat16 matmuls are a precision change, timed
+# as a variant: `--variants p_e4f32,p_default`)
+SAME_MATH = {"critic_matmul": "float32"}
+
 MODES = {mode: AgentSpec(*layout) for mode, layout in sibling("learner_rate").MODE_LAYOUTS.items()}
 
 
@@ -84,7 +90,7 @@ def make_batch(spec: AgentSpec, n: int, rng: np.random.Generator) -> dict:
 
 def reference_core(spec: AgentSpec, device) -> AgentCore:
     """The default agent with each of its vectorized critics (and targets) swapped for a `LoopCritic`."""
-    core = AgentCore(spec, AgentConfig(), device)
+    core = AgentCore(spec, AgentConfig(**SAME_MATH), device)
     cfg = core.cfg
     for name, c in list(core.critics.items()):
         in_dim = c.net.l1.weight.shape[1]
@@ -99,7 +105,7 @@ def reference_core(spec: AgentSpec, device) -> AgentCore:
 
 
 def optimized_core(spec: AgentSpec, device, compile_: bool, fused_adam: bool = True) -> AgentCore:
-    cfg = AgentConfig(bf16_autocast=bool(spec.image_keys), compile=compile_, fused_adam=fused_adam)
+    cfg = AgentConfig(**SAME_MATH, bf16_autocast=bool(spec.image_keys), compile=compile_, fused_adam=fused_adam)
     return AgentCore(spec, cfg, device)
 
 
@@ -184,7 +190,8 @@ def main(argv=None) -> None:
         against_table(args.against, args)
         return
     name = torch.cuda.get_device_name(0) if device.type == "cuda" else f"cpu, {torch.get_num_threads()} threads"
-    print(f"device: {name}; batch 256; HARC's default critics (2 heads x 2 members each), 256 x 256")
+    members = AgentConfig().ensemble_size
+    print(f"device: {name}; batch 256; HARC's default critics (2 heads x {members} members each), 256 x 256, float32")
     print(f"{'mode':10s} {'':10s} {'ref /s':>8s} {'unfused':>8s} {'ours /s':>8s} {'ours/ref':>9s} {'fused gain':>10s}")
     for mode in args.modes:
         spec = MODES[mode]
@@ -258,7 +265,7 @@ def against_table(rev_or_dir: str, args) -> dict[str, dict[str, float]]:
     with tempfile.TemporaryDirectory() as scratch:
         other = checkout(rev_or_dir, Path(scratch))
         head = f"{'mode':10s} {'this checkout':>14s} {rev_or_dir[:14]:>14s} {'speed-up':>9s}"
-        print(f"\n{head}   (iterations/s, {threads} thread(s))")
+        print(f"\n{head}   (iterations/s, {threads} thread(s); both sides' critics E 2, min of all, float32)")
         for mode in args.modes:
             best = {"this": 0.0, "other": 0.0}
             for _ in range(args.repeats):

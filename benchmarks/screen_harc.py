@@ -126,8 +126,20 @@ VARIANTS: dict[str, Variant] = {
         "harc_g0 with V(s') at the greedy a_d",
         folders=J,
     ),
-    # the shared pipeline's open choices (issue 22, DESIGN §3.6), one change at a time from today's default
+    # the shared pipeline's open choices (issue 22, DESIGN §3.6), one change at a time from today's default.
+    # A variant's flags are relative to the code's defaults where it runs (each run's config.json keeps what
+    # it ran with): since config version 9 the default critics are E 4, min of 2, bfloat16 matmuls, so e.g.
+    # `p_r20_bf16` rerun now has four critics; `p_v8` writes the earlier default out.
     "p_default": Variant(("harc",), (), "today's pipeline", shared=True),
+    "p_v8": Variant(
+        ("harc",),
+        ("--ensemble-size", "2", "--target-subset", "0", "--critic-matmul", "float32"),
+        "the default critics before config version 9 (E 2, min of all, float32)",
+        True,
+    ),
+    "p_e4f32": Variant(
+        ("harc",), ("--critic-matmul", "float32"), "today's critics with float32 matmuls (= p_r20_ens4 on banana)", True
+    ),
     "p_hilserl": Variant(("hilserl",), (), "HIL-SERL on today's pipeline", shared=True),
     "p_ens10": Variant(
         ("harc",), ("--ensemble-size", "10", "--target-subset", "2"), "10 critics, min of 2 (REDQ)", True

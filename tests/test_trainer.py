@@ -792,6 +792,8 @@ def test_learner_throughput_times_the_screened_settings_beside_the_default(capsy
     assert set(per) == {"p_default", "p_ens4", "p_floor"} and per["p_default"][1] == 1.0
     ens4 = bench.variant_config(bench.screen_variants()["p_ens4"])
     assert (ens4.ensemble_size, ens4.target_subset, ens4.method) == (4, 2, "harc")
+    v8 = bench.variant_config(bench.screen_variants()["p_v8"])  # the defaults before config version 9
+    assert (v8.ensemble_size, v8.target_subset, v8.critic_matmul) == (2, 0, "float32")
     with pytest.raises(SystemExit):
         bench.main(["--modes", "state", "--variants", "p_nothing"])
 
@@ -805,6 +807,17 @@ def test_learner_throughput_times_another_commit_beside_this_one(capsys):
     assert "speed-up" in capsys.readouterr().out
     with pytest.raises(SystemExit, match="neither a folder nor a revision"):
         bench.main([*flags, "--against", "no-such-revision-here"])
+
+
+def test_learner_rate_times_the_same_critics_in_every_checkout():
+    from harc_marl.config import AgentConfig
+
+    rate = _benchmark("learner_rate")
+    pinned = rate.main(["--mode", "state", "--steps", "1", "--warmup", "0"])  # --critics v8: the same math
+    own = rate.main(["--mode", "state", "--steps", "1", "--warmup", "0", "--critics", "default"])
+    assert (pinned["critics"], pinned["ensemble_size"]) == ("v8", 2)
+    assert own["ensemble_size"] == AgentConfig().ensemble_size == 4
+    assert rate.critic_pins("v8") == {"ensemble_size": 2, "target_subset": 0, "critic_matmul": "float32"}
 
 
 def test_a_plot_without_data_says_so(tmp_path):

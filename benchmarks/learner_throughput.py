@@ -3,7 +3,7 @@
 Both sides run the *same* HARC update (same losses, schedule, batch) in the same process, alternating,
 on the current device. The reference is what one would write first: one `nn.Sequential` per ensemble
 member called in a Python loop, fp32, default memory format. The optimized side is the library's
-default agent in float32 (vectorized ensemble: one batched matmul per layer for all heads x members), plus, for
+default agent (vectorized ensemble: one batched matmul per layer for all heads x members), plus, for
 pixel inputs, bfloat16 autocast with channels-last convolutions, and optionally `torch.compile`.
 
     python benchmarks/learner_throughput.py [--modes state pixels64 pixels128] [--compile] [--device auto]
@@ -61,11 +61,6 @@ def sibling(name: str):
     return load_script(Path(__file__).with_name(f"{name}.py"))
 
 
-# the reference-vs-ours table compares the same math: the reference's loop critics are float32, so the
-# vectorized side's hidden matmuls are too (the default's bfloat16 matmuls are a precision change, timed
-# as a variant: `--variants p_e4f32,p_default`)
-SAME_MATH = {"critic_matmul": "float32"}
-
 MODES = {mode: AgentSpec(*layout) for mode, layout in sibling("learner_rate").MODE_LAYOUTS.items()}
 
 
@@ -90,7 +85,7 @@ def make_batch(spec: AgentSpec, n: int, rng: np.random.Generator) -> dict:
 
 def reference_core(spec: AgentSpec, device) -> AgentCore:
     """The default agent with each of its vectorized critics (and targets) swapped for a `LoopCritic`."""
-    core = AgentCore(spec, AgentConfig(**SAME_MATH), device)
+    core = AgentCore(spec, AgentConfig(), device)
     cfg = core.cfg
     for name, c in list(core.critics.items()):
         in_dim = c.net.l1.weight.shape[1]
@@ -105,7 +100,7 @@ def reference_core(spec: AgentSpec, device) -> AgentCore:
 
 
 def optimized_core(spec: AgentSpec, device, compile_: bool, fused_adam: bool = True) -> AgentCore:
-    cfg = AgentConfig(**SAME_MATH, bf16_autocast=bool(spec.image_keys), compile=compile_, fused_adam=fused_adam)
+    cfg = AgentConfig(bf16_autocast=bool(spec.image_keys), compile=compile_, fused_adam=fused_adam)
     return AgentCore(spec, cfg, device)
 
 

@@ -60,6 +60,7 @@ REPAIR20 = ("--loss-patience", "20")  # the operator's 20-step repair delay (ban
 # `harc_joint`) sit in folders named `harc`, its per-agent runs (today's `harc`) in `harc_independent`;
 # every flag is spelled out so the runs stay the same.
 J, A = ("harc",), ("harc_independent",)  # their folders
+NOW_DEFAULT = ("p_ens4",)  # variants whose flags a later default adopted (config version 9): each reruns as p_default
 VARIANTS: dict[str, Variant] = {
     "base": Variant(
         ("hilserl", "harc_joint"), PAPER_LAMBDA, "HIL-SERL; HARC paper-literal", folders=("hilserl", "harc")
@@ -128,17 +129,15 @@ VARIANTS: dict[str, Variant] = {
     ),
     # the shared pipeline's open choices (issue 22, DESIGN §3.6), one change at a time from today's default.
     # A variant's flags are relative to the code's defaults where it runs (each run's config.json keeps what
-    # it ran with): since config version 9 the default critics are E 4, min of 2, bfloat16 matmuls, so e.g.
-    # `p_r20_bf16` rerun now has four critics; `p_v8` writes the earlier default out.
+    # it ran with): since config version 9 the default critics are E 4 with the min of 2, so e.g. `p_r20_bf16`
+    # rerun now has four critics; `p_v8` writes the earlier default out, and `NOW_DEFAULT` names the variants
+    # whose every flag is now a default.
     "p_default": Variant(("harc",), (), "today's pipeline", shared=True),
     "p_v8": Variant(
         ("harc",),
-        ("--ensemble-size", "2", "--target-subset", "0", "--critic-matmul", "float32"),
-        "the default critics before config version 9 (E 2, min of all, float32)",
+        ("--ensemble-size", "2", "--target-subset", "0"),
+        "the default critics before config version 9 (E 2, min of all)",
         True,
-    ),
-    "p_e4f32": Variant(
-        ("harc",), ("--critic-matmul", "float32"), "today's critics with float32 matmuls (= p_r20_ens4 on banana)", True
     ),
     "p_hilserl": Variant(("hilserl",), (), "HIL-SERL on today's pipeline", shared=True),
     "p_ens10": Variant(

@@ -139,7 +139,7 @@ class AgentConfig:
         False, "bfloat16 autocast + channels-last for the conv encoders (fast on AMX CPUs, GPUs)", advanced=True
     )
     critic_matmul: str = _f(
-        "bfloat16",
+        "float32",
         "dtype of the critics' hidden-layer matmuls: bfloat16 rounds their inputs, keeps float32 products",
         ("float32", "bfloat16"),
     )
@@ -308,12 +308,12 @@ class EnvConfig:
 # the classifier's `claim_frames` 10 (older classifier runs claimed after 3; the field means nothing without
 # the classifier reward, where older files' 3 is dropped); 8 makes the operator's `deadline` a task default
 # (-1; block's 100): older runs wrote their 0 (never), which keeps its meaning; 9 makes the screened critics
-# the default (four per head with the target's min over two, their hidden matmuls in bfloat16; older runs
-# ran two, the min over all, float32: `_V8_AGENT_DEFAULTS`).
+# the default (four per head with the target's min over two; older runs ran two with the min over all:
+# `_V8_AGENT_DEFAULTS`).
 CONFIG_VERSION = 9
 
 # The agent fields version 9 changed the defaults of, with the values older runs had
-_V8_AGENT_DEFAULTS = {"ensemble_size": 2, "target_subset": 0, "critic_matmul": "float32"}
+_V8_AGENT_DEFAULTS = {"ensemble_size": 2, "target_subset": 0}
 
 # The agent fields version 4 moved into `agent.joint`, with the defaults they had (a value equal to its
 # default is dropped: the joint dict holds only what differs).

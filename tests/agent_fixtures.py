@@ -42,9 +42,9 @@ def tiny_config(**kw) -> AgentConfig:
     base = dict(
         hidden_dim=8, vector_features=4, image_features=8, batch_size=6, init_alpha_c=0.3, init_alpha_d=0.2, drq_pad=0
     )
-    # the loss references were written for two members, the min over all, float32 (the defaults before
-    # config version 8); tests of the screened defaults say so
-    base.update(ensemble_size=2, target_subset=0, critic_matmul="float32")
+    # the loss references were written for two members with the min over all (the defaults before config
+    # version 9); tests of the screened defaults say so
+    base.update(ensemble_size=2, target_subset=0)
     joint = {k: kw.pop(k) for k in list(kw) if k in JOINT_OPTIONS}
     base.update(kw)
     if joint:

@@ -99,15 +99,17 @@ def test_a_committed_block_run_without_a_deadline_loads_with_none():
 
 
 def test_configs_before_version_9_keep_the_critics_they_ran_with():
-    """Version 9 made four critics, the min over two and bfloat16 hidden matmuls the defaults."""
+    """Version 9 made four critics with the target's min over two the default."""
     now = AgentConfig()
-    assert (now.ensemble_size, now.target_subset, now.critic_matmul) == (4, 2, "bfloat16")
+    assert (now.ensemble_size, now.target_subset, now.critic_matmul) == (4, 2, "float32")
     d = RunConfig().to_dict()
     d["version"] = 8
-    for name in ("ensemble_size", "target_subset", "critic_matmul"):
+    for name in ("ensemble_size", "target_subset"):
         del d["agent"][name]
     old = RunConfig.from_dict(d).agent
-    assert (old.ensemble_size, old.target_subset, old.critic_matmul) == (2, 0, "float32")
+    assert (old.ensemble_size, old.target_subset) == (2, 0)
+    d["version"] = 9
+    assert (RunConfig.from_dict(d).agent.ensemble_size, RunConfig.from_dict(d).agent.target_subset) == (4, 2)
     runs = ROOT / "docs" / "results" / "screen_pipeline" / "runs"
     for variant, expected in (("p_repair20", (2, 0, "float32")), ("p_r20_bf16", (2, 0, "bfloat16"))):
         agent = RunConfig.from_dict(

@@ -742,7 +742,7 @@ def test_every_screening_variant_parses_and_changes_its_methods_config():
         for method in v.methods:
             default = config_from_args(build_parser("x", "", v.methods).parse_args(["--method", method]))
             cfg = config_from_args(build_parser("x", "", v.methods).parse_args(["--method", method, *v.flags]))
-            assert (cfg.to_dict() != default.to_dict()) == bool(v.flags), name
+            assert (cfg.to_dict() != default.to_dict()) == (bool(v.flags) and name not in screen.NOW_DEFAULT), name
 
 
 def test_the_screening_table_gives_every_evaluation_and_the_mean_of_the_last_two(tmp_path):
@@ -793,7 +793,7 @@ def test_learner_throughput_times_the_screened_settings_beside_the_default(capsy
     ens4 = bench.variant_config(bench.screen_variants()["p_ens4"])
     assert (ens4.ensemble_size, ens4.target_subset, ens4.method) == (4, 2, "harc")
     v8 = bench.variant_config(bench.screen_variants()["p_v8"])  # the defaults before config version 9
-    assert (v8.ensemble_size, v8.target_subset, v8.critic_matmul) == (2, 0, "float32")
+    assert (v8.ensemble_size, v8.target_subset, v8.critic_matmul) == (2, 0, "float32")  # float32 throughout
     with pytest.raises(SystemExit):
         bench.main(["--modes", "state", "--variants", "p_nothing"])
 

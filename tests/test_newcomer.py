@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
         (["--seed", "99999999999999999999"], "--seed must be in .0, 2..32."),
         (["--budget", "-5"], "--budget must be >= -1"),
         (["--log-every", "-1"], "--log-every must be >= 0"),
-        (["--target-subset", "3"], "--target-subset must be in"),
+        (["--ensemble-size", "2", "--target-subset", "3"], "--target-subset must be in"),
     ],
 )
 def test_a_bad_flag_is_refused_by_its_name_before_any_folder(tmp_path, flags, message):

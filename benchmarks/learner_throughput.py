@@ -23,7 +23,8 @@ beside today's default, the column "vs" relative to the first variant named.
 `--against REV_OR_DIR` times the default learner of another commit (a git revision, exported with
 `git archive`, or a checkout's folder) beside this checkout's: `learner_rate.py` in one process per side,
 alternating, best of --repeats. It is how a speed-up of the same update over an earlier commit is
-measured (`--against befceee --only-against`: the code issue #22 started from).
+measured (`--against befceee --only-against`: the code issue #22 started from); both sides time the
+critics of config version 8 (E 2, min of all, float32: `learner_rate.py --critics v8`), the same math.
 """
 
 from __future__ import annotations
@@ -184,7 +185,8 @@ def main(argv=None) -> None:
         against_table(args.against, args)
         return
     name = torch.cuda.get_device_name(0) if device.type == "cuda" else f"cpu, {torch.get_num_threads()} threads"
-    print(f"device: {name}; batch 256; HARC's default critics (2 heads x 2 members each), 256 x 256")
+    members = AgentConfig().ensemble_size
+    print(f"device: {name}; batch 256; HARC's default critics (2 heads x {members} members each), 256 x 256, float32")
     print(f"{'mode':10s} {'':10s} {'ref /s':>8s} {'unfused':>8s} {'ours /s':>8s} {'ours/ref':>9s} {'fused gain':>10s}")
     for mode in args.modes:
         spec = MODES[mode]
@@ -258,7 +260,7 @@ def against_table(rev_or_dir: str, args) -> dict[str, dict[str, float]]:
     with tempfile.TemporaryDirectory() as scratch:
         other = checkout(rev_or_dir, Path(scratch))
         head = f"{'mode':10s} {'this checkout':>14s} {rev_or_dir[:14]:>14s} {'speed-up':>9s}"
-        print(f"\n{head}   (iterations/s, {threads} thread(s))")
+        print(f"\n{head}   (iterations/s, {threads} thread(s); both sides' critics E 2, min of all, float32)")
         for mode in args.modes:
             best = {"this": 0.0, "other": 0.0}
             for _ in range(args.repeats):

@@ -72,11 +72,12 @@ class LoopCritic(nn.Module):
         self.heads, self.ensemble, self.num_outputs = heads, ensemble, num_outputs
         self.members = nn.ModuleList(mlp(in_dim, hidden, num_outputs, norm) for _ in range(len(heads) * ensemble))
 
-    def forward(self, z, a_c, num_heads=None):
+    def forward(self, z, a_c, num_heads=None, members=None):
         heads = len(self.heads) if num_heads is None else num_heads
         x = torch.cat([z, a_c], dim=-1)
         q = torch.stack([m(x) for m in self.members[: heads * self.ensemble]])
-        return q.reshape(heads, self.ensemble, z.shape[0], self.num_outputs)
+        q = q.reshape(heads, self.ensemble, z.shape[0], self.num_outputs)
+        return q if members is None else q.index_select(1, members)  # every member, then the target's
 
 
 def make_batch(spec: AgentSpec, n: int, rng: np.random.Generator) -> dict:
@@ -159,6 +160,12 @@ def build_parser() -> argparse.ArgumentParser:
         "checkout's folder) beside this one's, each in its own process, alternating (CPU)",
     )
     p.add_argument("--only-against", action="store_true", help="with --against: skip the other tables")
+    p.add_argument(
+        "--against-critics",
+        default="v8",
+        choices=["v8", "default"],
+        help="with --against: both sides' critics as config version 8's (E 2, min of all) or each checkout's default",
+    )
     return p
 
 
@@ -238,11 +245,11 @@ def checkout(rev_or_dir: str, scratch: Path) -> Path:
     return out
 
 
-def worker_rate(tree: Path, mode: str, steps: int, threads: int) -> dict:
+def worker_rate(tree: Path, mode: str, steps: int, threads: int, critics: str = "v8") -> dict:
     """`learner_rate.py` in a fresh process that imports the `harc_marl` of `tree`."""
     env = {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
     cmd = [sys.executable, str(Path(__file__).with_name("learner_rate.py")), "--mode", mode, "--steps", str(steps)]
-    done = subprocess.run([*cmd, "--threads", str(threads)], env=env, capture_output=True, text=True)
+    done = subprocess.run([*cmd, "--threads", str(threads), "--critics", critics], env=env, capture_output=True, text=True)
     if done.returncode != 0:
         raise SystemExit(f"learner_rate.py failed on {tree}:\n{done.stderr[-2000:]}")
     out = json.loads(done.stdout.strip().splitlines()[-1])
@@ -260,12 +267,14 @@ def against_table(rev_or_dir: str, args) -> dict[str, dict[str, float]]:
     with tempfile.TemporaryDirectory() as scratch:
         other = checkout(rev_or_dir, Path(scratch))
         head = f"{'mode':10s} {'this checkout':>14s} {rev_or_dir[:14]:>14s} {'speed-up':>9s}"
-        print(f"\n{head}   (iterations/s, {threads} thread(s); both sides' critics E 2, min of all, float32)")
+        what = "E 2, min of all (config version 8)" if args.against_critics == "v8" else "each checkout's default"
+        print(f"\n{head}   (iterations/s, {threads} thread(s); critics: {what})")
         for mode in args.modes:
             best = {"this": 0.0, "other": 0.0}
             for _ in range(args.repeats):
                 for side, tree in (("other", other), ("this", ROOT)):
-                    best[side] = max(best[side], worker_rate(tree, mode, steps, threads)["iterations_per_s"])
+                    rate_ = worker_rate(tree, mode, steps, threads, args.against_critics)["iterations_per_s"]
+                    best[side] = max(best[side], rate_)
             print(f"{mode:10s} {best['this']:14.2f} {best['other']:14.2f} {best['this'] / best['other']:9.2f}")
             table[mode] = {**best, "speedup": best["this"] / best["other"]}
     return table

@@ -194,12 +194,12 @@ def test_ensemble_rms_norm_backward_is_autograds():
         norm.weight.requires_grad_(not frozen_weight)
         x = (torch.randn(members, 9, 16, generator=g) * 3).requires_grad_()
         up = torch.randn(members, 9, 16, generator=g)
-        norm(x).backward(up)
+        norm(x, members).backward(up)
         x_ref = x.detach().clone().requires_grad_()
         w_ref = norm.weight.detach()[:members].clone().requires_grad_(not frozen_weight)
         y_ref = F.rms_norm(x_ref, (16,), eps=1e-6) * w_ref
         y_ref.backward(up)
-        assert torch.allclose(norm(x), y_ref, atol=1e-6)
+        assert torch.allclose(norm(x, members), y_ref, atol=1e-6)
         assert torch.allclose(x.grad, x_ref.grad, atol=1e-5)
         if frozen_weight:
             assert norm.weight.grad is None

@@ -133,21 +133,51 @@ def test_mixed_batches_mark_the_demo_buffer_rows():
 
 
 def test_target_subset_takes_the_min_over_random_members():
-    torch.manual_seed(0)
     core = AgentCore(STATE_SPEC, tiny_config(ensemble_size=5, target_subset=2))
+    torch.manual_seed(3)
+    got = core.target_members()
+    torch.manual_seed(3)
+    assert torch.equal(got, torch.randperm(5)[:2])
     q = torch.randn(2, 5, 7, 3)
-    torch.manual_seed(3)
-    got = core.target_min(q)
-    torch.manual_seed(3)
-    picked = torch.randperm(5)[:2]
-    assert torch.equal(got, q[:, picked].min(dim=1).values)
-    assert not torch.equal(got, q.min(dim=1).values)  # not the min over all five
-    full = AgentCore(STATE_SPEC, tiny_config(ensemble_size=5))
-    assert torch.equal(full.target_min(q), q.min(dim=1).values)
+    assert torch.equal(core.target_min(q[:, got]), q[:, got].min(dim=1).values)
+    assert AgentCore(STATE_SPEC, tiny_config(ensemble_size=5)).target_members() is None  # 0: all five
+    assert AgentCore(STATE_SPEC, tiny_config(ensemble_size=2, target_subset=2)).target_members() is None
     with pytest.raises(ValueError, match="target_subset"):
         from harc_marl.config import RunConfig, validate
 
         validate(RunConfig(agent=tiny_config(ensemble_size=2, target_subset=3)))
+
+
+SUBSET_FORMS = [
+    ("harc", {}),
+    ("hilserl", {}),
+    ("harc_joint", {}),
+    ("harc_joint", {"critic_trunk": "shared"}),
+    ("harc_joint", {"critic_gripper_input": "input"}),
+]
+
+
+@pytest.mark.parametrize("method, extra", SUBSET_FORMS)
+def test_a_target_at_its_drawn_members_is_the_full_targets_min_over_them(method, extra, monkeypatch):
+    """The target critic evaluated at the drawn members only gives the losses of evaluating every member
+    and taking the min over the drawn ones (the same draws, the same values): the subset saves only cost."""
+    from harc_marl.agents.nets import Critic
+
+    cfg = apply_presets(tiny_config(method=method, ensemble_size=4, target_subset=2, **extra))
+    picked = _losses(cfg)
+    full_forward = Critic.forward
+
+    def every_member_then_pick(self, z, a_c, num_heads=None, members=None):
+        q = full_forward(self, z, a_c, num_heads)
+        return q if members is None else q.index_select(1, members)
+
+    monkeypatch.setattr(Critic, "forward", every_member_then_pick)
+    everything = _losses(cfg)
+    assert picked.keys() == everything.keys()
+    for name in picked:
+        assert picked[name] == pytest.approx(everything[name], rel=1e-6, abs=1e-7), name
+    monkeypatch.undo()
+    assert _losses(dataclasses.replace(cfg, target_subset=0)) != picked  # the draw itself matters
 
 
 @pytest.mark.parametrize("kind, params", [("none", 0), ("rms", 1), ("layer", 2)])

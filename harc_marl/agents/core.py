@@ -140,12 +140,16 @@ class AgentCore(nn.Module):
         done = b["terminated"] if self.cfg.bootstrap_truncation else torch.clamp(b["terminated"] + b["truncated"], 0, 1)
         return 1.0 - done
 
-    def target_min(self, q: torch.Tensor) -> torch.Tensor:
-        """min over the ensemble axis (1) of target values (H, E, B, ...): over all E members, or over
-        `target_subset` of them drawn at random for this critic step (REDQ, as RLPD; DESIGN §3.6)."""
-        k, members = self.cfg.target_subset, q.shape[1]
-        if 0 < k < members:
-            q = q.index_select(1, torch.randperm(members, device=q.device)[:k])
+    def target_members(self) -> torch.Tensor | None:
+        """The ensemble members one critic target's min runs over: `target_subset` of the E drawn at random
+        for this critic step (REDQ, as RLPD; DESIGN §3.6), or None for all E. The target critic is then
+        evaluated at those members only (`Critic(..., members=)`: the same values, without the others' cost)."""
+        k, members = self.cfg.target_subset, self.cfg.ensemble_size
+        return torch.randperm(members, device=self.device)[:k] if 0 < k < members else None
+
+    @staticmethod
+    def target_min(q: torch.Tensor) -> torch.Tensor:
+        """min over the ensemble axis (1) of target values (H, E or k, B, ...)."""
         return q.min(dim=1).values
 
     # ---------------------------------------------------------------- updates

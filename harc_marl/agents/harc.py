@@ -65,8 +65,10 @@ class HARC(HybridActors):
                 rewards = torch.stack([b["r_task"], b.r_grasp])  # (2, B)
             else:
                 rewards = (b["r_task"] + b.r_grasp)[None]  # (1, B): one head for the sum
-            qc_next = core.target_min(core.target_critics["arm"](z_next, a_next)[..., 0])  # (H, B)
-            qd_next = core.target_min(core.target_critics["gripper"](z_next, self._no_action(z_next)))  # (H, B, 3)
+            qc_next = core.target_critics["arm"](z_next, a_next, members=core.target_members())
+            qc_next = core.target_min(qc_next[..., 0])  # (H, B)
+            qd_next = core.target_critics["gripper"](z_next, self._no_action(z_next), members=core.target_members())
+            qd_next = core.target_min(qd_next)  # (H, B, 3)
             alpha_d = core.alpha_d()
             v_first = (p_next * (qd_next[0] - alpha_d * logp_d_next)).sum(-1)  # the entropy bonus: first head only
             vd = torch.stack([v_first, (p_next * qd_next[1]).sum(-1)]) if self.decomposed else v_first[None]

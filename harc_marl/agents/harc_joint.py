@@ -104,8 +104,10 @@ class JointHARC(HybridActors):
         )
         return nn.ModuleDict({"critic": critic})
 
-    def q_values(self, core, critic: nn.Module, z: torch.Tensor, a_c: torch.Tensor, phi: torch.Tensor):
-        """Q^k_i(s, a_c, d) for every head k, member i and gripper action d: (H, E, B, 3).
+    def q_values(
+        self, core, critic: nn.Module, z: torch.Tensor, a_c: torch.Tensor, phi: torch.Tensor, members=None
+    ) -> torch.Tensor:
+        """Q^k_i(s, a_c, d) for every head k, member i (or the `members` named) and gripper action d: (H, E, B, 3).
 
         `critic_gripper_input="input"` evaluates the critic once per d on [z, a_c, onehot(d)];
         `grasp_head="residual"` adds -Phi(s) to the grasp head's output (its fixed point built in)."""
@@ -115,9 +117,10 @@ class JointHARC(HybridActors):
             onehot = torch.eye(n_d, device=z.device, dtype=z.dtype).expand(batch, n_d, n_d)
             zz = z.unsqueeze(1).expand(batch, n_d, z.shape[-1]).reshape(batch * n_d, -1)
             aa = torch.cat([a_c.unsqueeze(1).expand(batch, n_d, a_c.shape[-1]), onehot], -1).reshape(batch * n_d, -1)
-            q = critic(zz, aa).reshape(len(self.heads), cfg.ensemble_size, batch, n_d)
+            e = cfg.ensemble_size if members is None else members.numel()
+            q = critic(zz, aa, members=members).reshape(len(self.heads), e, batch, n_d)
         else:
-            q = critic(z, a_c)
+            q = critic(z, a_c, members=members)
         if self.options.grasp_head == "residual" and self.decomposed:
             q = torch.cat([q[:1], q[1:] - phi[None, None, :, None]])
         return q
@@ -126,7 +129,8 @@ class JointHARC(HybridActors):
         cfg, mask = core.cfg, b.mask
         with torch.no_grad():
             a_next, logp_next, p_next, logp_d_next, z_next = self._next_state(core, b)
-            q_next = self.q_values(core, core.target_critics["critic"], z_next, a_next, b["next_potential"])
+            critic, members = core.target_critics["critic"], core.target_members()
+            q_next = self.q_values(core, critic, z_next, a_next, b["next_potential"], members)
             q_next = core.target_min(q_next)  # m^k(d): (H, B, 3)
             alpha_c, alpha_d = core.alpha_c(), core.alpha_d()
             weights, entropy = self.next_gripper_weights(core, p_next, logp_d_next, q_next, b)

@@ -71,7 +71,8 @@ class HILSERL:
         with torch.no_grad():
             a_next, _ = core.arm_actor.sample(b.next_obs.arm)
             z_next_target = b.next_target.z
-            q_next = core.target_min(core.target_critics["critic"](z_next_target, a_next)[:, :, :, 0])[0]
+            q_next = core.target_critics["critic"](z_next_target, a_next, members=core.target_members())
+            q_next = core.target_min(q_next[:, :, :, 0])[0]
             y = b["r_task"] + cfg.gamma * mask * q_next
             best = core.gripper(b.next_obs.gripper).argmax(-1, keepdim=True)
             qg_next = core.target_gripper(z_next_target).gather(-1, best).squeeze(-1)

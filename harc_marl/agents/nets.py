@@ -215,6 +215,16 @@ class ObservationEncoder(nn.Module):
 
 
 # ----------------------------------------------------------------------------- ensembles
+Members = int | torch.Tensor | None  # all members, the first n, or these indices
+
+
+def pick(t: torch.Tensor | None, members: Members) -> torch.Tensor | None:
+    """The rows of a per-member tensor (M, ...) that `members` names."""
+    if t is None or members is None:
+        return t
+    return t[:members] if isinstance(members, int) else t.index_select(0, members)
+
+
 class EnsembleLinear(nn.Module):
     """M independent Linear layers applied at once: x (M, B, in) or (B, in) -> (M, B, out)."""
 
@@ -225,9 +235,9 @@ class EnsembleLinear(nn.Module):
         self.bias = nn.Parameter(torch.empty(members, 1, out_dim).uniform_(-bound, bound))
         self.matmul_dtype: torch.dtype | None = None  # None: the parameters' dtype (`set_matmul_dtype`)
 
-    def forward(self, x: torch.Tensor, members: int | None = None) -> torch.Tensor:
-        """`members`: only the first that many members (their outputs are the same as in a full call)."""
-        w, b = (self.weight, self.bias) if members is None else (self.weight[:members], self.bias[:members])
+    def forward(self, x: torch.Tensor, members: Members = None) -> torch.Tensor:
+        """`members`: only those members (their outputs are the same as in a full call)."""
+        w, b = pick(self.weight, members), pick(self.bias, members)
         if x.dim() == 2:
             x = x.unsqueeze(0).expand(w.shape[0], -1, -1)
         if self.matmul_dtype is not None and self.matmul_dtype != x.dtype:
@@ -294,16 +304,15 @@ class EnsembleNorm(nn.Module):
         self.weight = nn.Parameter(torch.ones(members, 1, dim)) if kind != "none" else None
         self.bias = nn.Parameter(torch.zeros(members, 1, dim)) if kind == "layer" else None
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, members: Members = None) -> torch.Tensor:
         if self.kind == "none":
             return x
-        m = x.shape[0]  # the first m members (all, unless the MLP was asked for fewer)
         if self.kind == "rms":  # x * rsqrt(mean(x^2) + eps) * weight
-            w = self.weight[:m]
+            w = pick(self.weight, members)
             if x.device.type == "cpu" and x.dtype == w.dtype and torch.is_grad_enabled():
                 return _EnsembleRMSNorm.apply(x, w, 1e-6)
             return F.rms_norm(x, x.shape[-1:], eps=1e-6) * w  # the normalization in one fused kernel
-        return F.layer_norm(x, x.shape[-1:], eps=1e-5) * self.weight[:m] + self.bias[:m]
+        return F.layer_norm(x, x.shape[-1:], eps=1e-5) * pick(self.weight, members) + pick(self.bias, members)
 
 
 class EnsembleMLP(nn.Module):
@@ -321,12 +330,12 @@ class EnsembleMLP(nn.Module):
         self.register_buffer("input_mask", input_mask if input_mask is not None else torch.ones(members, 1, in_dim))
         self.masked = input_mask is not None  # an all-ones mask is skipped (x * 1 == x)
 
-    def forward(self, x: torch.Tensor, members: int | None = None) -> torch.Tensor:
-        """(M, B, out), or (members, B, out) for the first `members` members only."""
+    def forward(self, x: torch.Tensor, members: Members = None) -> torch.Tensor:
+        """(M, B, out), or (m, B, out) for the m members `members` names (the first m, or those indices)."""
         if self.masked:  # (M, B, in); else l1 broadcasts x (B, in) to every member
-            x = x.unsqueeze(0) * self.input_mask[:members]
-        x = tanh(self.n1(self.l1(x, members)))
-        x = tanh(self.n2(self.l2(x, members)))
+            x = x.unsqueeze(0) * pick(self.input_mask, members)
+        x = tanh(self.n1(self.l1(x, members), members))
+        x = tanh(self.n2(self.l2(x, members), members))
         return self.out(x, members)
 
 
@@ -384,16 +393,25 @@ class Critic(nn.Module):
                     mask[h * ensemble : (h + 1) * ensemble, 0, :feature_dim] = head_feature_masks[name]
         self.net = EnsembleMLP(len(heads) * ensemble, in_dim, hidden, num_outputs, norm, mask)
 
-    def forward(self, z: torch.Tensor, a_c: torch.Tensor, num_heads: int | None = None) -> torch.Tensor:
+    def forward(
+        self, z: torch.Tensor, a_c: torch.Tensor, num_heads: int | None = None, members: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """`num_heads`: evaluate only the first that many heads (e.g. the task head alone, when the others
-        carry a weight of 0 in an objective: the same values, without their cost)."""
+        carry a weight of 0 in an objective: the same values, without their cost). `members`: only these
+        ensemble members of each head, (H, len(members), B, n): the same values as a full call's at those
+        members (the critic target's random subset, DESIGN §3.6)."""
         heads = len(self.heads) if num_heads is None else num_heads
         x = torch.cat([z, a_c], dim=-1)
+        e = self.ensemble if members is None else members.numel()
         if self.shared_trunk:  # (E, B, H * n) -> (H, E, B, n); the trunk is computed for every head anyway
-            q = self.net(x).reshape(self.ensemble, z.shape[0], len(self.heads), self.num_outputs)
+            q = self.net(x, members).reshape(e, z.shape[0], len(self.heads), self.num_outputs)
             return q.permute(2, 0, 1, 3)[:heads]
-        q = self.net(x, None if num_heads is None else heads * self.ensemble)
-        return q.reshape(heads, self.ensemble, z.shape[0], self.num_outputs)
+        if members is not None:  # row h * E + i of the MLP stack is head h's member i
+            rows = (torch.arange(heads, device=members.device)[:, None] * self.ensemble + members).reshape(-1)
+            q = self.net(x, rows)
+        else:
+            q = self.net(x, None if num_heads is None else heads * self.ensemble)
+        return q.reshape(heads, e, z.shape[0], self.num_outputs)
 
 
 # ----------------------------------------------------------------------------- actors

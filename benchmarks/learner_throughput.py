@@ -245,11 +245,12 @@ def checkout(rev_or_dir: str, scratch: Path) -> Path:
     return out
 
 
-def worker_rate(tree: Path, mode: str, steps: int, threads: int, critics: str = "v8") -> dict:
+def worker_rate(tree: Path, mode: str, steps: int, threads: int, critics: str) -> dict:
     """`learner_rate.py` in a fresh process that imports the `harc_marl` of `tree`."""
     env = {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
     cmd = [sys.executable, str(Path(__file__).with_name("learner_rate.py")), "--mode", mode, "--steps", str(steps)]
-    done = subprocess.run([*cmd, "--threads", str(threads), "--critics", critics], env=env, capture_output=True, text=True)
+    cmd += ["--threads", str(threads), "--critics", critics]
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True)
     if done.returncode != 0:
         raise SystemExit(f"learner_rate.py failed on {tree}:\n{done.stderr[-2000:]}")
     out = json.loads(done.stdout.strip().splitlines()[-1])

@@ -111,14 +111,14 @@ class JointHARC(HybridActors):
 
         `critic_gripper_input="input"` evaluates the critic once per d on [z, a_c, onehot(d)];
         `grasp_head="residual"` adds -Phi(s) to the grasp head's output (its fixed point built in)."""
-        cfg, n_d = core.cfg, core.spec.num_gripper_actions
+        n_d = core.spec.num_gripper_actions
         if self.options.critic_gripper_input == "input":
             batch = z.shape[0]
             onehot = torch.eye(n_d, device=z.device, dtype=z.dtype).expand(batch, n_d, n_d)
             zz = z.unsqueeze(1).expand(batch, n_d, z.shape[-1]).reshape(batch * n_d, -1)
             aa = torch.cat([a_c.unsqueeze(1).expand(batch, n_d, a_c.shape[-1]), onehot], -1).reshape(batch * n_d, -1)
-            e = cfg.ensemble_size if members is None else members.numel()
-            q = critic(zz, aa, members=members).reshape(len(self.heads), e, batch, n_d)
+            q = critic(zz, aa, members=members)  # (H, E or len(members), B * n_d, 1)
+            q = q.reshape(*q.shape[:2], batch, n_d)
         else:
             q = critic(z, a_c, members=members)
         if self.options.grasp_head == "residual" and self.decomposed:

@@ -809,6 +809,26 @@ def test_learner_throughput_times_another_commit_beside_this_one(capsys):
         bench.main([*flags, "--against", "no-such-revision-here"])
 
 
+def test_same_numbers_finds_a_changed_field_and_ignores_the_clock():
+    same = _benchmark("same_numbers")
+    a = [{"kind": "learner", "step": 100, "loss/critic": 0.5, "elapsed_s": 1.0, "updates_per_s": 3.0}]
+    compared, found = same.differences(a, [{**a[0], "elapsed_s": 9.0, "updates_per_s": 1.0}])
+    assert (compared, found) == (2, [])  # step and loss/critic compared, the clock's fields not
+    _, found = same.differences(a, [{**a[0], "loss/critic": 0.5000001}])
+    assert found == ["learner at step 100: loss/critic 0.5 vs 0.5000001"]
+    assert same.differences(a, a + a)[1] == ["1 records vs 2"]
+    newer = [{**a[0], "probe/new": 1.0}]  # a diagnostic only one side logs is named, not compared
+    assert same.differences(newer, a) == (2, []) and same.one_sided(newer, a) == ["probe/new"]
+
+
+def test_same_numbers_trains_this_checkout_and_another_commit_alike(demo_file, capsys):
+    same = _benchmark("same_numbers")
+    small = [*SMALL, "--training-starts", "30", "--log-every", "20"]
+    flags = ["--against", "HEAD", "--demos", str(demo_file), "--steps", "80"]
+    compared, found = same.main([*flags, "--", *small])  # this checkout against a git archive of HEAD
+    assert compared > 20 and found == [] and "(3 learner records): 0 differ" in capsys.readouterr().out
+
+
 def test_learner_rate_times_the_same_critics_in_every_checkout():
     from harc_marl.config import AgentConfig
 

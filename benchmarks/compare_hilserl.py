@@ -91,7 +91,20 @@ def summarize(results: dict, methods: list[str], planned: int | None = None) -> 
             times = per_method.get(m, {}).get("time_to_90", [])
             cells.append(", ".join(_minutes(t) for t in times) or "-")
         lines.append(f"| `{task}` | " + " | ".join(cells) + " |")
+    lines += ["", _EXPERT_HEADING, "", head, "|" + "---|" * (len(methods) + 1)]
+    for task, per_method in results.items():
+        cells = []
+        for m in methods:
+            eq = per_method.get(m, {}).get("expert_episodes", [])
+            cells.append(f"{np.mean(eq):.0f} +- {np.std(eq):.0f}" if eq else "-")
+        lines.append(f"| `{task}` | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+_EXPERT_HEADING = (
+    "Expert data at the end of each run in episode-equivalents (the paper's count: the demo set as 20 episodes, "
+    "plus intervention transitions at the demos' episode length), mean +- std over seeds:"
+)
 
 
 def _minutes(t: dict | None) -> str:

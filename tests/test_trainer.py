@@ -636,7 +636,10 @@ def test_compare_summary_gives_the_change_relative_to_hilserl():
     assert table({"mean": 0.1, "std": 0.0}, {"mean": 0.0, "std": 0.0}) == "| `t` | 10 +- 0 (+inf%) | 0 +- 0 |"
     times = {"mean": 0.9, "std": 0.0, "time_to_90": [{"step": 18000, "elapsed_s": 4620.0}, None]}
     text = compare.summarize({"t": {"harc": times, "hilserl": {"mean": 0.5, "std": 0.0}}}, ["harc", "hilserl"])
-    assert text.splitlines()[-1] == "| `t` | 77 (18k), - | - |"
+    assert "| `t` | 77 (18k), - | - |" in text.splitlines()
+    eq = {"mean": 0.9, "std": 0.0, "expert_episodes": [60.0, 80.0]}  # the paper's third figure
+    text = compare.summarize({"t": {"harc": eq, "hilserl": {"mean": 0.5, "std": 0.0}}}, ["harc", "hilserl"])
+    assert text.splitlines()[-1] == "| `t` | 70 +- 10 | - |" and "episode-equivalents" in text
 
 
 def test_episode_outcomes_follow_the_stage_milestones():

@@ -23,7 +23,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from harc_marl.cli import load_script
+from harc_marl.cli import HelpFormatter, load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 CLOCK = ("elapsed_s", "updates_per_s")  # the only fields two runs of the same math may differ in
@@ -78,7 +78,7 @@ def one_sided(a: list[dict], b: list[dict]) -> list[str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--against", required=True, help="the other side: a folder holding a checkout, or a git revision")
     p.add_argument("--trainer", default="harc", choices=["harc", "hilserl"], help="trainers.<this> on both sides")
     p.add_argument("--env", default="tennis_ball_pnp_v0", help="env id")

@@ -246,3 +246,37 @@ def test_library_api_train_then_load_run(tmp_path):
     obs = {k: np.zeros(s, np.float32) for k, s in run.spec.obs_shapes.items()}
     a_c, a_d = run.policy.act(obs, obs)
     assert a_c.shape == (6,) and a_d in (0, 1, 2)
+
+
+def test_two_writers_of_one_file_at_once_each_rename_a_whole_file_and_a_failed_write_keeps_the_old(tmp_path):
+    """Two runs that record the same demo set at once write one path together (safe_io.write_atomic)."""
+    import threading
+
+    from harc_marl.data.safe_io import write_atomic
+
+    path, halfway = tmp_path / "demos_s200.npz", threading.Barrier(2)
+
+    def writer(byte: bytes):
+        def write(f):
+            f.write(byte * 1000)
+            f.flush()
+            halfway.wait(timeout=10)  # both writers are halfway through before either goes on
+            f.write(byte * 1000)
+
+        return threading.Thread(target=write_atomic, args=(path, write))
+
+    threads = [writer(b"a"), writer(b"b")]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert path.read_bytes() in (b"a" * 2000, b"b" * 2000)  # one writer's whole file, not a mix
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["demos_s200.npz"]  # no temp file left
+
+    def broken(f):
+        f.write(b"half")
+        raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        write_atomic(path, broken)
+    assert path.read_bytes() in (b"a" * 2000, b"b" * 2000) and len(list(tmp_path.iterdir())) == 1

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import uuid
 import zipfile
 import zlib
 from collections.abc import Callable, Iterator
@@ -21,15 +22,20 @@ _DAMAGE = (KeyError, EOFError, OSError, zipfile.BadZipFile, zlib.error, json.JSO
 
 
 def write_atomic(path: str | os.PathLike, write: Callable[[BinaryIO], object]) -> Path:
-    """`write(f)` into a temp file beside `path`, fsync, then rename over `path`: a reader sees the old
-    file or the new one, never half of one."""
+    """`write(f)` into a temp file of its own beside `path`, fsync, then rename over `path`: a reader sees
+    the old file or the new one, never half of one, and two writers of the same path at once (two runs
+    recording one demo set) each rename a whole file. A failed write leaves the old file and no temp file."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        write(f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    tmp = path.with_name(f"{path.name}.{uuid.uuid4().hex[:12]}.tmp")  # "x": a name no other writer holds
+    try:
+        with open(tmp, "xb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
     return path
 
 

@@ -30,6 +30,7 @@ CLOCK = ("elapsed_s", "updates_per_s")  # the only fields two runs of the same m
 
 
 def side_env(tree: Path) -> dict:
+    """The environment of a side's processes: its checkout first on the path, one thread."""
     return {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
@@ -38,7 +39,7 @@ def train(tree: Path, out: Path, args: argparse.Namespace, extra: list[str]) -> 
     env = side_env(tree)
     probe = [sys.executable, "-c", "import harc_marl; print(harc_marl.__file__)"]
     imported = Path(subprocess.run(probe, cwd=tree, env=env, capture_output=True, text=True, check=True).stdout.strip())
-    if not imported.resolve().is_relative_to(tree):
+    if not imported.resolve().is_relative_to(tree.resolve()):
         raise SystemExit(f"{tree}: its trainer would import {imported}, not that checkout's harc_marl")
     cmd = [sys.executable, "-m", f"trainers.{args.trainer}", "--env", args.env, "--steps", str(args.steps)]
     cmd += ["--seed", str(args.seed), "--demos", str(Path(args.demos).resolve()), "--threads", "1"]

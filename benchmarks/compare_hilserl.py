@@ -15,8 +15,9 @@ made differently.
 `--report` (same arguments) trains nothing and writes <out>/report.md and report.json from the runs finished so
 far, marking cells with fewer seeds and listing the unfinished runs: the interim table of a comparison that
 spans sessions.
-Writes <out>/results.json, <out>/results.md (success over the evaluation episodes per method and
-HARC's relative improvement over HIL-SERL), <out>/<task>_curves.png (20-episode running averages of
+Writes <out>/results.json, <out>/results.md (the paper's three figures per method: success over the
+evaluation episodes with HARC's relative change from HIL-SERL, the wall clock and env steps to 90 %, the
+expert data in episode-equivalents), <out>/<task>_curves.png (20-episode running averages of
 success, intervention rate and episode steps, mean and spread over seeds, against env steps) and
 <out>/<task>_expert_data.png (demo vs intervention transitions and episode-equivalents, DESIGN §5).
 """

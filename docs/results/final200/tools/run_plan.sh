@@ -28,7 +28,9 @@ grep -v '^#' "$plan" | while read -r task method seed pub; do
   running "$part" "$method" "$seed" && continue
   claim=$claims/$part.$method.$seed
   if ! mkdir "$claim" 2>/dev/null; then
-    kill -0 "$(cat "$claim/pid" 2>/dev/null)" 2>/dev/null && continue  # held by a live worker
+    holder=$(cat "$claim/pid" 2>/dev/null)
+    [ -z "$holder" ] && continue  # claimed this instant, its pid not yet written
+    kill -0 "$holder" 2>/dev/null && continue  # held by a live worker; else a dead one's: take it
   fi
   echo $$ > "$claim/pid"
   demos=$out/$part/$task/demos_s$seed.npz

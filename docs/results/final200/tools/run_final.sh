@@ -17,7 +17,8 @@ case $task in
   *) echo "run_final.sh: unknown task $task" >&2; exit 2 ;;
 esac
 wt=${FINAL_WT:?set FINAL_WT to the worktree pinned at the defaults commit}
-py=${FINAL_PY:-/work/main/.venv/bin/python}
+py=${FINAL_PY:-/work/final_venv/bin/python}  # tools/final_venv.sh: the pinned libraries
+[ -x "$py" ] || { echo "run_final.sh: no interpreter $py (make it with tools/final_venv.sh, or set FINAL_PY)" >&2; exit 2; }
 out=${FINAL_OUT:-/work/final_runs}
 cd "$wt"
 export PYTHONPATH="$wt" MUJOCO_GL=egl OMP_NUM_THREADS=1 MKL_NUM_THREADS=1

@@ -157,6 +157,26 @@ def test_resume_is_exact(tmp_path, demo_file):
         harc_cli.main(["--out", str(split), "--resume", "--steps", "130", "--critic-lr", "0.1", "--no-progress"])
 
 
+def test_each_start_records_the_libraries_and_machine_it_ran_on(tmp_path, demo_file):
+    import subprocess
+    from importlib import metadata
+
+    common = ["--training-starts", "30", "--eval-every", "0", "--checkpoint-every", "0", "--demos", str(demo_file)]
+    run = tmp_path / "run"
+    _run(run, "--steps", "40", *common)
+    harc_cli.main(["--out", str(run), "--resume", "--steps", "80", "--no-progress", "--threads", "1"])
+    starts = [json.loads(line) for line in (run / "provenance.jsonl").read_text().splitlines()]
+    assert [r["env_step"] for r in starts] == [0, 40]  # the fresh start's line kept, the resume's appended
+    for r in starts:
+        assert r["packages"]["torch"] == metadata.version("torch") and r["packages"]["mujoco"] == metadata.version(
+            "mujoco"
+        )
+        assert r["machine"]["torch_threads"] == 1 and r["machine"]["device"] == "cpu"
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True, text=True)
+    if head.returncode == 0:  # a checkout: the commit it ran
+        assert starts[0]["harc_marl"]["commit"] == head.stdout.strip()
+
+
 def test_demo_file_checks(tmp_path, demo_file):
     spec = {"proprio": ((18,), np.float32), "scene_state": ((6,), np.float32), "wrist_state": ((6,), np.float32)}
     buf = ReplayBuffer(1000, spec)

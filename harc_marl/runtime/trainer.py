@@ -35,6 +35,7 @@ from harc_marl.runtime.distributed import ActorFailedError, RayNodeDiedError
 from harc_marl.runtime.loop import ActorWorker, InProcessTransport, Learner
 from harc_marl.runtime.metrics import MetricMeans, MetricsLogger, RunningAverage, expert_episodes, truncate_jsonl
 from harc_marl.runtime.outcomes import FAILURES, OUTCOMES, EpisodeTrace, episode_outcome
+from harc_marl.runtime.provenance import record_start
 from harc_marl.runtime.rollout import run_episode
 
 CKPT = "checkpoint.pt"
@@ -351,6 +352,7 @@ class Trainer:
             kept = truncate_jsonl(self.run_dir / "metrics.jsonl", self.env_step)
             shutil.rmtree(self.run_dir / "tb", ignore_errors=True)  # rebuilt below from the kept records
         write_json_atomic(self.run_dir / "config.json", self.cfg.to_dict())
+        record_start(self.run_dir, self.env_step, self.device)  # libraries and machine of this start
         logger = MetricsLogger(self.run_dir)
         self._logger = logger
         for r in kept:

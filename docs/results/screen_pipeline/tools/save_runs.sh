@@ -16,6 +16,7 @@ find "$src" -path '*/s[0-9]*/config.json' | sort | while read -r cfg; do
   mkdir -p "$out"
   cp "$run/config.json" "$run/metrics.jsonl" "$out/"
   [ -f "$run/classifier_retrained.pt" ] && cp "$run/classifier_retrained.pt" "$out/"
+  [ -f "$run/provenance.jsonl" ] && cp "$run/provenance.jsonl" "$out/"
   rm -f "$out"/checkpoint.pt "$out"/demo_buffer_*.npz "$out"/policy_buffer_*.npz "$out"/demos.npz
   if [ -f "$run/eval.json" ]; then
     cp "$run/eval.json" "$out/"

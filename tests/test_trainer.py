@@ -168,9 +168,8 @@ def test_each_start_records_the_libraries_and_machine_it_ran_on(tmp_path, demo_f
     starts = [json.loads(line) for line in (run / "provenance.jsonl").read_text().splitlines()]
     assert [r["env_step"] for r in starts] == [0, 40]  # the fresh start's line kept, the resume's appended
     for r in starts:
-        assert r["packages"]["torch"] == metadata.version("torch") and r["packages"]["mujoco"] == metadata.version(
-            "mujoco"
-        )
+        assert r["packages"]["torch"] == metadata.version("torch")
+        assert r["packages"]["mujoco"] == metadata.version("mujoco")
         assert r["machine"]["torch_threads"] == 1 and r["machine"]["device"] == "cpu"
     head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True, text=True)
     if head.returncode == 0:  # a checkout: the commit it ran

@@ -29,8 +29,11 @@ def _version(dist: str) -> str | None:
 
 
 def _git(*args: str) -> str | None:
-    """`git ARGS` in harc_marl's own checkout; None outside one (an installed wheel) or without git."""
+    """`git ARGS` in harc_marl's own checkout; None outside one (an installed wheel, even inside another
+    repository's tree) or without git."""
     root = Path(harc_marl.__file__).resolve().parents[1]
+    if not (root / ".git").exists():  # a folder in a clone, a file in a worktree
+        return None
     try:
         done = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.TimeoutExpired):

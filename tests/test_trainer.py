@@ -1,6 +1,8 @@
 """The training loop end to end: CLI smoke run, exact resume, demos, interventions, bad input (DESIGN §3.5)."""
 
 import json
+import subprocess
+from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -155,18 +157,9 @@ def test_resume_is_exact(tmp_path, demo_file):
     np.testing.assert_array_equal(ra.transitions()["a_c"], rb.transitions()["a_c"])
     with pytest.raises(SystemExit, match="cannot change"):
         harc_cli.main(["--out", str(split), "--resume", "--steps", "130", "--critic-lr", "0.1", "--no-progress"])
-
-
-def test_each_start_records_the_libraries_and_machine_it_ran_on(tmp_path, demo_file):
-    import subprocess
-    from importlib import metadata
-
-    common = ["--training-starts", "30", "--eval-every", "0", "--checkpoint-every", "0", "--demos", str(demo_file)]
-    run = tmp_path / "run"
-    _run(run, "--steps", "40", *common)
-    harc_cli.main(["--out", str(run), "--resume", "--steps", "80", "--no-progress", "--threads", "1"])
-    starts = [json.loads(line) for line in (run / "provenance.jsonl").read_text().splitlines()]
-    assert [r["env_step"] for r in starts] == [0, 40]  # the fresh start's line kept, the resume's appended
+    # each start, fresh or resumed, recorded the libraries and machine it ran on (runtime/provenance.py)
+    starts = [json.loads(line) for line in (split / "provenance.jsonl").read_text().splitlines()]
+    assert [r["env_step"] for r in starts] == [0, 60]  # the fresh start's line kept, the resume's appended
     for r in starts:
         assert r["packages"]["torch"] == metadata.version("torch")
         assert r["packages"]["mujoco"] == metadata.version("mujoco")

@@ -6,7 +6,8 @@ start) against the reference records in ../venv_fingerprint.jsonl, written with 
 
 It runs `compare_hilserl.py` as run_final.sh does (worktree $FINAL_WT, one thread) into a temporary folder,
 stops it after --episodes training episodes (about 3-4 minutes on a busy 2-core machine, most of it the demo
-recording) and compares every numeric field of those episode records but the clock. Exit status 0 when they
+recording) and compares every numeric field of those episode records but the clock, as
+benchmarks/same_numbers.py compares two commits' logs (its `differences`). Exit status 0 when they
 agree, 1 when they differ (a later run would not be the run the pinned libraries give; say so beside it),
 2 when the run failed. `--write` replaces the reference (only with the pinned requirements).
 """
@@ -23,9 +24,11 @@ import tempfile
 import time
 from pathlib import Path
 
+from harc_marl.cli import load_script
+
 HERE = Path(__file__).resolve().parent
 REFERENCE = HERE.parent / "venv_fingerprint.jsonl"
-CLOCK = ("elapsed_s", "updates_per_s")
+SAME_NUMBERS = HERE.parents[3] / "benchmarks" / "same_numbers.py"
 
 
 def episodes(metrics: Path) -> list[dict]:
@@ -63,17 +66,12 @@ def run(python: str, worktree: Path, want: int, timeout_s: float) -> list[dict]:
 
 
 def compare(got: list[dict], ref: list[dict]) -> list[str]:
-    """One line per episode record or numeric field that differs."""
+    """One line per numeric field that differs or that only one side logs (same_numbers.py's rules)."""
     if len(ref) < len(got):
         return [f"the reference holds {len(ref)} episode records, {len(got)} were run"]
-    out = []
-    for i, (a, b) in enumerate(zip(got, ref[: len(got)], strict=True)):
-        for k in sorted(set(a) | set(b)):
-            if k in CLOCK:
-                continue
-            if a.get(k) != b.get(k):
-                out.append(f"episode {i + 1}: {k} {a.get(k)!r} (this) vs {b.get(k)!r} (reference)")
-    return out
+    same_numbers = load_script(SAME_NUMBERS)
+    _, found = same_numbers.differences(got, ref[: len(got)])
+    return found + [f"logged by one side only: {k}" for k in same_numbers.one_sided(got, ref[: len(got)])]
 
 
 def main(argv=None) -> int:

@@ -17,7 +17,8 @@ far, marking cells with fewer seeds and listing the unfinished runs: the interim
 spans sessions.
 Writes <out>/results.json, <out>/results.md (the paper's three figures per method: success over the
 evaluation episodes with HARC's relative change from HIL-SERL, the wall clock and env steps to 90 %, the
-expert data in episode-equivalents), <out>/<task>_curves.png (20-episode running averages of
+expert data in episode-equivalents; per run, its evaluations; per evaluation step, what the evaluation
+episodes reached and how the failed ones failed), <out>/<task>_curves.png (20-episode running averages of
 success, intervention rate and episode steps, mean and spread over seeds, against env steps) and
 <out>/<task>_expert_data.png (demo vs intervention transitions and episode-equivalents, DESIGN §5).
 """
@@ -39,6 +40,7 @@ from harc_marl.agents.methods import METHOD_TABLE, preset_conflicts
 from harc_marl.cli import HelpFormatter
 from harc_marl.config import METHODS  # noqa: E402
 from harc_marl.runtime.metrics import read_jsonl  # noqa: E402
+from harc_marl.runtime.outcomes import FAILURES, OUTCOMES  # noqa: E402
 from harc_marl.runtime.report import plot_runs  # noqa: E402
 from trainers.common import (  # noqa: E402
     build_parser,
@@ -230,7 +232,7 @@ def main(argv=None) -> dict:
         name = "report"
     else:
         table, name = summarize(results, methods), "results"
-    table += "\n" + per_run(out, tasks, methods, seeds)
+    table += "\n" + per_run(out, tasks, methods, seeds) + "\n" + eval_outcomes(out, tasks, methods, seeds)
     (out / f"{name}.json").write_text(json.dumps(results, indent=2))
     (out / f"{name}.md").write_text(table)
     print(table)
@@ -295,6 +297,34 @@ def per_run(out: Path, tasks: list[str], methods: list[str], seeds: list[int]) -
                 t = time_to(run, 0.9, evals)
                 first = "-" if t is None else f"{t['step'] / 1000:g}k steps, {t['elapsed_s'] / 60:.0f} min"
                 lines.append(f"| `{task}` | {LABELS[method]} | {s} | {seq} | {final} | {first} |")
+    return "\n".join(lines) + "\n"
+
+
+def eval_outcomes(out: Path, tasks: list[str], methods: list[str], seeds: list[int]) -> str:
+    """Markdown: at each evaluation step, what the evaluation episodes of a (task, method) reached and how the
+    failed ones failed (docs/design.md §5), summed over the seeds evaluated at that step (a run that stopped
+    early or is still running has fewer steps): the figures behind "what limits a task"."""
+    names = [o.replace("_", " ") for o in OUTCOMES]
+    lines = ["Evaluation outcomes (episodes summed over the seeds evaluated at that step; failures, most first):", ""]
+    lines += ["| task | method | step | seeds | " + " | ".join(names) + " | failures |"]
+    lines.append("|---|---|---|---|" + "---|" * len(OUTCOMES) + "---|")
+    for task in tasks:
+        for method in methods:
+            by_step: dict[int, dict[str, int]] = {}
+            for s in seeds:
+                metrics = out / task / method / f"s{s}" / "metrics.jsonl"
+                for r in read_jsonl(metrics) if metrics.exists() else []:
+                    if r["kind"] != "eval" or f"outcome/{OUTCOMES[0]}" not in r:  # older logs lack the counts
+                        continue
+                    sums = by_step.setdefault(r["step"], {"seeds": 0})
+                    sums["seeds"] += 1
+                    for key in [f"outcome/{o}" for o in OUTCOMES] + [f"failure/{f}" for f in FAILURES]:
+                        sums[key] = sums.get(key, 0) + int(r.get(key, 0))
+            for step, sums in sorted(by_step.items()):
+                failed = sorted(((sums[f"failure/{f}"], f) for f in FAILURES if sums[f"failure/{f}"]), reverse=True)
+                why = ", ".join(f"{f.replace('_', ' ')} {n}" for n, f in failed) or "-"
+                counts = " | ".join(str(sums[f"outcome/{o}"]) for o in OUTCOMES)
+                lines.append(f"| `{task}` | {LABELS[method]} | {step / 1000:g}k | {sums['seeds']} | {counts} | {why} |")
     return "\n".join(lines) + "\n"
 
 

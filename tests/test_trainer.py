@@ -438,6 +438,7 @@ def test_compare_hilserl_quick_is_complete_and_resumable(tmp_path, capsys):
     for name in ("results.json", "results.md", "tennis_ball_pnp_v0_curves.png", "tennis_ball_pnp_v0_expert_data.png"):
         assert (out / name).exists(), name
     assert "| `tennis_ball_pnp_v0` |" in (out / "results.md").read_text()
+    assert "| `tennis_ball_pnp_v0` | HARC | 0.06k | 1 | " in (out / "results.md").read_text()  # its outcomes
     demos = {
         m: json.loads((out / "tennis_ball_pnp_v0" / m / "s0" / "eval.json").read_text())["demo_transitions"]
         for m in ("harc", "hilserl")
@@ -635,6 +636,30 @@ def test_operator_success_measures_a_trained_runs_policy(tmp_path, capsys):
     with pytest.raises(SystemExit):
         bench.main(["--run", str(tmp_path)])
     assert "no checkpoint.pt there" in capsys.readouterr().err
+
+
+def test_compare_eval_outcomes_sum_each_step_over_the_seeds_evaluated_there(tmp_path):
+    compare = _benchmark("compare_hilserl")
+
+    def ev(step, never, success, **failures):
+        counts = {"never_grasped": never, "grasped_not_placed": 0, "placed_not_finished": 0, "success": success}
+        rec = {"kind": "eval", "step": step, **{f"outcome/{k}": v for k, v in counts.items()}}
+        return {**rec, **{f"failure/{k}": v for k, v in failures.items()}}
+
+    logs = {
+        200: [ev(5000, 19, 1, closed_without_grasp=15, never_closed=4), ev(10000, 2, 18, slipped=2)],
+        201: [ev(5000, 20, 0, closed_without_grasp=20), {"kind": "episode", "step": 6000}],  # stopped at 5k
+        202: [{"kind": "eval", "step": 5000, "success_rate": 0.0}],  # an older log: no outcome counts
+    }
+    for seed, records in logs.items():
+        run = tmp_path / "t" / "harc" / f"s{seed}"
+        run.mkdir(parents=True)
+        (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    rows = compare.eval_outcomes(tmp_path, ["t"], ["harc", "hilserl"], [200, 201, 202]).splitlines()
+    assert rows[2].startswith("| task | method | step | seeds | never grasped |")
+    assert rows[4] == "| `t` | HARC | 5k | 2 | 39 | 0 | 0 | 1 | closed without grasp 35, never closed 4 |"
+    assert rows[5] == "| `t` | HARC | 10k | 1 | 2 | 0 | 0 | 18 | slipped 2 |"
+    assert len(rows) == 6  # no row for HIL-SERL, which has no runs
 
 
 def test_compare_summary_gives_the_change_relative_to_hilserl():

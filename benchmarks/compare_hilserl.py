@@ -274,6 +274,12 @@ def collect(out: Path, tasks: list[str], methods: list[str], seeds: list[int], a
     return results
 
 
+def eval_records(run: Path) -> list[dict]:
+    """A run's evaluation records in step order ([] for a run not started)."""
+    metrics = run / "metrics.jsonl"
+    return [r for r in read_jsonl(metrics) if r["kind"] == "eval"] if metrics.exists() else []
+
+
 def per_run(out: Path, tasks: list[str], methods: list[str], seeds: list[int]) -> str:
     """Markdown: every run's evaluations so far (success at each eval step), its final sampled / mean-arm
     success and the env step and minutes at which it first reached 90 %."""
@@ -286,7 +292,7 @@ def per_run(out: Path, tasks: list[str], methods: list[str], seeds: list[int]) -
                 run = out / task / method / f"s{s}"
                 if not (run / "metrics.jsonl").exists():
                     continue
-                evals = [r for r in read_jsonl(run / "metrics.jsonl") if r["kind"] == "eval"]  # in step order
+                evals = eval_records(run)
                 seq = " ".join(f"{r['step'] / 1000:g}k: {r['success_rate']:.2f}" for r in evals) or "-"
                 final = "running"
                 if (run / "eval.json").exists():
@@ -308,17 +314,17 @@ def eval_outcomes(out: Path, tasks: list[str], methods: list[str], seeds: list[i
     lines = ["Evaluation outcomes (episodes summed over the seeds evaluated at that step; failures, most first):", ""]
     lines += ["| task | method | step | seeds | " + " | ".join(names) + " | failures |"]
     lines.append("|---|---|---|---|" + "---|" * len(OUTCOMES) + "---|")
+    keys = [f"outcome/{o}" for o in OUTCOMES] + [f"failure/{f}" for f in FAILURES]
     for task in tasks:
         for method in methods:
             by_step: dict[int, dict[str, int]] = {}
             for s in seeds:
-                metrics = out / task / method / f"s{s}" / "metrics.jsonl"
-                for r in read_jsonl(metrics) if metrics.exists() else []:
-                    if r["kind"] != "eval" or f"outcome/{OUTCOMES[0]}" not in r:  # older logs lack the counts
+                for r in eval_records(out / task / method / f"s{s}"):
+                    if f"outcome/{OUTCOMES[0]}" not in r:  # older logs lack the counts
                         continue
                     sums = by_step.setdefault(r["step"], {"seeds": 0})
                     sums["seeds"] += 1
-                    for key in [f"outcome/{o}" for o in OUTCOMES] + [f"failure/{f}" for f in FAILURES]:
+                    for key in keys:
                         sums[key] = sums.get(key, 0) + int(r.get(key, 0))
             for step, sums in sorted(by_step.items()):
                 failed = sorted(((sums[f"failure/{f}"], f) for f in FAILURES if sums[f"failure/{f}"]), reverse=True)

@@ -1,51 +1,90 @@
 #!/usr/bin/env bash
-# One worker through the final comparison's plan (../plan.txt: TASK METHOD SEED [pub] per line), in order:
-# a finished run (eval.json) is skipped, so is one another worker has claimed or a process is running, and
-# the rest go one at a time through run_final.sh (which resumes an interrupted run). Start one worker per
-# core; WAIT_PID makes a worker wait for a run already going before it takes its first:
+# One worker through the plan (../plan.txt), in order: a finished run is skipped, so is one another worker
+# has claimed or a process is running, and the rest go one at a time (each resumes an interrupted run).
+# Two kinds of line:
+#   TASK METHOD SEED [pub]                  the final comparison: run_final.sh into $FINAL_OUT/PART (pub: HIL-SERL's
+#                                           published recipe, in the part TASK-published)
+#   screen NAME VARIANT SEED STEPS TASK     a screening run: screen_harc.py's VARIANT (run_variant.sh) into
+#                                           $SCREEN_ROOT/NAME, saved to docs/results/NAME/runs; from the same
+#                                           worktree ($FINAL_WT) and interpreter ($FINAL_PY) as the final runs
+# Start one worker per core; WAIT_PID makes a worker wait for a run already going before it takes its first:
 #   FINAL_WT=/work/final_wt2 nohup run_plan.sh > worker1.log 2>&1 &
 #   FINAL_WT=/work/final_wt2 WAIT_PID=1234 nohup run_plan.sh > worker2.log 2>&1 &
-# Two runs of one (part, seed) never start together: the second waits until the first has recorded the
-# seed's demo set (compare_hilserl.py records it once per part and seed, and older checkouts write it
-# through one fixed temp name). DRY_RUN=1 prints what the worker would run, and runs nothing.
+# Two runs that share a demo set (one part and seed; one screening folder, task and seed) never start
+# together: the later claim waits until the earlier one has recorded it (the recorder writes through one
+# fixed temp name). DRY_RUN=1 prints what the worker would run, and runs nothing.
 set -u
 here=$(cd "$(dirname "$0")" && pwd)
 plan=${1:-$here/../plan.txt}
 out=${FINAL_OUT:-/work/final_runs}
+sroot=${SCREEN_ROOT:-/work/screen_runs}
 claims=$out/.claims
 mkdir -p "$claims"
 if [ -n "${WAIT_PID:-}" ]; then
   while kill -0 "$WAIT_PID" 2>/dev/null; do sleep 20; done
 fi
-running() {  # a compare_hilserl.py process already on this run (started by hand or by an older queue)
-  pgrep -f -- "--methods $2 --seeds 1 --first-seed $3 .*--out $out/$1 " > /dev/null
+running() {  # a process already on this run (started by hand or by an older queue)
+  if [ "$1" = screen ]; then
+    pgrep -f -- "--variants $3 --tasks $6 --seeds $4 .*--out $sroot/$2\$" > /dev/null
+  else
+    pgrep -f -- "--methods $2 --seeds 1 --first-seed $3 .*--out $out/$1 " > /dev/null
+  fi
 }
-grep -v '^#' "$plan" | while read -r task method seed pub; do
-  [ -n "$task" ] || continue
-  part=$task
-  [ "${pub:-}" = pub ] && part=$task-published
-  [ -f "$out/$part/$task/$method/s$seed/eval.json" ] && continue
-  running "$part" "$method" "$seed" && continue
-  claim=$claims/$part.$method.$seed
+screen_done() {  # NAME VARIANT SEED TASK: every method folder of the variant has its eval.json
+  local runs
+  runs=$(ls -d "$sroot/$1/$2/$4"/*/"s$3" 2>/dev/null) || return 1
+  for r in $runs; do [ -f "$r/eval.json" ] || return 1; done
+}
+take() {  # claim the run named $1 (a folder under $claims); fails when a live worker holds it
+  local claim=$claims/$1 holder
   if ! mkdir "$claim" 2>/dev/null; then
     holder=$(cat "$claim/pid" 2>/dev/null)
-    [ -z "$holder" ] && continue  # claimed this instant, its pid not yet written
-    kill -0 "$holder" 2>/dev/null && continue  # held by a live worker; else a dead one's: take it
+    [ -z "$holder" ] && return 1  # claimed this instant, its pid not yet written
+    kill -0 "$holder" 2>/dev/null && return 1  # held by a live worker; else a dead one's: take it
   fi
   echo $$ > "$claim/pid"
-  demos=$out/$part/$task/demos_s$seed.npz
-  for other in "$claims/$part".*."$seed"; do
-    [ "$other" = "$claim" ] && continue
-    while [ -d "$other" ] && [ ! -f "$demos" ]; do sleep 10; done
-  done
-  echo "$(date '+%F %T') worker $$: $part $method s$seed"
-  if [ -n "${DRY_RUN:-}" ]; then
-    :
-  elif [ "$part" = "$task" ]; then
-    bash "$here/run_final.sh" "$task" "$method" "$seed" < /dev/null
+}
+grep -v '^#' "$plan" | while read -r f1 f2 f3 f4 f5 f6; do
+  [ -n "$f1" ] || continue
+  if [ "$f1" = screen ]; then
+    name=$f2 variant=$f3 seed=$f4 steps=$f5 task=$f6
+    screen_done "$name" "$variant" "$seed" "$task" && continue
+    running screen "$name" "$variant" "$seed" "$steps" "$task" && continue
+    key=S.$name.$task.$variant.$seed
+    take "$key" || continue
+    for other in "$claims/S.$name.$task".*."$seed"; do  # an earlier claim still recording the demo set
+      [ "$other" = "$claims/$key" ] && continue
+      [ "$other" -ot "$claims/$key" ] || continue
+      o=${other#"$claims/S.$name.$task."} o=${o%".$seed"}
+      while [ -d "$other" ] && ! ls "$sroot/$name/$o/$task"/*/"s$seed/metrics.jsonl" > /dev/null 2>&1; do sleep 10; done
+    done
+    echo "$(date '+%F %T') worker $$: screen $name $variant s$seed $steps $task"
+    if [ -z "${DRY_RUN:-}" ]; then
+      SCREEN_WT=${FINAL_WT:?set FINAL_WT} SCREEN_PY=${FINAL_PY:-/work/final_venv/bin/python} SCREEN_OUT=$sroot/$name \
+        bash "$here/../../screen_pipeline/tools/run_variant.sh" "$variant" "$seed" "$steps" "$task" < /dev/null
+    fi
   else
-    bash "$here/run_final.sh" "$task" "$method" "$seed" "$part" --ensemble-size 2 --target-subset 0 < /dev/null
+    task=$f1 method=$f2 seed=$f3 pub=$f4
+    part=$task
+    [ "$pub" = pub ] && part=$task-published
+    [ -f "$out/$part/$task/$method/s$seed/eval.json" ] && continue
+    running "$part" "$method" "$seed" && continue
+    key=$part.$method.$seed
+    take "$key" || continue
+    demos=$out/$part/$task/demos_s$seed.npz
+    for other in "$claims/$part".*."$seed"; do
+      [ "$other" = "$claims/$key" ] && continue
+      while [ -d "$other" ] && [ ! -f "$demos" ]; do sleep 10; done
+    done
+    echo "$(date '+%F %T') worker $$: $part $method s$seed"
+    if [ -n "${DRY_RUN:-}" ]; then
+      :
+    elif [ "$part" = "$task" ]; then
+      bash "$here/run_final.sh" "$task" "$method" "$seed" < /dev/null
+    else
+      bash "$here/run_final.sh" "$task" "$method" "$seed" "$part" --ensemble-size 2 --target-subset 0 < /dev/null
+    fi
   fi
-  echo "$(date '+%F %T') worker $$: $part $method s$seed exited with $?"
-  rm -rf "$claim"
+  echo "$(date '+%F %T') worker $$: $key exited with $?"
+  rm -rf "${claims:?}/$key"
 done

@@ -2,7 +2,7 @@
 # A session's end for the plan's runs (../README.md): stop the workers, interrupt the runs (each writes its
 # checkpoint and exits), then copy them into the repository (save_runs.sh: a finished run's logs, an
 # unfinished one's checkpoint and newest buffers too): every final-comparison part to ../PART/runs, every
-# screening folder the plan names (`screen NAME ...`) to docs/results/NAME/runs. Commit afterwards.
+# screening folder the plan names (`screen NAME ...`) to docs/results/NAME/runs, with its demo sets. Commit afterwards.
 #   end_session.sh   ($FINAL_OUT, default /work/final_runs; $SCREEN_ROOT, default /work/screen_runs)
 set -u
 here=$(cd "$(dirname "$0")" && pwd)
@@ -26,5 +26,9 @@ for part in "$out"/*/; do
   bash "$save" "$out/$part" "$here/../$part/runs"
 done
 for name in $(awk '$1 == "screen" {print $2}' "$here/../plan.txt" | sort -u); do
-  [ -d "$sroot/$name" ] && bash "$save" "$sroot/$name" "$here/../../$name/runs"
+  [ -d "$sroot/$name" ] || continue
+  bash "$save" "$sroot/$name" "$here/../../$name/runs"
+  # the folder's demo sets too (~0.1 MB each): restored with the runs, a resumed run's screen_harc.py finds its
+  # set and records none (two workers recording one set at once would write one temp file)
+  [ -d "$sroot/$name/demos" ] && cp -rn "$sroot/$name/demos" "$here/../../$name/runs/"
 done

@@ -10,9 +10,11 @@
 # Start one worker per core; WAIT_PID makes a worker wait for a run already going before it takes its first:
 #   FINAL_WT=/work/final_wt2 nohup run_plan.sh > worker1.log 2>&1 &
 #   FINAL_WT=/work/final_wt2 WAIT_PID=1234 nohup run_plan.sh > worker2.log 2>&1 &
-# Two runs that share a demo set (one part and seed; one screening folder, task and seed) never start
-# together: the later claim waits until the earlier one has recorded it (the recorder writes through one
-# fixed temp name). DRY_RUN=1 prints what the worker would run, and runs nothing.
+# Two runs that share a demo set (one part and seed; one screening folder, task and seed) never record it
+# together (the recorder writes through one fixed temp name): a final run waits while another run of its part
+# and seed is claimed and the demo set is not there yet; a screening run waits while an earlier claim of its
+# folder, task and seed has not started training (its metrics.jsonl: the demo set it needs is recorded; two
+# variants with other env options record two). DRY_RUN=1 prints what the worker would run, and runs nothing.
 set -u
 here=$(cd "$(dirname "$0")" && pwd)
 plan=${1:-$here/../plan.txt}

@@ -30,5 +30,5 @@ for name in $(awk '$1 == "screen" {print $2}' "$here/../plan.txt" | sort -u); do
   bash "$save" "$sroot/$name" "$here/../../$name/runs"
   # the folder's demo sets too (~0.1 MB each): restored with the runs, a resumed run's screen_harc.py finds its
   # set and records none (two workers recording one set at once would write one temp file)
-  [ -d "$sroot/$name/demos" ] && cp -rn "$sroot/$name/demos" "$here/../../$name/runs/"
+  if [ -d "$sroot/$name/demos" ]; then cp -rn "$sroot/$name/demos" "$here/../../$name/runs/"; fi
 done

@@ -6,28 +6,24 @@
 # It reads a copy of the runs in a temp folder, so nothing is written under runs/.
 set -eu
 here=$(cd "$(dirname "$0")" && pwd)
+. "$here/settings.sh"
 repo=$(cd "$here/../../../.." && pwd)
 part=${1:?usage: report.sh PART}
 task=${part%-published}
 src=$here/../$part/runs
 [ -f "$src/settings.json" ] || { echo "report.sh: $src holds no runs (no settings.json)" >&2; exit 2; }
-case $task in
-  banana_pnp_v0 | pot_reset_v0) steps=60000 ;;
-  block_relocation_v0) steps=100000 ;;
-  tennis_ball_pnp_v0) steps=30000 ;;
-  *) echo "report.sh: unknown task $task" >&2; exit 2 ;;
-esac
+steps=$(final_steps "$task") || exit 2
 if [ "$part" = "$task" ]; then
   methods=harc,hilserl extra=()
 else
-  methods=hilserl extra=(--ensemble-size 2 --target-subset 0)
+  methods=hilserl extra=("${PUBLISHED_ARGS[@]}")
 fi
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 cp -r "$src/." "$tmp/"
 cd "$repo"
 MUJOCO_GL=egl OMP_NUM_THREADS=1 "${REPORT_PY:-$repo/.venv/bin/python}" benchmarks/compare_hilserl.py --tasks "$task" \
-  --methods "$methods" --seeds 3 --first-seed 200 --steps "$steps" --eval-every 5000 --eval-episodes 20 \
-  --obs state --jobs 1 --out "$tmp" --report -- --stop-at 0.9 "${extra[@]}" > /dev/null
+  --methods "$methods" --seeds 3 --first-seed 200 --steps "$steps" "${FINAL_EVAL_ARGS[@]}" --out "$tmp" --report \
+  -- "${FINAL_TRAINER_ARGS[@]}" "${extra[@]}" > /dev/null
 cp "$tmp/report.md" "$tmp/report.json" "$tmp"/*.png "$here/../$part/"
 echo "report.sh: $part -> docs/results/final200/$part/report.md"

@@ -8,14 +8,10 @@
 # banana and pot, 100k on block, 30k on tennis; evaluation every 5k (20 episodes); a run stops once two
 # evaluations in a row reach 90 % (`--stop-at 0.9`, the same rule for every method).
 set -u
+. "$(dirname "$0")/settings.sh"
 task=$1 method=$2 seed=$3 part=${4:-$1}
 shift $(($# < 4 ? $# : 4))
-case $task in
-  banana_pnp_v0 | pot_reset_v0) steps=60000 ;;
-  block_relocation_v0) steps=100000 ;;
-  tennis_ball_pnp_v0) steps=30000 ;;
-  *) echo "run_final.sh: unknown task $task" >&2; exit 2 ;;
-esac
+steps=$(final_steps "$task") || exit 2
 wt=${FINAL_WT:?set FINAL_WT to the worktree pinned at the defaults commit}
 py=${FINAL_PY:-/work/final_venv/bin/python}  # tools/final_venv.sh: the pinned libraries
 [ -x "$py" ] || { echo "run_final.sh: no interpreter $py (make it with tools/final_venv.sh, or set FINAL_PY)" >&2; exit 2; }
@@ -23,5 +19,4 @@ out=${FINAL_OUT:-/work/final_runs}
 cd "$wt"
 export PYTHONPATH="$wt" MUJOCO_GL=egl OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 exec "$py" benchmarks/compare_hilserl.py --tasks "$task" --methods "$method" --seeds 1 --first-seed "$seed" \
-  --steps "$steps" --eval-every 5000 --eval-episodes 20 --obs state --jobs 1 --out "$out/$part" \
-  -- --stop-at 0.9 "$@"
+  --steps "$steps" "${FINAL_EVAL_ARGS[@]}" --out "$out/$part" -- "${FINAL_TRAINER_ARGS[@]}" "$@"

@@ -17,6 +17,7 @@
 # variants with other env options record two). DRY_RUN=1 prints what the worker would run, and runs nothing.
 set -u
 here=$(cd "$(dirname "$0")" && pwd)
+. "$here/settings.sh"
 plan=${1:-$here/../plan.txt}
 out=${FINAL_OUT:-/work/final_runs}
 sroot=${SCREEN_ROOT:-/work/screen_runs}
@@ -84,7 +85,7 @@ grep -v '^#' "$plan" | while read -r f1 f2 f3 f4 f5 f6; do
     elif [ "$part" = "$task" ]; then
       bash "$here/run_final.sh" "$task" "$method" "$seed" < /dev/null
     else
-      bash "$here/run_final.sh" "$task" "$method" "$seed" "$part" --ensemble-size 2 --target-subset 0 < /dev/null
+      bash "$here/run_final.sh" "$task" "$method" "$seed" "$part" "${PUBLISHED_ARGS[@]}" < /dev/null
     fi
   fi
   echo "$(date '+%F %T') worker $$: $key exited with $?"

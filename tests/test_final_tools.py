@@ -1,0 +1,87 @@
+"""The final comparison's run tools (docs/results/final200/tools): what a worker takes from the plan, in
+which order, what it skips, and the command a run gets. Shell only: nothing trains (DRY_RUN, echo)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+TOOLS = Path(__file__).resolve().parents[1] / "docs" / "results" / "final200" / "tools"
+
+
+def _bash(script: str, *args: str, **env: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        ["bash", str(TOOLS / script), *args],
+        env={**os.environ, **env},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+
+
+def test_run_plan_takes_unfinished_lines_in_order_and_skips_finished_ones(tmp_path):
+    final, screen = tmp_path / "final", tmp_path / "screen"
+    done = final / "banana_pnp_v0" / "banana_pnp_v0" / "harc" / "s200"
+    done.mkdir(parents=True)
+    (done / "eval.json").write_text("{}")
+    screened = screen / "screen_tennis" / "j_data" / "tennis_ball_pnp_v0" / "harc_joint" / "s0"
+    screened.mkdir(parents=True)
+    (screened / "eval.json").write_text("{}")
+    started = screen / "screen_tennis" / "j_paper" / "tennis_ball_pnp_v0" / "harc_joint" / "s0"
+    started.mkdir(parents=True)  # a run going on (no eval.json): taken again, to resume
+    plan = tmp_path / "plan.txt"
+    plan.write_text(
+        "# a comment\n"
+        "banana_pnp_v0 harc 200\n"
+        "banana_pnp_v0 hilserl 200\n"
+        "banana_pnp_v0 hilserl 200 pub\n"
+        "screen screen_tennis j_data 0 20000 tennis_ball_pnp_v0\n"
+        "screen screen_tennis j_paper 0 20000 tennis_ball_pnp_v0\n"
+    )
+    res = _bash("run_plan.sh", str(plan), DRY_RUN="1", FINAL_OUT=str(final), SCREEN_ROOT=str(screen), FINAL_WT="/x")
+    assert res.returncode == 0, res.stderr
+    taken = [line.split(": ", 1)[1] for line in res.stdout.splitlines() if "exited" not in line]
+    assert taken == [
+        "banana_pnp_v0 hilserl s200",
+        "banana_pnp_v0-published hilserl s200",
+        "screen screen_tennis j_paper s0 20000 tennis_ball_pnp_v0",
+    ]
+    assert not list((final / ".claims").iterdir())  # every claim given back
+
+
+def test_run_plan_leaves_a_run_a_live_worker_holds(tmp_path):
+    final = tmp_path / "final"
+    claim = final / ".claims" / "banana_pnp_v0.harc.200"
+    claim.mkdir(parents=True)
+    (claim / "pid").write_text(str(os.getpid()))  # this test's process: alive
+    plan = tmp_path / "plan.txt"
+    plan.write_text("banana_pnp_v0 harc 200\nbanana_pnp_v0 harc 201\n")
+    res = _bash("run_plan.sh", str(plan), DRY_RUN="1", FINAL_OUT=str(final), SCREEN_ROOT=str(tmp_path / "s"))
+    assert res.returncode == 0, res.stderr
+    assert "banana_pnp_v0 harc s200" not in res.stdout
+    assert "banana_pnp_v0 harc s201" in res.stdout
+    assert claim.exists()  # the other worker's claim stays
+
+
+def test_run_final_command_carries_the_budget_and_the_rule(tmp_path):
+    res = _bash(
+        "run_final.sh",
+        "block_relocation_v0",
+        "hilserl",
+        "201",
+        "block_relocation_v0-published",
+        "--ensemble-size",
+        "2",
+        FINAL_WT=str(tmp_path),
+        FINAL_PY="/bin/echo",
+        FINAL_OUT="/o",
+    )
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == [
+        *"benchmarks/compare_hilserl.py --tasks block_relocation_v0 --methods hilserl --seeds 1".split(),
+        *"--first-seed 201 --steps 100000 --eval-every 5000 --eval-episodes 20 --obs state --jobs 1".split(),
+        *"--out /o/block_relocation_v0-published -- --stop-at 0.9 --ensemble-size 2".split(),
+    ]
+    bad = _bash("run_final.sh", "no_such_v0", "harc", "1", FINAL_WT=str(tmp_path), FINAL_PY="/bin/echo")
+    assert bad.returncode == 2 and "unknown task no_such_v0" in bad.stderr

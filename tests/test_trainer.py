@@ -880,6 +880,38 @@ def test_learner_rate_times_the_same_critics_in_every_checkout():
     assert rate.critic_pins("v8") == {"ensemble_size": 2, "target_subset": 0, "critic_matmul": "float32"}
 
 
+def test_a_run_stopped_by_the_rule_is_held_in_the_evaluation_mean(tmp_path):
+    import matplotlib
+
+    from harc_marl.runtime.report import eval_means, plot_runs, stopped_early
+
+    def run(name, evals, stopped=None):
+        d = tmp_path / name
+        d.mkdir()
+        rows = [{"kind": "eval", "step": s, "success_rate": r} for s, r in evals]
+        (d / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+        if stopped is not None:
+            (d / "eval.json").write_text(json.dumps({"success_rate": evals[-1][1], "stopped_early": stopped}))
+        return d
+
+    stopped = run("stopped", [(5, 0.9), (10, 1.0)], stopped=True)
+    ended = run("ended", [(5, 0.2), (10, 0.4)], stopped=False)  # reached its budget: not held
+    going = run("going", [(5, 0.0), (10, 0.2), (15, 0.5), (20, 0.7)])  # no eval.json yet
+    assert [stopped_early(d) for d in (stopped, ended, going)] == [True, False, False]
+    recs = [([json.loads(x) for x in (d / "metrics.jsonl").read_text().splitlines()], stopped_early(d))
+            for d in (stopped, ended, going)]
+    steps, mean, std, held = eval_means(recs)
+    assert steps.tolist() == [5, 10, 15, 20]
+    assert held.tolist() == [0, 0, 1, 1]
+    np.testing.assert_allclose(mean, [1.1 / 3, 1.6 / 3, 0.75, 0.85])  # 1.0 held at 15 and 20, "ended" absent
+    assert std[2] == pytest.approx(0.25)
+    assert [len(x) for x in eval_means([])] == [0, 0, 0, 0]
+    with matplotlib.rc_context({"svg.fonttype": "none"}):
+        svg = plot_runs({"harc": [stopped, going]}, tmp_path / "held.svg").read_text()
+        plain = plot_runs({"harc": [ended, going]}, tmp_path / "plain.svg").read_text()
+    assert "held at their last evaluation" in svg and "held at their last evaluation" not in plain
+
+
 def test_a_plot_without_data_says_so(tmp_path):
     import matplotlib
 

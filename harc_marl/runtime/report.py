@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import warnings
 from pathlib import Path
 
@@ -35,6 +36,35 @@ def eval_points(records: list[dict]) -> tuple[np.ndarray, np.ndarray]:
     return np.array([r["step"] for r in ev], float), np.array([r["success_rate"] for r in ev], float)
 
 
+def stopped_early(run_dir: Path) -> bool:
+    """Whether the run ended by `--stop-at` (its eval.json says so; a run still going has none)."""
+    path = Path(run_dir) / "eval.json"
+    try:
+        return bool(json.loads(path.read_text()).get("stopped_early", False))
+    except (OSError, ValueError):
+        return False
+
+
+def eval_means(runs: list[tuple[list[dict], bool]]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Evaluation success per step over runs (records, stopped by `--stop-at`): steps, mean, std and how many
+    runs are held there. A run that stopped by the rule counts at every later step with its last evaluation
+    (it met the rule, so the group's mean does not become the runs still going); a run still going, or one
+    that ended otherwise, counts only where it evaluated."""
+    evs = [(e, stopped) for e, stopped in ((eval_points(r), s) for r, s in runs) if len(e[0])]
+    if not evs:
+        return (np.zeros(0),) * 4
+    steps = np.array(sorted(set(np.concatenate([e[0] for e, _ in evs]).tolist())))
+    ys = np.full((len(evs), len(steps)), np.nan)
+    held = np.zeros(len(steps), int)
+    for i, ((at, rate), stopped) in enumerate(evs):
+        ys[i, np.searchsorted(steps, at)] = rate
+        if stopped:
+            later = steps > at[-1]
+            ys[i, later] = rate[-1]
+            held += later
+    return steps, np.nanmean(ys, 0), np.nanstd(ys, 0), held
+
+
 def plot_runs(groups: dict[str, list[Path]], out: Path, title: str = "", points: int = 200) -> Path:
     """One figure: training curves (mean +- std over seeds) per group, plus evaluation success."""
     import matplotlib
@@ -57,9 +87,11 @@ def _plot(plt, groups: dict[str, list[Path]], out: Path, title: str, points: int
     axes[-1].set_title("eval success (20 ep, no interventions)")
     axes[-1].set_xlabel("env steps")
     axes[-1].set_ylim(-0.05, 1.05)
+    any_held = False
     for gi, (label, runs) in enumerate(groups.items()):
         color = f"C{gi}"
-        recs = [r for r in (read_metrics(run) for run in runs) if r]  # a run that logged nothing yet adds nothing
+        logged = [(r, stopped_early(run)) for r, run in ((read_metrics(run), run) for run in runs) if r]
+        recs = [r for r, _ in logged]  # a run that logged nothing yet adds nothing
         episodes = [r for r in recs if any(x["kind"] == "episode" for x in r)]
         if episodes:
             grid = np.linspace(0, max(r[-1]["step"] for r in episodes), points)
@@ -68,12 +100,12 @@ def _plot(plt, groups: dict[str, list[Path]], out: Path, title: str, points: int
                 mean, std = np.nanmean(ys, 0), np.nanstd(ys, 0)
                 ax.plot(grid, mean, color=color, label=f"{label} (n={len(episodes)})")
                 ax.fill_between(grid, mean - std, mean + std, color=color, alpha=0.2)
-        evs = [e for e in (eval_points(r) for r in recs) if len(e[0])]
-        if evs:
-            steps = sorted(set(np.concatenate([e[0] for e in evs]).tolist()))
-            ys = np.array([[e[1][list(e[0]).index(s)] if s in e[0] else np.nan for s in steps] for e in evs])
-            mean, std = np.nanmean(ys, 0), np.nanstd(ys, 0)
+        steps, mean, std, held = eval_means(logged)
+        if len(steps):
             axes[-1].errorbar(steps, mean, yerr=std, color=color, marker="o", capsize=3, label=label)
+            if held.any():  # hollow: the mean holds runs stopped by --stop-at at their last evaluation
+                axes[-1].plot(steps[held > 0], mean[held > 0], "o", color="white", markeredgecolor=color, zorder=3)
+                any_held = True
     for ax in axes:
         ax.xaxis.set_major_locator(MaxNLocator(5))  # step labels of 5 digits would overlap
         if not ax.has_data():  # say so, not an empty frame
@@ -81,6 +113,9 @@ def _plot(plt, groups: dict[str, list[Path]], out: Path, title: str, points: int
             ax.text(0.5, 0.5, what, ha="center", va="center", transform=ax.transAxes, color="0.4")
     if axes[0].has_data():
         axes[0].legend(fontsize=8)
+    if any_held:
+        axes[-1].text(0.98, 0.02, "hollow: runs stopped by --stop-at\nheld at their last evaluation", ha="right",
+                      va="bottom", transform=axes[-1].transAxes, fontsize=7, color="0.3")
     if title:
         fig.suptitle(title)
     fig.tight_layout()

@@ -898,8 +898,10 @@ def test_a_run_stopped_by_the_rule_is_held_in_the_evaluation_mean(tmp_path):
     ended = run("ended", [(5, 0.2), (10, 0.4)], stopped=False)  # reached its budget: not held
     going = run("going", [(5, 0.0), (10, 0.2), (15, 0.5), (20, 0.7)])  # no eval.json yet
     assert [stopped_early(d) for d in (stopped, ended, going)] == [True, False, False]
-    recs = [([json.loads(x) for x in (d / "metrics.jsonl").read_text().splitlines()], stopped_early(d))
-            for d in (stopped, ended, going)]
+    recs = [
+        ([json.loads(x) for x in (d / "metrics.jsonl").read_text().splitlines()], stopped_early(d))
+        for d in (stopped, ended, going)
+    ]
     steps, mean, std, held = eval_means(recs)
     assert steps.tolist() == [5, 10, 15, 20]
     assert held.tolist() == [0, 0, 1, 1]

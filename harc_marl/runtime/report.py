@@ -114,8 +114,16 @@ def _plot(plt, groups: dict[str, list[Path]], out: Path, title: str, points: int
     if axes[0].has_data():
         axes[0].legend(fontsize=8)
     if any_held:
-        axes[-1].text(0.98, 0.02, "hollow: runs stopped by --stop-at\nheld at their last evaluation", ha="right",
-                      va="bottom", transform=axes[-1].transAxes, fontsize=7, color="0.3")
+        axes[-1].text(
+            0.98,
+            0.02,
+            "hollow: runs stopped by --stop-at\nheld at their last evaluation",
+            ha="right",
+            va="bottom",
+            transform=axes[-1].transAxes,
+            fontsize=7,
+            color="0.3",
+        )
     if title:
         fig.suptitle(title)
     fig.tight_layout()

@@ -11,7 +11,8 @@ demonstrations per (task, seed), and resume: finished runs are skipped, interrup
 Layout: <out>/<variant>/<task>/<method>/s<seed>; the table goes to <out>/README.md and results.json:
 eval success at the last evaluation per seed (mean +- std over finished seeds), training success and
 operator share over the last 20 training episodes, the probes `bound/q_grasp_plus_phi` and
-`value/demo_start_task` of the last learner record, and the outcome counts of the last evaluation.
+`value/demo_start_task` of the last learner record, and the outcome counts of the last evaluation; below
+it the learner's diagnostics (docs/design.md §5) per run, averaged over its last 5k env steps.
 """
 
 from __future__ import annotations
@@ -294,6 +295,36 @@ VARIANTS: dict[str, Variant] = {
 }
 
 
+# the learner's diagnostics of the critic-actor coupling (docs/design.md §5), tabled per run as the mean over the
+# learner records of its last DIAGNOSTICS_WINDOW env steps
+DIAGNOSTICS = (
+    ("diag/grasp_task_grad_ratio", "grasp/task action-gradient on a_c"),
+    ("diag/flip_prob", "gripper flip prob"),
+    ("diag/flip_rate_data", "flip rate (data)"),
+    ("diag/gripper_entropy_in_target", "gamma alpha_d H(p') in the arm's target"),
+    ("diag/partner_swap", "partner-swap gap"),
+    ("value/grasp_advantage", "Q(close)-Q(stay) at demo grasps"),
+    ("value/grasp_advantage_sign_kept", "its sign kept"),
+    ("entropy/arm", "arm entropy"),
+    ("entropy/gripper", "gripper entropy"),
+    ("alpha_d", "alpha_d"),
+)
+DIAGNOSTICS_WINDOW = 5000
+
+
+def diagnostics(learner: list[dict], window: int = DIAGNOSTICS_WINDOW) -> dict:
+    """Each diagnostic's mean over the learner records of the last `window` env steps (absent: never logged)."""
+    if not learner:
+        return {}
+    recent = [r for r in learner if r["step"] > learner[-1]["step"] - window]
+    out = {}
+    for key, _ in DIAGNOSTICS:
+        values = [r[key] for r in recent if r.get(key) is not None]
+        if values:
+            out[key] = float(np.mean(values))
+    return out
+
+
 def run_summary(run: Path) -> dict | None:
     """What one run directory says so far (None before it has logged anything)."""
     if not (run / "metrics.jsonl").exists():
@@ -302,7 +333,8 @@ def run_summary(run: Path) -> dict | None:
     evals = [r for r in recs if r["kind"] == "eval"]
     episodes = [r for r in recs if r["kind"] == "episode"]
     last = episodes[-20:]
-    learner = ([r for r in recs if r["kind"] == "learner"] or [{}])[-1]
+    learners = [r for r in recs if r["kind"] == "learner"]
+    learner = (learners or [{}])[-1]
     final = evals[-1] if evals else {}
     return {
         "step": final.get("step", 0),
@@ -321,6 +353,7 @@ def run_summary(run: Path) -> dict | None:
         "demo_start_value": learner.get("value/demo_start_task"),
         "outcomes": {k.split("/", 1)[1]: v for k, v in final.items() if k.startswith("outcome/")},
         "failures": {k.split("/", 1)[1]: v for k, v in final.items() if k.startswith("failure/") and v},
+        "diagnostics": diagnostics(learners),
     }
 
 
@@ -402,6 +435,28 @@ def table(out: Path, variants: list[str], tasks: list[str], seeds: list[int]) ->
     return "\n".join(lines) + "\n", results
 
 
+def diagnostics_table(results: dict) -> str:
+    """Markdown: the learner's diagnostics per (variant, method, task), one value per seed (docs/design.md §5)."""
+    head = ["variant", "method", "task", *(label for _, label in DIAGNOSTICS)]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, methods in results.items():
+        for method, tasks in methods.items():
+            for task, rows in tasks.items():
+                if not any(r.get("diagnostics") for r in rows):
+                    continue
+                cells = [name, method, f"`{task}`"]
+                for key, _ in DIAGNOSTICS:
+                    values = [r.get("diagnostics", {}).get(key) for r in rows]
+                    cells.append("-" if all(v is None for v in values) else _fmt(values, ".3g"))
+                lines.append("| " + " | ".join(cells) + " |")
+    if len(lines) == 2:
+        return ""
+    return (
+        f"Learner diagnostics (docs/design.md §5), the mean over each run's learner records of its last "
+        f"{DIAGNOSTICS_WINDOW} env steps, one value per seed:\n\n" + "\n".join(lines) + "\n"
+    )
+
+
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--variants", default="all", help=f"comma-separated, from {', '.join(VARIANTS)}, or all")
@@ -454,6 +509,8 @@ def main(argv=None) -> dict:
                             jobs.append(run_config(cfg, task, method, s, run_dir, demos, budget))
         train_all(jobs, args.jobs)
     text, results = table(out, variants, tasks, seeds)
+    diag = diagnostics_table(results)
+    text += f"\n{diag}" if diag else ""
     out.mkdir(parents=True, exist_ok=True)
     (out / "README.md").write_text(f"# Screening ({', '.join(tasks)}, seeds {args.seeds})\n\n{text}")
     (out / "results.json").write_text(json.dumps(results, indent=2))

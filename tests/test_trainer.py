@@ -813,6 +813,30 @@ def test_the_screening_table_gives_the_assisted_training_success_per_5k_window(t
     assert "| .50/1.00/-/.00 |" in text
 
 
+def test_the_screening_table_gives_the_learner_diagnostics_of_each_runs_last_5k_steps(tmp_path):
+    screen = _benchmark("screen_harc")
+    for seed, scale in ((0, 1.0), (1, 2.0)):
+        run = tmp_path / "j_data" / "tennis_ball_pnp_v0" / "harc_joint" / f"s{seed}"
+        run.mkdir(parents=True)
+        rows = [{"kind": "learner", "step": 1000 * k, "diag/partner_swap": scale * k} for k in range(1, 21)]
+        rows[-1]["diag/flip_prob"] = 0.25 * scale  # logged once, in the window
+        rows += [{"kind": "eval", "step": 20000, "success_rate": 0.5, "elapsed_s": 60.0}]
+        (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    summary = screen.run_summary(run)
+    # steps 16k-20k are within 5k of the last record (15k is not): the mean of 16..20 times the scale
+    assert summary["diagnostics"] == {"diag/partner_swap": pytest.approx(36.0), "diag/flip_prob": 0.5}
+    assert screen.diagnostics([]) == {}
+    _, results = screen.table(tmp_path, ["j_data"], ["tennis_ball_pnp_v0"], [0, 1])
+    text = screen.diagnostics_table(results)
+    row = next(line for line in text.splitlines() if line.startswith("| j_data"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    labels = [label for _, label in screen.DIAGNOSTICS]
+    assert cells[3 + labels.index("partner-swap gap")] == "18, 36"
+    assert cells[3 + labels.index("gripper flip prob")] == "0.25, 0.5"
+    assert cells[3 + labels.index("arm entropy")] == "-"  # never logged by these runs
+    assert screen.diagnostics_table({"j_data": {"harc_joint": {"tennis_ball_pnp_v0": []}}}) == ""
+
+
 def test_learner_throughput_times_every_method_side_by_side(capsys):
     bench = _benchmark("learner_throughput")
     bench.main(["--modes", "state", "--steps", "2", "--repeats", "1", "--methods", "harc,hilserl"])

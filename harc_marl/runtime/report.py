@@ -90,8 +90,9 @@ def _plot(plt, groups: dict[str, list[Path]], out: Path, title: str, points: int
     any_held = False
     for gi, (label, runs) in enumerate(groups.items()):
         color = f"C{gi}"
-        logged = [(r, stopped_early(run)) for r, run in ((read_metrics(run), run) for run in runs) if r]
-        recs = [r for r, _ in logged]  # a run that logged nothing yet adds nothing
+        logged = [(read_metrics(run), stopped_early(run)) for run in runs]
+        logged = [(r, stopped) for r, stopped in logged if r]  # a run that logged nothing yet adds nothing
+        recs = [r for r, _ in logged]
         episodes = [r for r in recs if any(x["kind"] == "episode" for x in r)]
         if episodes:
             grid = np.linspace(0, max(r[-1]["step"] for r in episodes), points)

@@ -887,7 +887,7 @@ def test_same_numbers_finds_a_changed_field_and_ignores_the_clock():
 
 def test_same_numbers_trains_this_checkout_and_another_commit_alike(demo_file, capsys):
     same = _benchmark("same_numbers")
-    small = [*SMALL, "--training-starts", "30", "--log-every", "20"]
+    small = [*SMALL, "--training-starts", "30", "--log-every", "20", "--eval-episodes", "1"]  # 40 episodes cost 45 s
     flags = ["--against", "HEAD", "--demos", str(demo_file), "--steps", "80"]
     compared, found = same.main([*flags, "--", *small])  # this checkout against a git archive of HEAD
     assert compared > 20 and found == [] and "(3 learner records): 0 differ" in capsys.readouterr().out

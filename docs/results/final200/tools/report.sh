@@ -25,5 +25,8 @@ cd "$repo"
 MUJOCO_GL=egl OMP_NUM_THREADS=1 "${REPORT_PY:-$repo/.venv/bin/python}" benchmarks/compare_hilserl.py --tasks "$task" \
   --methods "$methods" --seeds 3 --first-seed 200 --steps "$steps" "${FINAL_EVAL_ARGS[@]}" --out "$tmp" --report \
   -- "${FINAL_TRAINER_ARGS[@]}" "${extra[@]}" > /dev/null
-cp "$tmp/report.md" "$tmp/report.json" "$tmp"/*.png "$here/../$part/"
+cp "$tmp/report.md" "$tmp/report.json" "$here/../$part/"
+for chart in "$tmp"/*.png; do  # drawn once a run of the part has finished
+  [ -e "$chart" ] && cp "$chart" "$here/../$part/"
+done
 echo "report.sh: $part -> docs/results/final200/$part/report.md"

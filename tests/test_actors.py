@@ -160,7 +160,8 @@ def test_pool_drops_a_dead_actors_partial_episode_and_counts_it(fake_ray):
     assert [e.steps for e in episodes] == [3]
 
 
-def test_pool_stops_on_a_dead_ray_node_without_another_ray_call(fake_ray):
+def _one_actor_pool_with_a_node(fake_ray) -> tuple[ActorPool, FakeActor, dict]:
+    """A started pool of one actor with two episodes to send, and its node check: set cause["now"] to fail it."""
     actor = FakeActor(None, episode_chunks(0, 2), fake_ray)
     cause = {"now": None}
 
@@ -170,6 +171,11 @@ def test_pool_stops_on_a_dead_ray_node_without_another_ray_call(fake_ray):
 
     pool = ActorPool(1, make_actor, poll_interval=0.0, node_check=lambda: cause["now"])
     pool.start({}, 0)
+    return pool, actor, cause
+
+
+def test_pool_stops_on_a_dead_ray_node_without_another_ray_call(fake_ray):
+    pool, actor, cause = _one_actor_pool_with_a_node(fake_ray)
     assert len(pool.collect()) == 2
     polls = len(actor.polls)
     cause["now"] = "Ray's raylet (pid 7) exited"
@@ -179,6 +185,30 @@ def test_pool_stops_on_a_dead_ray_node_without_another_ray_call(fake_ray):
         pool.publish({}, 5)  # no ray.put either
     pool.shutdown()
     assert len(actor.polls) == polls and fake_ray.killed == []  # nothing was asked of Ray after the failure
+
+
+@pytest.mark.parametrize("failure", ["actor_error", "wait_raises"])
+def test_a_node_that_goes_during_a_ray_call_is_named_as_the_cause_not_the_actor(fake_ray, failure):
+    """The raylet can die after `check_node` passed and before the poll's answers arrive: the call's error
+    (an actor "died", or Ray's own exception) is blamed on the node, and no actor is replaced for it."""
+    pool, _, cause = _one_actor_pool_with_a_node(fake_ray)
+    assert len(pool.collect()) == 2
+    wait = fake_ray.wait
+
+    def wait_as_the_node_dies(refs, num_returns, timeout):
+        cause["now"] = "Ray's raylet (pid 9) exited"
+        if failure == "wait_raises":
+            raise RuntimeError("the raylet's socket closed")
+        for ref in refs:  # the poll was sent: its answer is the actor's death
+            ref.error = FakeRay.exceptions.RayActorError("the actor died with its raylet")
+        return wait(refs, num_returns, timeout)
+
+    fake_ray.wait = wait_as_the_node_dies
+    with pytest.raises(RayNodeDiedError, match="raylet .pid 9. exited"):
+        pool.collect()
+    assert pool.counts["restarts"] == 0 and fake_ray.killed == [] and pool.history == []
+    with pytest.raises(RayNodeDiedError):  # and it stays failed: no further Ray call
+        pool.publish({}, 5)
 
 
 def test_process_alive_tells_a_running_process_from_an_exited_one():

@@ -23,14 +23,16 @@ checkpoints and logs and talks to every actor with one call, never blocking on i
   seconds (hung env) or reported an exception is killed and replaced by a new incarnation;
   `max_failures` replacements in a row without a committed episode stop training with the last error.
 - Ray itself failing (its node gone: the raylet process killed, or the cluster marking the node dead) is
-  checked before every poll and weight publication: `RayNodeDiedError` names the cause, and the trainer writes
-  its checkpoint and stops without another Ray call (which could end the process).
+  checked before every poll and weight publication, and again when a Ray call fails (the node can go between
+  the check and the call): `RayNodeDiedError` names the cause, and the trainer writes its checkpoint and stops
+  without another Ray call (which could end the process).
 
 Ray is imported lazily: `pip install "harc-marl[ray]"`; without it `require_ray` says so.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import hashlib
@@ -300,9 +302,9 @@ class ActorPool:
         """Create (or, with names on a running cluster, reconnect to) every actor."""
         self.publish(weights, version)
         saved = {s["index"]: s for s in (state or {}).get("slots", [])}
-        for slot in self.slots:
-            old = saved.get(slot.index)
-            self._spawn(slot, reconnect=old)
+        with self._ray_calls():
+            for slot in self.slots:
+                self._spawn(slot, reconnect=saved.get(slot.index))
 
     def _spawn(self, slot: _Slot, reconnect: dict | None = None) -> None:
         """A new actor, or with names the one still running under the slot's name: its first answer says
@@ -327,18 +329,32 @@ class ActorPool:
             return True
         return False
 
-    def check_node(self) -> None:
-        """Raise RayNodeDiedError when Ray's node is gone (before any Ray call that would need it)."""
+    def check_node(self, after: BaseException | None = None) -> None:
+        """Raise RayNodeDiedError when Ray's node is gone (before any Ray call that would need it, and
+        `after` one failed: the raylet can die between the check and the call)."""
         cause = self.node_failure or (self.node_check() if self.node_check else None)
         if cause:
             self.node_failure = cause
-            raise RayNodeDiedError(cause)
+            raise RayNodeDiedError(cause) from after
+
+    @contextlib.contextmanager
+    def _ray_calls(self):
+        """Ray calls behind `check_node`: whatever one of them raises, a node that went meanwhile is named
+        as the cause (RayNodeDiedError), not the call or an actor."""
+        self.check_node()
+        try:
+            yield
+        except RayNodeDiedError:
+            raise
+        except Exception as err:
+            self.check_node(after=err)
+            raise
 
     def publish(self, weights: dict, version: int) -> None:
         """One `ray.put` of the newest actor weights; polls hand its reference to actors that lag."""
-        self.check_node()
-        if version > self.version:
-            self.weights_ref, self.version = self.ray.put(weights), version
+        with self._ray_calls():
+            if version > self.version:
+                self.weights_ref, self.version = self.ray.put(weights), version
 
     def _replace(self, slot: _Slot, reason: str) -> None:
         event = {"actor": slot.index, "reason": reason, "pid": slot.pid}
@@ -381,7 +397,10 @@ class ActorPool:
         """Issue polls to idle slots, take the answers that arrived (waiting at most `wait` s), detect
         faults; the episodes that ended since the last call, in arrival order. RayNodeDiedError when Ray's node
         is gone (no actor could be replaced)."""
-        self.check_node()
+        with self._ray_calls():
+            return self._poll(wait)
+
+    def _poll(self, wait: float) -> list[Episode]:
         ray, now = self.ray, time.monotonic()
         for slot in self.slots:
             # at most one poll per `poll_interval`: each answer costs the actor's stepping thread some GIL time
@@ -410,6 +429,7 @@ class ActorPool:
             try:
                 answer = ray.get(ref)
             except ray.exceptions.RayActorError as err:
+                self.check_node(after=err)  # every actor dies with the node: not theirs to be replaced
                 self._replace(slot, f"actor died ({type(err).__name__})")
                 continue
             except ray.exceptions.RayTaskError as err:

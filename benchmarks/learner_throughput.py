@@ -18,7 +18,9 @@ clocks are not).
 
 `--variants p_default,p_ens4,...` does the same for the screening's settings (the `VARIANTS` of
 `screen_harc.py`, their agent flags on their first method): the cost per env step of each screened setting
-beside today's default, the column "vs" relative to the first variant named.
+beside today's default, the column "vs" relative to the first variant named. With `--compile`, each row of
+the `--methods` and `--variants` tables is followed by its compiled twin (`NAME+compile`, the same agent with
+`AgentConfig.compile`): what torch.compile gains on the same losses.
 
 `--against REV_OR_DIR` times the default learner of another commit (a git revision, exported with
 `git archive`, or a checkout's folder) beside this checkout's: `learner_rate.py` in one process per side,
@@ -146,7 +148,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--modes", nargs="*", default=list(MODES), choices=list(MODES), help="input kinds to measure")
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="torch device")
-    p.add_argument("--compile", action="store_true", help="also torch.compile the optimized side's MLPs")
+    p.add_argument(
+        "--compile",
+        action="store_true",
+        help="also torch.compile the optimized side's MLPs; with --methods / --variants each row beside its "
+        "compiled twin",
+    )
     p.add_argument("--steps", type=int, default=0, help="critic steps per measurement (0: by mode)")
     p.add_argument("--repeats", type=int, default=2, help="alternating reference/optimized rounds (best of)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (0: torch's default)")
@@ -289,11 +296,18 @@ def variant_config(variant) -> AgentConfig:
     return dataclasses.replace(config_from_args(args).agent, method=variant.methods[0])
 
 
+def compiled(cfg: AgentConfig) -> AgentConfig:
+    """`cfg` with its MLP stacks compiled (`AgentConfig.compile`): the same losses, fused kernels."""
+    return dataclasses.replace(cfg, compile=True)
+
+
 def method_table(
     configs: dict[str, AgentConfig], args, device, rng, what: str = "method"
 ) -> dict[str, dict[str, float]]:
     """Full learner iterations/s of each named agent (its method's presets applied), alternating them,
     best of `repeats`; relative to the first."""
+    if args.compile:  # each agent beside its compiled twin: what torch.compile gains on the same math
+        configs = {k: v for m, cfg in configs.items() for k, v in ((m, cfg), (f"{m}+compile", compiled(cfg)))}
     methods = list(configs)
     print(f"\n{'mode':10s} {what:18s} {'iter /s':>8s} {'vs ' + methods[0]:>12s}")
     table: dict[str, dict[str, float]] = {}
@@ -305,7 +319,7 @@ def method_table(
             for m, cfg in configs.items()
         }
         for core in cores.values():
-            measure(core, batches, 2, device)  # warm-up
+            measure(core, batches, 12 if core.cfg.compile else 2, device)  # warm-up (and compilation)
         best = dict.fromkeys(methods, 0.0)
         for _ in range(args.repeats):
             for m, core in cores.items():

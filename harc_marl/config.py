@@ -133,7 +133,10 @@ class AgentConfig:
     drq_pad: int = _f(4, "DrQ random-shift padding in pixels (0 disables)", limits="[0, inf)", advanced=True)
     fused_adam: bool = _f(True, "fused Adam kernels (the same update rule in one kernel per step)", advanced=True)
     compile: bool = _f(
-        False, "torch.compile the critic and actor MLPs (about 1.1x on 2 CPU cores after ~20 s)", advanced=True
+        False,
+        "torch.compile the critic and actor MLPs: the same losses; HARC's learner 1.22x, HIL-SERL's 1.0x on one "
+        "CPU core, after ~1 min of compilation (benchmarks/learner_throughput.py --compile)",
+        advanced=True,
     )
     bf16_autocast: bool = _f(
         False, "bfloat16 autocast + channels-last for the conv encoders (fast on AMX CPUs, GPUs)", advanced=True

@@ -251,3 +251,44 @@ def test_critic_matmul_bfloat16_rounds_only_the_hidden_matmuls():
     assert torch.allclose(sub, mlp(x)[:2])
     with pytest.raises(ValueError, match="critic matmul dtype"):
         nets.set_matmul_dtype(mlp, "float16")
+
+
+def test_compiled_cores_of_every_method_in_one_process_trace_every_critic_call(monkeypatch):
+    """`compile=True` wraps the MLP stacks. Every form the losses call them in (grad mode x members x heads),
+    for each method compiled in the process, must stay within dynamo's recompile limit, else the rest runs
+    silently uncompiled. Dynamo's eager backend traces as inductor would, without generating code."""
+    import functools
+
+    torch._dynamo.reset()
+    torch._dynamo.utils.counters.clear()
+    monkeypatch.setattr(torch, "compile", functools.partial(torch.compile, backend="eager"))
+    flags = dict(ensemble_size=4, target_subset=2, diagnostics_every=1)
+    eager = tiny_core(**flags)
+    with torch._dynamo.config.patch(recompile_limit=8):  # torch's default, restored after
+        _update_compiled_cores(eager, flags)
+    frames, skipped = torch._dynamo.utils.counters["frames"], torch._dynamo.utils.counters["unimplemented"]
+    assert frames["total"] == frames["ok"] > 0
+    assert not [why for why in skipped if "recompile limit" in why.lower()]
+    torch._dynamo.reset()
+
+
+def _update_compiled_cores(eager, flags):
+    """Compiled cores of three methods, four updates each; HARC's beside the eager `eager` (same weights)."""
+    from harc_marl.agents import AgentCore
+    from harc_marl.agents.methods import apply_presets
+    from tests.agent_fixtures import tiny_config
+
+    for method in ("harc", "hilserl", "harc_joint"):
+        torch.manual_seed(0)
+        core = AgentCore(STATE_SPEC, apply_presets(tiny_config(**flags, compile=True, method=method)))
+        if method == "harc":
+            core.load_state_dict(eager.state_dict())
+        for step in range(4):  # critic and actor steps, the random target subsets, the diagnostics
+            torch.manual_seed(step)
+            got = core.update(lambda s=step: hand_batch(seed=s))
+            if method == "harc":
+                torch.manual_seed(step)
+                want = eager.update(lambda s=step: hand_batch(seed=s))
+                assert got.keys() == want.keys()
+                for key in want:
+                    assert float(got[key]) == pytest.approx(float(want[key]), rel=1e-5, abs=1e-6), key

@@ -848,6 +848,22 @@ def test_learner_throughput_times_every_method_side_by_side(capsys):
         bench.main(["--modes", "state", "--methods", "harc,dqn"])
 
 
+def test_learner_throughput_times_each_method_beside_its_compiled_twin(capsys, monkeypatch):
+    bench = _benchmark("learner_throughput")
+    timed = []
+
+    def measure(core, batches, n, device):  # the rate a core's config implies (no compilation here)
+        timed.append(core.cfg.compile)
+        return 1.0, 3.0 if core.cfg.compile else 2.0
+
+    monkeypatch.setattr(bench, "measure", measure)
+    bench.main(["--modes", "state", "--steps", "2", "--repeats", "1", "--methods", "harc", "--compile"])
+    rows = [line.split() for line in capsys.readouterr().out.splitlines() if line.startswith("state ")]
+    per = {r[1]: (float(r[2]), float(r[3])) for r in rows if r[1].startswith("harc")}
+    assert per == {"harc": (2.0, 1.0), "harc+compile": (3.0, 1.5)}
+    assert True in timed and False in timed
+
+
 def test_learner_throughput_times_the_screened_settings_beside_the_default(capsys):
     bench = _benchmark("learner_throughput")
     bench.main(["--modes", "state", "--steps", "2", "--repeats", "1", "--variants", "p_default,p_ens4,p_floor"])

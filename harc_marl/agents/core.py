@@ -68,8 +68,17 @@ class AgentCore(nn.Module):
         if cfg.compile:
             self._compile()
 
+    # Dynamo keeps one cache per code object, so every critic's EnsembleMLP.forward shares one. The losses
+    # call it in several forms (grad mode x members x heads, arm and gripper): 7 for HARC's default, 3-6 more
+    # per further method in the same process (a benchmark, the tests). Past torch's default limit of 8
+    # the rest ran eagerly, uncompiled (docs/results/screen_pipeline/learner_costs.txt).
+    RECOMPILE_LIMIT = 64
+
     def _compile(self) -> None:
-        """Compile the MLP stacks in place (state_dict keys are unchanged: only `.forward` is wrapped)."""
+        """Compile the MLP stacks in place (state_dict keys are unchanged: only `.forward` is wrapped).
+        Raises dynamo's per-function recompile limit to `RECOMPILE_LIMIT` for the process (never lowers it)."""
+        dynamo = torch._dynamo.config
+        dynamo.recompile_limit = max(dynamo.recompile_limit, self.RECOMPILE_LIMIT)
         mlps = [m.net for m in (*self.critics.values(), *self.target_critics.values()) if hasattr(m, "net")]
         mlps += [self.arm_actor.net, getattr(self.gripper, "net", None)]
         for m in mlps:

@@ -255,6 +255,9 @@ VARIANTS: dict[str, Variant] = {
         "p_e4b_dl100 + the arm's BC term, beta 0.1",
         True,
     ),
+    # the switch penalty in the gripper critic's task head (docs/design.md §3.3): at lambda_g 0 HARC's gripper
+    # otherwise never pays for a flip, where HIL-SERL's grasp DQN does (pot's final runs: HARC opens off the goal)
+    "p_gpen": Variant(("harc",), ("--gripper-switch-penalty", "task"), "the switch penalty in the gripper's task head"),
     # joint-critic forms against the partner mechanism (issue 23, docs/design.md §3.3): the paper's form
     # (joint critic, lambda_g 1 in both actors) with one change each, then all of them
     "j_paper": Variant(("harc_joint",), PAPER_LAMBDA, "the paper's joint critic, lambda_g 1"),

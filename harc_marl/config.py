@@ -95,6 +95,14 @@ class AgentConfig:
     target_entropy_d: float = _f(0.1, "gripper target entropy Hbar_d (nats; max ln 3)", advanced=True)
     grasp_value_coef: float = _f(0.0, "lambda_g: weight of the grasp head in the gripper's Q_mix (paper: 1)")
     arm_grasp_value_coef: float = _f(0.0, "lambda_g in the arm's Q_mix (paper: 1; DESIGN §3.3)")
+    gripper_switch_penalty: str = _f(
+        "grasp",
+        "the head of the gripper's own critic whose target carries the switch penalty P: grasp (in r_grasp, "
+        "DESIGN §2.3; at lambda_g 0 the gripper's objective never sees it) or task (a flip costs the gripper, as in "
+        "HIL-SERL's grasp DQN; the grasp head then learns the shaping term alone)",
+        ("grasp", "task"),
+        advanced=True,
+    )
     joint: dict = field(
         default_factory=dict,
         metadata={

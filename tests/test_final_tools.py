@@ -50,6 +50,29 @@ def test_run_plan_takes_unfinished_lines_in_order_and_skips_finished_ones(tmp_pa
     assert not list((final / ".claims").iterdir())  # every claim given back
 
 
+def test_run_plan_runs_a_screening_line_with_a_commit_from_a_worktree_pinned_there(tmp_path):
+    plan = tmp_path / "plan.txt"
+    plan.write_text(
+        "screen screen_pot p_default 0 60000 pot_reset_v0\n"
+        "screen screen_pot p_gpen 0 60000 pot_reset_v0 abc1234\n"
+    )
+    env = dict(DRY_RUN="1", FINAL_OUT=str(tmp_path / "f"), SCREEN_ROOT=str(tmp_path / "s"), FINAL_WT="/x")
+    res = _bash("run_plan.sh", str(plan), PLAN_WT_ROOT=str(tmp_path / "wts"), **env)
+    assert res.returncode == 0, res.stderr
+    taken = [line.split(": ", 1)[1] for line in res.stdout.splitlines() if "exited" not in line]
+    assert taken == [
+        "screen screen_pot p_default s0 60000 pot_reset_v0",
+        f"screen screen_pot p_gpen s0 60000 pot_reset_v0 at abc1234 ({tmp_path / 'wts' / 'wt_abc1234'})",
+    ]
+    # not a dry run: a commit this repository lacks gives no worktree, and the line is left, its claim given back
+    plan.write_text("screen screen_pot p_gpen 0 60000 pot_reset_v0 0000000000000000000000000000000000000000\n")
+    env.pop("DRY_RUN")
+    res = _bash("run_plan.sh", str(plan), PLAN_WT_ROOT=str(tmp_path / "wts"), **env)
+    assert res.returncode == 0, res.stderr
+    assert "no worktree at 0000000000000000000000000000000000000000" in res.stdout
+    assert not list((tmp_path / "f" / ".claims").iterdir())
+
+
 def test_run_plan_leaves_a_run_a_live_worker_holds(tmp_path):
     final = tmp_path / "final"
     claim = final / ".claims" / "banana_pnp_v0.harc.200"

@@ -9,9 +9,9 @@ from harc_marl.agents.core import to_torch
 from tests.agent_fixtures import hand_batch, softmax, tiny_core, to_np
 
 
-@pytest.mark.parametrize("method", ["harc", "harc_no_hra"])
-def test_independent_critic_losses_match_independent_computation(method):
-    core = tiny_core(method=method)
+@pytest.mark.parametrize(("method", "penalty"), [("harc", "grasp"), ("harc_no_hra", "grasp"), ("harc", "task")])
+def test_independent_critic_losses_match_independent_computation(method, penalty):
+    core = tiny_core(method=method, **({"gripper_switch_penalty": penalty} if penalty != "grasp" else {}))
     cfg, spec = core.cfg, core.spec
     b = to_torch(hand_batch(), core.device)
     torch.manual_seed(6)
@@ -38,12 +38,15 @@ def test_independent_critic_losses_match_independent_computation(method):
         ]
         if method == "harc_no_hra":  # one head regresses the sum
             r = [r[0] + r[1]]
+        r_d = r  # the gripper critic's: with the penalty in its task head, P moves there from the grasp head
+        if penalty == "task":
+            r_d = [r[0] + float(b["switch_penalty"][j]), r[1] - float(b["switch_penalty"][j])]
         p = softmax(logits[j])
         for h, head in enumerate(heads):
             yc = r[h] + cfg.gamma * mask * min(qc_t[h, i, j, 0] for i in range(ens))
             m = [min(qd_t[h, i, j, d] for i in range(ens)) for d in range(3)]
             v = sum(p[d] * (m[d] - (alpha_d * np.log(p[d]) if head != "grasp" else 0.0)) for d in range(3))
-            yd = r[h] + cfg.gamma * mask * v
+            yd = r_d[h] + cfg.gamma * mask * v
             for i in range(ens):
                 sums[f"critic_arm_{head}"] += (qc[h, i, j, 0] - yc) ** 2
                 sums[f"critic_gripper_{head}"] += (qd[h, i, j, int(b["a_d"][j])] - yd) ** 2
@@ -80,3 +83,12 @@ def test_independent_actor_losses_use_own_critics_only():
     enc = [p.detach().clone() for p in core.encoder.parameters()]
     core.actor_step(b)
     assert all(torch.equal(a, p) for a, p in zip(enc, core.encoder.parameters(), strict=True))
+
+
+@pytest.mark.parametrize("method", ["hilserl", "harc_joint", "harc_no_hra"])
+def test_the_gripper_switch_penalty_head_is_refused_where_there_is_no_per_agent_two_head_critic(method):
+    from harc_marl.agents.methods import apply_presets, make_method
+    from tests.agent_fixtures import tiny_config
+
+    with pytest.raises(ValueError, match="gripper_switch_penalty='task' does not apply"):
+        make_method(apply_presets(tiny_config(method=method, gripper_switch_penalty="task")))

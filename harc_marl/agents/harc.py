@@ -8,6 +8,8 @@ action split, i.e. independent learners that treat the other agent as part of th
   y_c^k = r^k + gamma mask min_i Qbar_c,i^k(s', a_c')
   y_d^task = r_task + gamma mask sum_d p'(d) (min_i Qbar_d,i^task(s', d) - alpha_d log p'(d))
   y_d^grasp = r_grasp + gamma mask sum_d p'(d) min_i Qbar_d,i^grasp(s', d)
+  (`gripper_switch_penalty="task"`: the switch penalty P moves from y_d^grasp to y_d^task, so that a flip
+  costs the gripper at lambda_g 0, as in HIL-SERL's grasp DQN; the arm's targets keep r as it is)
 Actors: L_arm = alpha_c log pi_c - Q_mix_c(s, a_c); L_gripper = sum_d p(d) (alpha_d log p(d) - Q_mix_d(s, d)).
 """
 
@@ -73,7 +75,7 @@ class HARC(HybridActors):
             v_first = (p_next * (qd_next[0] - alpha_d * logp_d_next)).sum(-1)  # the entropy bonus: first head only
             vd = torch.stack([v_first, (p_next * qd_next[1]).sum(-1)]) if self.decomposed else v_first[None]
             y_c = rewards + cfg.gamma * mask * qc_next
-            y_d = rewards + cfg.gamma * mask * vd
+            y_d = self.gripper_rewards(cfg, b, rewards) + cfg.gamma * mask * vd
         z = b.obs.z
         qc = core.critics["arm"](z, b["a_c"])[..., 0]  # (2, E, B)
         qd_all = core.critics["gripper"](z, self._no_action(z))  # (2, E, B, 3)
@@ -94,6 +96,15 @@ class HARC(HybridActors):
             metrics["bound/q_grasp_plus_phi"] = excess.mean()
             metrics["bound/q_grasp_plus_phi_above_0"] = (excess > 0).float().mean()
         return losses, metrics
+
+    @staticmethod
+    def gripper_rewards(cfg: AgentConfig, b: LossBatch, rewards: torch.Tensor) -> torch.Tensor:
+        """The gripper critic's per-head rewards (H, B): the arm's, or with `gripper_switch_penalty="task"`
+        the switch penalty P taken from the grasp head's and added to the task head's (the sum unchanged)."""
+        if cfg.gripper_switch_penalty == "grasp":
+            return rewards
+        moved = torch.stack([b["switch_penalty"], -b["switch_penalty"]])
+        return rewards + moved
 
     def gripper_values(self, core, f: Features) -> torch.Tensor:
         """The values the gripper actor climbs: its own critic's Q_mix(s, d) (B, 3)."""

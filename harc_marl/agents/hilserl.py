@@ -36,6 +36,7 @@ class HILSERL:
         "grasp_reward_coef",
         "target_entropy_d",
         "critic_trunk",
+        "gripper_switch_penalty",  # its grasp DQN's target has P already (r_task + P)
     )
     gripper_is_critic = True  # trained by the critic optimizer, Polyak target, acts greedily
 

@@ -18,7 +18,8 @@ from harc_marl.config import AgentConfig
 # Fields a loss set has no place for (a non-default value is an error, never silently ignored):
 # the joint critic's own choices under per-agent critics, the grasp head's under one head (docs/design.md §3.3)
 JOINT_CRITIC_ONLY = ("joint",)  # the joint critic's own options (harc_joint.JointOptions)
-ONE_HEAD_IGNORES = ("grasp_value_coef", "arm_grasp_value_coef", "critic_trunk")
+PER_AGENT_ONLY = ("gripper_switch_penalty",)  # the gripper's own critic's choices (harc.HARC)
+ONE_HEAD_IGNORES = ("grasp_value_coef", "arm_grasp_value_coef", "critic_trunk", "gripper_switch_penalty")
 
 
 class HybridActors:
@@ -35,7 +36,7 @@ class HybridActors:
 
     @property
     def ignored_fields(self) -> tuple[str, ...]:
-        out = () if self.own_choices else JOINT_CRITIC_ONLY
+        out = PER_AGENT_ONLY if self.own_choices else JOINT_CRITIC_ONLY
         return out if self.decomposed else tuple(dict.fromkeys((*out, *ONE_HEAD_IGNORES)))
 
     def configure(self, cfg: AgentConfig) -> None:

@@ -4,9 +4,12 @@
 # Two kinds of line:
 #   TASK METHOD SEED [pub]                  the final comparison: run_final.sh into $FINAL_OUT/PART (pub: HIL-SERL's
 #                                           published recipe, in the part TASK-published)
-#   screen NAME VARIANT SEED STEPS TASK     a screening run: screen_harc.py's VARIANT (run_variant.sh) into
-#                                           $SCREEN_ROOT/NAME, saved to docs/results/NAME/runs; from the same
-#                                           worktree ($FINAL_WT) and interpreter ($FINAL_PY) as the final runs
+#   screen NAME VARIANT SEED STEPS TASK [COMMIT]
+#                                           a screening run: screen_harc.py's VARIANT (run_variant.sh) into
+#                                           $SCREEN_ROOT/NAME, saved to docs/results/NAME/runs; with the final runs'
+#                                           interpreter ($FINAL_PY), from their worktree ($FINAL_WT), or with
+#                                           COMMIT from a worktree pinned there ($PLAN_WT_ROOT/wt_COMMIT, made from
+#                                           this repository when missing: a variant that commit added)
 # Start one worker per core; WAIT_PID makes a worker wait for a run already going before it takes its first:
 #   FINAL_WT=/work/final_wt2 nohup run_plan.sh > worker1.log 2>&1 &
 #   FINAL_WT=/work/final_wt2 WAIT_PID=1234 nohup run_plan.sh > worker2.log 2>&1 &
@@ -47,7 +50,16 @@ take() {  # claim the run named $1 (a folder under $claims); fails when a live w
   fi
   echo $$ > "$claim/pid"
 }
-grep -v '^#' "$plan" | while read -r f1 f2 f3 f4 f5 f6; do
+pinned_worktree() {  # COMMIT: the worktree pinned at it, made once (a lock against another worker)
+  local wt=${PLAN_WT_ROOT:-/work}/wt_$1 repo
+  repo=$(git -C "$here" rev-parse --show-toplevel) || return 1
+  until mkdir "$claims/WT.$1" 2>/dev/null; do sleep 5; done
+  [ -d "$wt" ] || [ -n "${DRY_RUN:-}" ] || git -C "$repo" worktree add --detach "$wt" "$1" > /dev/null 2>&1
+  rmdir "$claims/WT.$1"
+  [ -d "$wt" ] || [ -n "${DRY_RUN:-}" ] || return 1
+  echo "$wt"
+}
+grep -v '^#' "$plan" | while read -r f1 f2 f3 f4 f5 f6 f7; do
   [ -n "$f1" ] || continue
   if [ "$f1" = screen ]; then
     name=$f2 variant=$f3 seed=$f4 steps=$f5 task=$f6
@@ -61,9 +73,15 @@ grep -v '^#' "$plan" | while read -r f1 f2 f3 f4 f5 f6; do
       o=${other#"$claims/S.$name.$task."} o=${o%".$seed"}
       while [ -d "$other" ] && ! ls "$sroot/$name/$o/$task"/*/"s$seed/metrics.jsonl" > /dev/null 2>&1; do sleep 10; done
     done
-    echo "$(date '+%F %T') worker $$: screen $name $variant s$seed $steps $task"
+    wt=${FINAL_WT:?set FINAL_WT}
+    if [ -n "$f7" ] && ! wt=$(pinned_worktree "$f7"); then
+      echo "$(date '+%F %T') worker $$: no worktree at $f7 for $key"
+      rm -rf "${claims:?}/$key"
+      continue
+    fi
+    echo "$(date '+%F %T') worker $$: screen $name $variant s$seed $steps $task${f7:+ at $f7 ($wt)}"
     if [ -z "${DRY_RUN:-}" ]; then
-      SCREEN_WT=${FINAL_WT:?set FINAL_WT} SCREEN_PY=${FINAL_PY:-/work/final_venv/bin/python} SCREEN_OUT=$sroot/$name \
+      SCREEN_WT=$wt SCREEN_PY=${FINAL_PY:-/work/final_venv/bin/python} SCREEN_OUT=$sroot/$name \
         bash "$here/../../screen_pipeline/tools/run_variant.sh" "$variant" "$seed" "$steps" "$task" < /dev/null
     fi
   else

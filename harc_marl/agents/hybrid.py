@@ -16,7 +16,8 @@ from harc_marl.agents.nets import GripperActor, ObservationEncoder
 from harc_marl.config import AgentConfig
 
 # Fields a loss set has no place for (a non-default value is an error, never silently ignored):
-# the joint critic's own choices under per-agent critics, the grasp head's under one head (docs/design.md §3.3)
+# the joint critic's own choices under per-agent critics and theirs under the joint critic, the grasp head's
+# under one head (docs/design.md §3.3)
 JOINT_CRITIC_ONLY = ("joint",)  # the joint critic's own options (harc_joint.JointOptions)
 PER_AGENT_ONLY = ("gripper_switch_penalty",)  # the gripper's own critic's choices (harc.HARC)
 ONE_HEAD_IGNORES = ("grasp_value_coef", "arm_grasp_value_coef", "critic_trunk", "gripper_switch_penalty")

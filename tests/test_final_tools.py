@@ -53,8 +53,7 @@ def test_run_plan_takes_unfinished_lines_in_order_and_skips_finished_ones(tmp_pa
 def test_run_plan_runs_a_screening_line_with_a_commit_from_a_worktree_pinned_there(tmp_path):
     plan = tmp_path / "plan.txt"
     plan.write_text(
-        "screen screen_pot p_default 0 60000 pot_reset_v0\n"
-        "screen screen_pot p_gpen 0 60000 pot_reset_v0 abc1234\n"
+        "screen screen_pot p_default 0 60000 pot_reset_v0\nscreen screen_pot p_gpen 0 60000 pot_reset_v0 abc1234\n"
     )
     env = dict(DRY_RUN="1", FINAL_OUT=str(tmp_path / "f"), SCREEN_ROOT=str(tmp_path / "s"), FINAL_WT="/x")
     res = _bash("run_plan.sh", str(plan), PLAN_WT_ROOT=str(tmp_path / "wts"), **env)

@@ -11,7 +11,7 @@ from tests.agent_fixtures import hand_batch, softmax, tiny_core, to_np
 
 @pytest.mark.parametrize(("method", "penalty"), [("harc", "grasp"), ("harc_no_hra", "grasp"), ("harc", "task")])
 def test_independent_critic_losses_match_independent_computation(method, penalty):
-    core = tiny_core(method=method, **({"gripper_switch_penalty": penalty} if penalty != "grasp" else {}))
+    core = tiny_core(method=method, gripper_switch_penalty=penalty)  # "grasp", the default, is every method's
     cfg, spec = core.cfg, core.spec
     b = to_torch(hand_batch(), core.device)
     torch.manual_seed(6)

@@ -69,8 +69,8 @@ class AgentCore(nn.Module):
             self._compile()
 
     # Dynamo keeps one cache per code object, so every critic's EnsembleMLP.forward shares one. The losses
-    # call it in several forms (grad mode x members x heads, arm and gripper): 7 for HARC's default, 3-6 more
-    # per further method in the same process (a benchmark, the tests). Past torch's default limit of 8
+    # call it in several forms (grad mode x members x heads, arm and gripper): 7 for HARC's default, 3 more
+    # each for HIL-SERL and the joint critic in the same process (a benchmark, the tests). Past torch's limit of 8
     # the rest ran eagerly, uncompiled (docs/results/screen_pipeline/learner_costs.txt).
     RECOMPILE_LIMIT = 64
 

@@ -72,6 +72,48 @@ def test_run_plan_runs_a_screening_line_with_a_commit_from_a_worktree_pinned_the
     assert not list((tmp_path / "f" / ".claims").iterdir())
 
 
+def test_run_plan_takes_over_a_dead_workers_worktree_claim_and_remakes_a_pruned_worktree(tmp_path):
+    repo = Path(
+        subprocess.run(
+            ["git", "-C", str(TOOLS), "rev-parse", "--show-toplevel"], capture_output=True, text=True, check=True
+        ).stdout.strip()
+    )
+    head = subprocess.run(
+        ["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True, check=True
+    ).stdout.strip()
+    wt = tmp_path / "wts" / f"wt_{head}"
+    # a worktree registered at HEAD whose folder was deleted by hand: `worktree add` alone refuses its path
+    subprocess.run(
+        ["git", "-C", str(repo), "worktree", "add", "--detach", str(wt), head], capture_output=True, check=True
+    )
+    try:
+        subprocess.run(["rm", "-rf", str(wt)], check=True)
+        claims = tmp_path / "f" / ".claims"
+        dead = subprocess.Popen(["true"])
+        dead.wait()
+        (claims / f"WT.{head}").mkdir(parents=True)
+        (claims / f"WT.{head}" / "pid").write_text(str(dead.pid))  # a killed worker's claim of the worktree
+        plan = tmp_path / "plan.txt"
+        plan.write_text(f"screen screen_pot p_gpen 0 60000 pot_reset_v0 {head}\n")
+        res = _bash(
+            "run_plan.sh",
+            str(plan),
+            PLAN_WT_ROOT=str(tmp_path / "wts"),
+            FINAL_OUT=str(tmp_path / "f"),
+            SCREEN_ROOT=str(tmp_path / "s"),
+            FINAL_WT="/x",
+            FINAL_PY="echo",
+        )  # echo: nothing trains
+        assert res.returncode == 0, res.stderr
+        assert f"screen screen_pot p_gpen s0 60000 pot_reset_v0 at {head} ({wt})" in res.stdout
+        assert "--variants p_gpen --tasks pot_reset_v0 --seeds 0 --steps 60000" in res.stdout
+        assert (wt / "benchmarks" / "screen_harc.py").is_file()
+        assert not list(claims.iterdir())
+    finally:
+        subprocess.run(["git", "-C", str(repo), "worktree", "remove", "--force", str(wt)], capture_output=True)
+        subprocess.run(["git", "-C", str(repo), "worktree", "prune"], capture_output=True)
+
+
 def test_run_plan_leaves_a_run_a_live_worker_holds(tmp_path):
     final = tmp_path / "final"
     claim = final / ".claims" / "banana_pnp_v0.harc.200"

@@ -50,12 +50,16 @@ take() {  # claim the run named $1 (a folder under $claims); fails when a live w
   fi
   echo $$ > "$claim/pid"
 }
-pinned_worktree() {  # COMMIT: the worktree pinned at it, made once (a lock against another worker)
+pinned_worktree() {  # COMMIT: the worktree pinned at it, made once (a claim against another worker: a dead
+  # worker's is taken over); a worktree registered but gone (its folder deleted) is pruned first, then made again
   local wt=${PLAN_WT_ROOT:-/work}/wt_$1 repo
   repo=$(git -C "$here" rev-parse --show-toplevel) || return 1
-  until mkdir "$claims/WT.$1" 2>/dev/null; do sleep 5; done
-  [ -d "$wt" ] || [ -n "${DRY_RUN:-}" ] || git -C "$repo" worktree add --detach "$wt" "$1" > /dev/null 2>&1
-  rmdir "$claims/WT.$1"
+  until take "WT.$1"; do sleep 5; done
+  if [ ! -d "$wt" ] && [ -z "${DRY_RUN:-}" ]; then
+    git -C "$repo" worktree prune
+    git -C "$repo" worktree add --detach "$wt" "$1" > /dev/null 2>&1
+  fi
+  rm -rf "${claims:?}/WT.$1"
   [ -d "$wt" ] || [ -n "${DRY_RUN:-}" ] || return 1
   echo "$wt"
 }

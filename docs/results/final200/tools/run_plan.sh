@@ -56,7 +56,7 @@ pinned_worktree() {  # COMMIT: the worktree pinned at it, made once (a claim aga
   repo=$(git -C "$here" rev-parse --show-toplevel) || return 1
   until take "WT.$1"; do sleep 5; done
   if [ ! -d "$wt" ] && [ -z "${DRY_RUN:-}" ]; then
-    git -C "$repo" worktree prune
+    git -C "$repo" worktree prune > /dev/null 2>&1  # stdout is the path this prints
     git -C "$repo" worktree add --detach "$wt" "$1" > /dev/null 2>&1
   fi
   rm -rf "${claims:?}/WT.$1"

@@ -114,6 +114,25 @@ def test_run_plan_takes_over_a_dead_workers_worktree_claim_and_remakes_a_pruned_
         subprocess.run(["git", "-C", str(repo), "worktree", "prune"], capture_output=True)
 
 
+def test_run_plan_does_not_wait_on_a_dead_workers_claim_of_the_same_demo_set(tmp_path):
+    final = tmp_path / "final"
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    # claims a killed worker left: one of the final run's part and seed, one of the screening run's folder,
+    # task and seed, neither with its demo set or metrics (a live worker's would make the run wait for them)
+    for name in ("banana_pnp_v0.harc.200", "S.screen_pot.pot_reset_v0.p_default.0"):
+        (final / ".claims" / name).mkdir(parents=True)
+        (final / ".claims" / name / "pid").write_text(str(dead.pid))
+    plan = tmp_path / "plan.txt"
+    plan.write_text("banana_pnp_v0 hilserl 200\nscreen screen_pot p_gpen 0 60000 pot_reset_v0\n")
+    res = _bash(
+        "run_plan.sh", str(plan), DRY_RUN="1", FINAL_OUT=str(final), SCREEN_ROOT=str(tmp_path / "s"), FINAL_WT="/x"
+    )
+    assert res.returncode == 0, res.stderr
+    taken = [line.split(": ", 1)[1] for line in res.stdout.splitlines() if "exited" not in line]
+    assert taken == ["banana_pnp_v0 hilserl s200", "screen screen_pot p_gpen s0 60000 pot_reset_v0"]
+
+
 def test_run_plan_leaves_a_run_a_live_worker_holds(tmp_path):
     final = tmp_path / "final"
     claim = final / ".claims" / "banana_pnp_v0.harc.200"

@@ -17,7 +17,8 @@
 # together (the recorder writes through one fixed temp name): a final run waits while another run of its part
 # and seed is claimed and the demo set is not there yet; a screening run waits while an earlier claim of its
 # folder, task and seed has not started training (its metrics.jsonl: the demo set it needs is recorded; two
-# variants with other env options record two). DRY_RUN=1 prints what the worker would run, and runs nothing.
+# variants with other env options record two). A claim counts while its worker lives: a killed worker's is
+# taken over, and nothing waits on it. DRY_RUN=1 prints what the worker would run, and runs nothing.
 set -u
 here=$(cd "$(dirname "$0")" && pwd)
 . "$here/settings.sh"
@@ -41,12 +42,18 @@ screen_done() {  # NAME VARIANT SEED TASK: every method folder of the variant ha
   runs=$(ls -d "$sroot/$1/$2/$4"/*/"s$3" 2>/dev/null) || return 1
   for r in $runs; do [ -f "$r/eval.json" ] || return 1; done
 }
-take() {  # claim the run named $1 (a folder under $claims); fails when a live worker holds it
-  local claim=$claims/$1 holder
+held() {  # CLAIM: a live worker holds it (or is writing its pid this instant); a dead worker's claim holds nothing
+  local holder
+  [ -d "$1" ] || return 1
+  holder=$(cat "$1/pid" 2>/dev/null)
+  [ -z "$holder" ] || kill -0 "$holder" 2>/dev/null
+}
+take() {  # claim the run named $1 (a folder under $claims); fails when a live worker holds it, takes a dead one's
+  local claim=$claims/$1
   if ! mkdir "$claim" 2>/dev/null; then
-    holder=$(cat "$claim/pid" 2>/dev/null)
-    [ -z "$holder" ] && return 1  # claimed this instant, its pid not yet written
-    kill -0 "$holder" 2>/dev/null && return 1  # held by a live worker; else a dead one's: take it
+    held "$claim" && return 1
+    rm -rf "$claim"  # made anew: the claims' ages order the demo-set waits below
+    mkdir "$claim" 2>/dev/null || return 1
   fi
   echo $$ > "$claim/pid"
 }
@@ -75,7 +82,7 @@ grep -v '^#' "$plan" | while read -r f1 f2 f3 f4 f5 f6 f7; do
       [ "$other" = "$claims/$key" ] && continue
       [ "$other" -ot "$claims/$key" ] || continue
       o=${other#"$claims/S.$name.$task."} o=${o%".$seed"}
-      while [ -d "$other" ] && ! ls "$sroot/$name/$o/$task"/*/"s$seed/metrics.jsonl" > /dev/null 2>&1; do sleep 10; done
+      while held "$other" && ! ls "$sroot/$name/$o/$task"/*/"s$seed/metrics.jsonl" > /dev/null 2>&1; do sleep 10; done
     done
     wt=${FINAL_WT:?set FINAL_WT}
     if [ -n "$f7" ] && ! wt=$(pinned_worktree "$f7"); then
@@ -99,7 +106,7 @@ grep -v '^#' "$plan" | while read -r f1 f2 f3 f4 f5 f6 f7; do
     demos=$out/$part/$task/demos_s$seed.npz
     for other in "$claims/$part".*."$seed"; do
       [ "$other" = "$claims/$key" ] && continue
-      while [ -d "$other" ] && [ ! -f "$demos" ]; do sleep 10; done
+      while held "$other" && [ ! -f "$demos" ]; do sleep 10; done
     done
     echo "$(date '+%F %T') worker $$: $part $method s$seed"
     if [ -n "${DRY_RUN:-}" ]; then

@@ -20,6 +20,10 @@ def _bash(script: str, *args: str, **env: str) -> subprocess.CompletedProcess:
     )
 
 
+# a pid no process can have (above the kernel's largest): a killed worker's, never reused by another process
+_DEAD_PID = str(int(Path("/proc/sys/kernel/pid_max").read_text()) + 1)
+
+
 def test_run_plan_takes_unfinished_lines_in_order_and_skips_finished_ones(tmp_path):
     final, screen = tmp_path / "final", tmp_path / "screen"
     done = final / "banana_pnp_v0" / "banana_pnp_v0" / "harc" / "s200"
@@ -89,10 +93,8 @@ def test_run_plan_takes_over_a_dead_workers_worktree_claim_and_remakes_a_pruned_
     try:
         subprocess.run(["rm", "-rf", str(wt)], check=True)
         claims = tmp_path / "f" / ".claims"
-        dead = subprocess.Popen(["true"])
-        dead.wait()
         (claims / f"WT.{head}").mkdir(parents=True)
-        (claims / f"WT.{head}" / "pid").write_text(str(dead.pid))  # a killed worker's claim of the worktree
+        (claims / f"WT.{head}" / "pid").write_text(_DEAD_PID)  # a killed worker's claim of the worktree
         plan = tmp_path / "plan.txt"
         plan.write_text(f"screen screen_pot p_gpen 0 60000 pot_reset_v0 {head}\n")
         res = _bash(
@@ -116,13 +118,11 @@ def test_run_plan_takes_over_a_dead_workers_worktree_claim_and_remakes_a_pruned_
 
 def test_run_plan_does_not_wait_on_a_dead_workers_claim_of_the_same_demo_set(tmp_path):
     final = tmp_path / "final"
-    dead = subprocess.Popen(["true"])
-    dead.wait()
     # claims a killed worker left: one of the final run's part and seed, one of the screening run's folder,
     # task and seed, neither with its demo set or metrics (a live worker's would make the run wait for them)
     for name in ("banana_pnp_v0.harc.200", "S.screen_pot.pot_reset_v0.p_default.0"):
         (final / ".claims" / name).mkdir(parents=True)
-        (final / ".claims" / name / "pid").write_text(str(dead.pid))
+        (final / ".claims" / name / "pid").write_text(_DEAD_PID)
     plan = tmp_path / "plan.txt"
     plan.write_text("banana_pnp_v0 hilserl 200\nscreen screen_pot p_gpen 0 60000 pot_reset_v0\n")
     res = _bash(

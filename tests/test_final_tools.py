@@ -20,6 +20,15 @@ def _bash(script: str, *args: str, **env: str) -> subprocess.CompletedProcess:
     )
 
 
+def _taken(res: subprocess.CompletedProcess) -> list[str]:
+    """The runs a worker took, in order, from its log lines (`worker PID: RUN`, less the `exited` ones)."""
+    return [line.split(": ", 1)[1] for line in res.stdout.splitlines() if "exited" not in line]
+
+
+def _git(*args: str) -> str:
+    return subprocess.run(["git", *args], capture_output=True, text=True, check=True).stdout.strip()
+
+
 # a pid no process can have (above the kernel's largest): a killed worker's, never reused by another process
 _DEAD_PID = str(int(Path("/proc/sys/kernel/pid_max").read_text()) + 1)
 
@@ -45,7 +54,7 @@ def test_run_plan_takes_unfinished_lines_in_order_and_skips_finished_ones(tmp_pa
     )
     res = _bash("run_plan.sh", str(plan), DRY_RUN="1", FINAL_OUT=str(final), SCREEN_ROOT=str(screen), FINAL_WT="/x")
     assert res.returncode == 0, res.stderr
-    taken = [line.split(": ", 1)[1] for line in res.stdout.splitlines() if "exited" not in line]
+    taken = _taken(res)
     assert taken == [
         "banana_pnp_v0 hilserl s200",
         "banana_pnp_v0-published hilserl s200",
@@ -62,7 +71,7 @@ def test_run_plan_runs_a_screening_line_with_a_commit_from_a_worktree_pinned_the
     env = dict(DRY_RUN="1", FINAL_OUT=str(tmp_path / "f"), SCREEN_ROOT=str(tmp_path / "s"), FINAL_WT="/x")
     res = _bash("run_plan.sh", str(plan), PLAN_WT_ROOT=str(tmp_path / "wts"), **env)
     assert res.returncode == 0, res.stderr
-    taken = [line.split(": ", 1)[1] for line in res.stdout.splitlines() if "exited" not in line]
+    taken = _taken(res)
     assert taken == [
         "screen screen_pot p_default s0 60000 pot_reset_v0",
         f"screen screen_pot p_gpen s0 60000 pot_reset_v0 at abc1234 ({tmp_path / 'wts' / 'wt_abc1234'})",
@@ -77,19 +86,11 @@ def test_run_plan_runs_a_screening_line_with_a_commit_from_a_worktree_pinned_the
 
 
 def test_run_plan_takes_over_a_dead_workers_worktree_claim_and_remakes_a_pruned_worktree(tmp_path):
-    repo = Path(
-        subprocess.run(
-            ["git", "-C", str(TOOLS), "rev-parse", "--show-toplevel"], capture_output=True, text=True, check=True
-        ).stdout.strip()
-    )
-    head = subprocess.run(
-        ["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True, check=True
-    ).stdout.strip()
+    repo = _git("-C", str(TOOLS), "rev-parse", "--show-toplevel")
+    head = _git("-C", repo, "rev-parse", "HEAD")
     wt = tmp_path / "wts" / f"wt_{head}"
     # a worktree registered at HEAD whose folder was deleted by hand: `worktree add` alone refuses its path
-    subprocess.run(
-        ["git", "-C", str(repo), "worktree", "add", "--detach", str(wt), head], capture_output=True, check=True
-    )
+    _git("-C", repo, "worktree", "add", "--detach", str(wt), head)
     try:
         subprocess.run(["rm", "-rf", str(wt)], check=True)
         claims = tmp_path / "f" / ".claims"
@@ -112,8 +113,8 @@ def test_run_plan_takes_over_a_dead_workers_worktree_claim_and_remakes_a_pruned_
         assert (wt / "benchmarks" / "screen_harc.py").is_file()
         assert not list(claims.iterdir())
     finally:
-        subprocess.run(["git", "-C", str(repo), "worktree", "remove", "--force", str(wt)], capture_output=True)
-        subprocess.run(["git", "-C", str(repo), "worktree", "prune"], capture_output=True)
+        subprocess.run(["git", "-C", repo, "worktree", "remove", "--force", str(wt)], capture_output=True)
+        subprocess.run(["git", "-C", repo, "worktree", "prune"], capture_output=True)
 
 
 def test_run_plan_does_not_wait_on_a_dead_workers_claim_of_the_same_demo_set(tmp_path):
@@ -129,7 +130,7 @@ def test_run_plan_does_not_wait_on_a_dead_workers_claim_of_the_same_demo_set(tmp
         "run_plan.sh", str(plan), DRY_RUN="1", FINAL_OUT=str(final), SCREEN_ROOT=str(tmp_path / "s"), FINAL_WT="/x"
     )
     assert res.returncode == 0, res.stderr
-    taken = [line.split(": ", 1)[1] for line in res.stdout.splitlines() if "exited" not in line]
+    taken = _taken(res)
     assert taken == ["banana_pnp_v0 hilserl s200", "screen screen_pot p_gpen s0 60000 pot_reset_v0"]
 
 

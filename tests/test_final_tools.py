@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import subprocess
+import time
 from pathlib import Path
 
 TOOLS = Path(__file__).resolve().parents[1] / "docs" / "results" / "final200" / "tools"
@@ -146,6 +147,23 @@ def test_run_plan_leaves_a_run_a_live_worker_holds(tmp_path):
     assert "banana_pnp_v0 harc s200" not in res.stdout
     assert "banana_pnp_v0 harc s201" in res.stdout
     assert claim.exists()  # the other worker's claim stays
+
+
+def test_run_plan_takes_a_claim_whose_pid_was_never_written_once_it_is_a_minute_old(tmp_path):
+    final = tmp_path / "final"
+    # a worker killed between the claim's mkdir and its pid's echo: no pid; a fresh one is another worker's
+    # claim in the making, left alone
+    stale, fresh = final / ".claims" / "banana_pnp_v0.harc.200", final / ".claims" / "banana_pnp_v0.harc.201"
+    for claim in (stale, fresh):
+        claim.mkdir(parents=True)
+    old = time.time() - 120
+    os.utime(stale, (old, old))
+    plan = tmp_path / "plan.txt"
+    plan.write_text("banana_pnp_v0 harc 200\nbanana_pnp_v0 harc 201\n")
+    res = _bash("run_plan.sh", str(plan), DRY_RUN="1", FINAL_OUT=str(final), SCREEN_ROOT=str(tmp_path / "s"))
+    assert res.returncode == 0, res.stderr
+    assert _taken(res) == ["banana_pnp_v0 harc s200"]
+    assert fresh.exists() and not (fresh / "pid").exists()  # the other worker's claim stays as it was
 
 
 def test_run_final_command_carries_the_budget_and_the_rule(tmp_path):

@@ -42,11 +42,13 @@ screen_done() {  # NAME VARIANT SEED TASK: every method folder of the variant ha
   runs=$(ls -d "$sroot/$1/$2/$4"/*/"s$3" 2>/dev/null) || return 1
   for r in $runs; do [ -f "$r/eval.json" ] || return 1; done
 }
-held() {  # CLAIM: a live worker holds it (or is writing its pid this instant); a dead worker's claim holds nothing
+held() {  # CLAIM: a live worker holds it; a dead worker's claim holds nothing. One without a pid is held for a
+  # minute (its worker is writing the pid this instant), then not: its worker died between mkdir and echo
   local holder
   [ -d "$1" ] || return 1
   holder=$(cat "$1/pid" 2>/dev/null)
-  [ -z "$holder" ] || kill -0 "$holder" 2>/dev/null
+  [ -n "$holder" ] || { [ -n "$(find "$1" -maxdepth 0 -mmin -1)" ]; return; }
+  kill -0 "$holder" 2>/dev/null
 }
 take() {  # claim the run named $1 (a folder under $claims); fails when a live worker holds it, takes a dead one's
   local claim=$claims/$1

@@ -187,6 +187,9 @@ class OperatorConfig:
         limits="[0, 1]",
     )
     floor_patience: int = _f(0, "the stuck patience below success_floor (0: the task's patience)", limits="[0, inf)")
+    floor_deadline: int = _f(
+        0, "the deadline below success_floor (0: the deadline as set above it too)", limits="[0, inf)", advanced=True
+    )
     guard_release: bool = _f(
         False,
         "keep the gripper closed when the policy opens it on a held object off its goal (a gripper-only intervention)",
@@ -524,6 +527,9 @@ def validate(cfg: RunConfig) -> None:
         )
         if on
     ]
+    below_floor = [n for n in ("floor_patience", "floor_deadline") if getattr(o, n)]
+    if below_floor and not o.success_floor:
+        raise ValueError(f"{', '.join(below_floor)} apply below success_floor: set --success-floor F > 0")
     if scheduled and t.operator != "scripted":
         raise ValueError(
             f"{', '.join(scheduled)}: the scripted operator's schedule and guard; operator {t.operator!r} has none "

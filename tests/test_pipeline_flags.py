@@ -252,6 +252,37 @@ def test_success_floor_lowers_the_patience_until_the_episodes_succeed():
     assert len(op.outcomes) == 20
 
 
+def test_floor_deadline_takes_the_last_steps_only_while_the_episodes_fall_short_of_the_floor():
+    cfg = OperatorConfig(
+        patience=50, takeover=10, loss_patience=3, deadline=2, success_floor=0.5, floor_deadline=6
+    )
+    op = ScriptedOperator(_Expert(), cfg, max_steps=10)
+    op.reset()  # no episode yet: below the floor, the operator finishes the last 6 steps
+    assert [op.act(_progressing(i)) is not None for i in range(10)] == [False] * 4 + [True] * 6
+    op.end_episode(True)
+    op.reset()  # 1 of 1 succeeded: the deadline as set, 2
+    assert [op.act(_progressing(i)) is not None for i in range(5)] == [False] * 5
+    state = op.state_dict()
+    for _ in range(2):
+        op.end_episode(False)
+    resumed = ScriptedOperator(_Expert(), cfg, max_steps=10)
+    resumed.load_state_dict(state)  # mid-episode: the episode keeps the deadline it started with
+    assert [resumed.act(_progressing(i)) is not None for i in range(5, 10)] == [False] * 3 + [True] * 2
+    op.reset()  # 1 of 3
+    assert op.deadline == 6
+    with pytest.raises(ValueError, match="max_steps"):
+        ScriptedOperator(_Expert(), OperatorConfig(patience=5, takeover=5, loss_patience=3, deadline=0, floor_deadline=3))
+    from harc_marl.config import RunConfig, validate
+
+    for field, value in (("floor_deadline", 150), ("floor_patience", 5)):
+        cfg = RunConfig()
+        setattr(cfg.operator, field, value)
+        with pytest.raises(ValueError, match=f"{field} apply below success_floor"):
+            validate(cfg)
+        cfg.operator.success_floor = 0.8
+        validate(cfg)
+
+
 def test_learner_metric_means_count_each_metric_on_its_own_iterations():
     """Actor metrics come every 2nd iteration at UTD 2 / actors every 4th: their mean is not halved."""
     means = MetricMeans()

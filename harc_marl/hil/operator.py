@@ -107,7 +107,9 @@ class ScriptedOperator:
     - `deadline`: once at most `deadline` steps of the episode remain (`max_steps` known) and it has not
       ended, take over and hold control to the end, so an assisted episode still finishes in time;
     - `success_floor`: while fewer than this share of the last `FLOOR_WINDOW` episodes succeeded (from
-      the first episode on), the stuck rule's patience is `floor_patience`; above it, the task's.
+      the first episode on), the stuck rule's patience is `floor_patience` and the deadline
+      `floor_deadline` (each where > 0); above it, the task's patience and `deadline`. Decided at each
+      episode's start.
 
     `guard_release` (off by default) corrects the mistake rather than its consequence: when the policy
     commands the gripper open while the active object is held (an odd stage) and not over its goal
@@ -127,7 +129,7 @@ class ScriptedOperator:
             )
         if cfg.deadline < 0:
             raise ValueError("operator deadline -1 is the task's default: resolve it first (with_task_defaults)")
-        if cfg.deadline and not max_steps:
+        if (cfg.deadline or cfg.floor_deadline) and not max_steps:
             raise ValueError("operator deadline needs the env's episode length (max_steps)")
         self.expert, self.cfg, self.max_steps = expert, cfg, max_steps
         self.rule = StuckRule(cfg)
@@ -145,8 +147,9 @@ class ScriptedOperator:
 
     def reset(self) -> None:
         self.rule.reset()
-        floor = self.below_floor() and self.cfg.floor_patience > 0
-        self.rule.patience = self.cfg.floor_patience if floor else self.cfg.patience
+        below = self.below_floor()
+        self.rule.patience = self.cfg.floor_patience if below and self.cfg.floor_patience > 0 else self.cfg.patience
+        self.deadline = self.cfg.floor_deadline if below and self.cfg.floor_deadline > 0 else self.cfg.deadline
         self.steps = 0  # steps of this episode so far
         self.to_the_end = False
         self.remaining = 0
@@ -174,7 +177,7 @@ class ScriptedOperator:
         self.steps += 1
         if self.steps == 1 and self.cfg.guard_release:
             needs_over_goal(info)  # at the first step, before a corrected step is recorded
-        if self.cfg.deadline and not self.to_the_end and self.max_steps - self.steps < self.cfg.deadline:
+        if self.deadline and not self.to_the_end and self.max_steps - self.steps < self.deadline:
             self.to_the_end = True  # this step and every later one: the operator finishes the episode
             if self.remaining == 0:
                 self.expert.reset()
@@ -219,6 +222,7 @@ class ScriptedOperator:
             "below": self.below,
             "expert": expert,
             "patience": self.rule.patience,
+            "deadline": self.deadline,
             "steps": self.steps,
             "to_the_end": self.to_the_end,
             "outcomes": [int(x) for x in self.outcomes],
@@ -230,6 +234,7 @@ class ScriptedOperator:
         self.best_stage, self.held = int(s.get("best_stage", -1)), int(s.get("held", -1))
         self.below = int(s.get("below", 0))
         self.rule.patience = int(s.get("patience", self.cfg.patience))
+        self.deadline = int(s.get("deadline", self.cfg.deadline))
         self.steps, self.to_the_end = int(s.get("steps", 0)), bool(s.get("to_the_end", False))
         self.outcomes = [bool(x) for x in s.get("outcomes", [])]
         if hasattr(self.expert, "load_state_dict"):

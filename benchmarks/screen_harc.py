@@ -255,6 +255,18 @@ VARIANTS: dict[str, Variant] = {
         "p_e4b_dl100 + the arm's BC term, beta 0.1",
         True,
     ),
+    # block's operator: its deadline 150 (take over from step 51) while fewer than 90 % of the last 20 episodes
+    # succeeded, its 100 once they do (issue 22: assisted training success >= 0.80 through a run), beside the
+    # control p_e4b_dl100 (docs/results/screen_pipeline/README.md, the rule written before the run)
+    "p_e4b_fdl150": Variant(
+        ("harc",),
+        (
+            *("--ensemble-size", "4", "--target-subset", "2", "--critic-matmul", "bfloat16", "--deadline", "100"),
+            *("--success-floor", "0.9", "--floor-deadline", "150"),
+        ),
+        "p_e4b_dl100 with the deadline 150 below 90 % success",
+        True,
+    ),
     # the switch penalty in the gripper critic's task head (docs/design.md §3.3): at lambda_g 0 HARC's gripper
     # otherwise never pays for a flip, where HIL-SERL's grasp DQN does (pot's final runs: HARC opens off the goal)
     "p_gpen": Variant(("harc",), ("--gripper-switch-penalty", "task"), "the switch penalty in the gripper's task head"),

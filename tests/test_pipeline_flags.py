@@ -253,9 +253,7 @@ def test_success_floor_lowers_the_patience_until_the_episodes_succeed():
 
 
 def test_floor_deadline_takes_the_last_steps_only_while_the_episodes_fall_short_of_the_floor():
-    cfg = OperatorConfig(
-        patience=50, takeover=10, loss_patience=3, deadline=2, success_floor=0.5, floor_deadline=6
-    )
+    cfg = OperatorConfig(patience=50, takeover=10, loss_patience=3, deadline=2, success_floor=0.5, floor_deadline=6)
     op = ScriptedOperator(_Expert(), cfg, max_steps=10)
     op.reset()  # no episode yet: below the floor, the operator finishes the last 6 steps
     assert [op.act(_progressing(i)) is not None for i in range(10)] == [False] * 4 + [True] * 6
@@ -271,7 +269,9 @@ def test_floor_deadline_takes_the_last_steps_only_while_the_episodes_fall_short_
     op.reset()  # 1 of 3
     assert op.deadline == 6
     with pytest.raises(ValueError, match="max_steps"):
-        ScriptedOperator(_Expert(), OperatorConfig(patience=5, takeover=5, loss_patience=3, deadline=0, floor_deadline=3))
+        ScriptedOperator(
+            _Expert(), OperatorConfig(patience=5, takeover=5, loss_patience=3, deadline=0, floor_deadline=3)
+        )
     from harc_marl.config import RunConfig, validate
 
     for field, value in (("floor_deadline", 150), ("floor_patience", 5)):

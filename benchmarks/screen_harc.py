@@ -57,6 +57,8 @@ class Variant(NamedTuple):
 NO_GRASP_VALUE = ("--grasp-value-coef", "0", "--arm-grasp-value-coef", "0")
 PAPER_LAMBDA = ("--grasp-value-coef", "1", "--arm-grasp-value-coef", "1")
 REPAIR20 = ("--loss-patience", "20")  # the operator's 20-step repair delay (banana's default since 8ffcd06)
+E4B = ("--ensemble-size", "4", "--target-subset", "2", "--critic-matmul", "bfloat16")  # 4 bfloat16 critics, min of 2
+E4B_DL100 = (*E4B, "--deadline", "100")  # with block's operator default from the screening, written out
 # The screening of issue #11 ran before HARC's defaults were chosen: its joint-critic runs (today's
 # `harc_joint`) sit in folders named `harc`, its per-agent runs (today's `harc`) in `harc_independent`;
 # every flag is spelled out so the runs stay the same.
@@ -209,7 +211,7 @@ VARIANTS: dict[str, Variant] = {
     ),
     "p_r20_ens4_bf16": Variant(  # the combination, if both single changes hold on three seeds
         ("harc",),
-        (*REPAIR20, "--ensemble-size", "4", "--target-subset", "2", "--critic-matmul", "bfloat16"),
+        (*REPAIR20, *E4B),
         "p_r20_ens4 with the critics' hidden matmuls in bfloat16",
         True,
     ),
@@ -229,29 +231,26 @@ VARIANTS: dict[str, Variant] = {
     # block keeps its 3) and the BC term on it, for block
     "p_e4b": Variant(
         ("harc",),
-        ("--ensemble-size", "4", "--target-subset", "2", "--critic-matmul", "bfloat16"),
+        E4B,
         "4 critics, min of 2, bfloat16 matmuls (the candidate default)",
         True,
     ),
     "p_e4b_bc01": Variant(
         ("harc",),
-        ("--ensemble-size", "4", "--target-subset", "2", "--critic-matmul", "bfloat16", "--arm-bc-coef", "0.1"),
+        (*E4B, "--arm-bc-coef", "0.1"),
         "p_e4b + the arm's BC term, beta 0.1",
         True,
     ),
     # block with its operator default from the screening (the deadline: docs/results/screen_pipeline), written out
     "p_e4b_dl100": Variant(
         ("harc",),
-        ("--ensemble-size", "4", "--target-subset", "2", "--critic-matmul", "bfloat16", "--deadline", "100"),
+        E4B_DL100,
         "p_e4b with the operator finishing the last 100 steps (block's)",
         True,
     ),
     "p_e4b_dl100_bc01": Variant(
         ("harc",),
-        (
-            *("--ensemble-size", "4", "--target-subset", "2", "--critic-matmul", "bfloat16", "--deadline", "100"),
-            *("--arm-bc-coef", "0.1"),
-        ),
+        (*E4B_DL100, "--arm-bc-coef", "0.1"),
         "p_e4b_dl100 + the arm's BC term, beta 0.1",
         True,
     ),
@@ -260,10 +259,7 @@ VARIANTS: dict[str, Variant] = {
     # control p_e4b_dl100 (docs/results/screen_pipeline/README.md, the rule written before the run)
     "p_e4b_fdl150": Variant(
         ("harc",),
-        (
-            *("--ensemble-size", "4", "--target-subset", "2", "--critic-matmul", "bfloat16", "--deadline", "100"),
-            *("--success-floor", "0.9", "--floor-deadline", "150"),
-        ),
+        (*E4B_DL100, "--success-floor", "0.9", "--floor-deadline", "150"),
         "p_e4b_dl100 with the deadline 150 below 90 % success",
         True,
     ),

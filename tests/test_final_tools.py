@@ -166,6 +166,35 @@ def test_run_plan_takes_a_claim_whose_pid_was_never_written_once_it_is_a_minute_
     assert fresh.exists() and not (fresh / "pid").exists()  # the other worker's claim stays as it was
 
 
+def test_run_plan_stops_at_a_closed_gate_and_goes_past_an_open_one(tmp_path):
+    # the lines below a gate wait on a decision over the runs above it: none of them starts until its file is
+    # there, not even one that could run now
+    plan = tmp_path / "plan.txt"
+    plan.write_text(
+        "banana_pnp_v0 harc 200\n"
+        "gate pot_verdict\n"
+        "screen screen_tennis p_default 0 20000 tennis_ball_pnp_v0\n"
+        "gate block_operator\n"
+        "block_relocation_v0 harc 200\n"
+    )
+    gates = tmp_path / "gates"
+    env = dict(DRY_RUN="1", FINAL_OUT=str(tmp_path / "f"), SCREEN_ROOT=str(tmp_path / "s"), FINAL_WT="/x")
+    res = _bash("run_plan.sh", str(plan), GATES=str(gates), **env)
+    assert res.returncode == 0, res.stderr
+    assert _taken(res) == [
+        "banana_pnp_v0 harc s200",
+        f"stopping at gate pot_verdict (closed until {gates}/pot_verdict holds its decision)",
+    ]
+    gates.mkdir()
+    (gates / "pot_verdict").write_text("p_gpen: no change\n")
+    res = _bash("run_plan.sh", str(plan), GATES=str(gates), **env)
+    assert _taken(res)[1:] == [
+        "screen screen_tennis p_default s0 20000 tennis_ball_pnp_v0",
+        f"stopping at gate block_operator (closed until {gates}/block_operator holds its decision)",
+    ]
+    assert not list((tmp_path / "f" / ".claims").iterdir())  # a stop leaves no claim behind
+
+
 def test_run_final_command_carries_the_budget_and_the_rule(tmp_path):
     res = _bash(
         "run_final.sh",

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # One worker through the plan (../plan.txt), in order: a finished run is skipped, so is one another worker
 # has claimed or a process is running, and the rest go one at a time (each resumes an interrupted run).
-# Two kinds of line:
+# Three kinds of line:
 #   TASK METHOD SEED [pub]                  the final comparison: run_final.sh into $FINAL_OUT/PART (pub: HIL-SERL's
 #                                           published recipe, in the part TASK-published)
 #   screen NAME VARIANT SEED STEPS TASK [COMMIT]
@@ -10,6 +10,11 @@
 #                                           interpreter ($FINAL_PY), from their worktree ($FINAL_WT), or with
 #                                           COMMIT from a worktree pinned there ($PLAN_WT_ROOT/wt_COMMIT, made from
 #                                           this repository when missing: a variant that commit added)
+#   gate NAME                               a decision the lines below wait on (a pre-registered rule over the
+#                                           runs above): open once $GATES/NAME exists (default ../gates/NAME,
+#                                           committed with the decision in it); while it does not, the worker
+#                                           stops there and takes no later line (restart the workers once it
+#                                           is written: a worker reads the plan once, when it starts)
 # Start one worker per core; WAIT_PID makes a worker wait for a run already going before it takes its first:
 #   FINAL_WT=/work/final_wt2 nohup run_plan.sh > worker1.log 2>&1 &
 #   FINAL_WT=/work/final_wt2 WAIT_PID=1234 nohup run_plan.sh > worker2.log 2>&1 &
@@ -26,6 +31,7 @@ plan=${1:-$here/../plan.txt}
 out=${FINAL_OUT:-/work/final_runs}
 sroot=${SCREEN_ROOT:-/work/screen_runs}
 claims=$out/.claims
+gates=${GATES:-$here/../gates}
 mkdir -p "$claims"
 if [ -n "${WAIT_PID:-}" ]; then
   while kill -0 "$WAIT_PID" 2>/dev/null; do sleep 20; done
@@ -74,6 +80,11 @@ pinned_worktree() {  # COMMIT: the worktree pinned at it, made once (a claim aga
 }
 grep -v '^#' "$plan" | while read -r f1 f2 f3 f4 f5 f6 f7; do
   [ -n "$f1" ] || continue
+  if [ "$f1" = gate ]; then
+    [ -f "$gates/$f2" ] && continue
+    echo "$(date '+%F %T') worker $$: stopping at gate $f2 (closed until $gates/$f2 holds its decision)"
+    break
+  fi
   if [ "$f1" = screen ]; then
     name=$f2 variant=$f3 seed=$f4 steps=$f5 task=$f6
     screen_done "$name" "$variant" "$seed" "$task" && continue

@@ -4,7 +4,9 @@ which order, what it skips, and the command a run gets. Shell only: nothing trai
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -216,3 +218,172 @@ def test_run_final_command_carries_the_budget_and_the_rule(tmp_path):
     ]
     bad = _bash("run_final.sh", "no_such_v0", "harc", "1", FINAL_WT=str(tmp_path), FINAL_PY="/bin/echo")
     assert bad.returncode == 2 and "unknown task no_such_v0" in bad.stderr
+
+
+def test_save_runs_keeps_the_buffers_the_checkpoint_names_beside_a_run_still_saving(tmp_path):
+    import torch
+
+    run = tmp_path / "src" / "banana_pnp_v0" / "harc" / "s200"
+    run.mkdir(parents=True)
+    (run / "config.json").write_text("{}")
+    (run / "metrics.jsonl").write_text('{"kind": "episode", "step": 10}\n')
+    torch.save(
+        {"buffers": {"demo": "demo_buffer_000005000.npz", "policy": "policy_buffer_000005000.npz"}},
+        run / "checkpoint.pt",
+    )
+    for step in ("000000100", "000005000", "000010000"):  # the previous save's, the checkpoint's, the next one's
+        for kind in ("demo", "policy"):
+            (run / f"{kind}_buffer_{step}.npz").write_text(step)
+    dst = tmp_path / "dst"
+    res = subprocess.run(
+        ["bash", str(TOOLS.parents[1] / "screen_pipeline" / "tools" / "save_runs.sh"), str(tmp_path / "src"), str(dst)],
+        env={**os.environ, "SAVE_PY": sys.executable},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert res.returncode == 0, res.stderr
+    saved = dst / "banana_pnp_v0" / "harc" / "s200"
+    assert sorted(p.name for p in saved.iterdir()) == [
+        "checkpoint.pt",
+        "config.json",
+        "demo_buffer_000005000.npz",
+        "metrics.jsonl",
+        "policy_buffer_000005000.npz",
+    ]
+    (run / "policy_buffer_000005000.npz").unlink()  # a checkpoint without its buffers is an error, not a save
+    res = subprocess.run(
+        ["bash", str(TOOLS.parents[1] / "screen_pipeline" / "tools" / "save_runs.sh"), str(tmp_path / "src"), str(dst)],
+        env={**os.environ, "SAVE_PY": sys.executable},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert res.returncode != 0
+
+
+def _session_tree(tmp_path: Path) -> tuple[Path, dict]:
+    """A copy of the tools in a tree of their own (so that the machine's own workers are not theirs), with a
+    committed run to restore, a plan that stops at a gate, and a pinned interpreter and worktree already there."""
+    results = tmp_path / "repo" / "docs" / "results"
+    shutil.copytree(TOOLS, results / "final200" / "tools")
+    shutil.copytree(TOOLS.parents[1] / "screen_pipeline" / "tools", results / "screen_pipeline" / "tools")
+    (results / "final200" / "plan.txt").write_text("gate closed\nbanana_pnp_v0 harc 200\n")
+    committed = results / "final200" / "banana_pnp_v0" / "runs" / "banana_pnp_v0" / "harc" / "s200"
+    committed.mkdir(parents=True)
+    (committed / "metrics.jsonl").write_text("committed\n")
+    (tmp_path / "venv" / "bin").mkdir(parents=True)
+    (tmp_path / "venv" / "bin" / "python").write_text("#!/bin/sh\n")
+    (tmp_path / "venv" / "bin" / "python").chmod(0o755)
+    (tmp_path / "wt").mkdir()
+    env = {
+        "FINAL_OUT": str(tmp_path / "out"),
+        "SCREEN_ROOT": str(tmp_path / "screen"),
+        "FINAL_WT": str(tmp_path / "wt"),
+        "FINAL_VENV": str(tmp_path / "venv"),
+        "LOGS": str(tmp_path / "logs"),
+        "WORKER_GAP": "0",
+    }
+    return results / "final200" / "tools", env
+
+
+def _start(tools: Path, env: dict, *args: str, **extra: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        ["bash", str(tools / "start_session.sh"), *args],
+        env={**os.environ, **env, **extra},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+
+
+def test_start_session_restores_keeps_newer_files_and_starts_two_workers(tmp_path):
+    tools, env = _session_tree(tmp_path)
+    went_on = tmp_path / "out" / "banana_pnp_v0" / "banana_pnp_v0" / "harc" / "s200"
+    went_on.mkdir(parents=True)
+    (went_on / "metrics.jsonl").write_text("went on after the commit\n")
+    res = _start(tools, env)
+    assert res.returncode == 0, res.stderr
+    assert (went_on / "metrics.jsonl").read_text() == "went on after the commit\n"  # the newer state is kept
+    for i in (1, 2):  # each worker ran the plan and stopped at its gate (nice 19, in a session of its own)
+        log = tmp_path / "logs" / f"worker{i}.log"
+        for _ in range(100):
+            if log.exists() and "stopping at gate closed" in log.read_text():
+                break
+            time.sleep(0.1)
+        assert "stopping at gate closed" in log.read_text()
+    empty = tmp_path / "out2"
+    res = _start(tools, {**env, "FINAL_OUT": str(empty)})
+    assert (empty / "banana_pnp_v0" / "banana_pnp_v0" / "harc" / "s200" / "metrics.jsonl").read_text() == "committed\n"
+
+
+def test_start_session_leaves_live_workers_alone_and_new_ones_wait_for_runs_going(tmp_path):
+    tools, env = _session_tree(tmp_path)
+    # a run the last session left going (its command line as run_plan.sh starts it) and no worker
+    run = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import time; time.sleep(60)",
+            "benchmarks/screen_harc.py",
+            "--out",
+            f"{env['SCREEN_ROOT']}/x",
+        ]
+    )
+    worker = None
+    try:
+        res = _start(tools, env, DRY_RUN="1")
+        assert res.returncode == 0, res.stderr
+        assert f"worker 1 after run {run.pid} ->" in res.stdout and "worker 2 -> " in res.stdout
+        assert not (tmp_path / "out").exists()  # a dry run makes nothing
+        worker = subprocess.Popen(  # a worker alive: waiting for that run before it takes a line
+            ["bash", str(tools / "run_plan.sh")], env={**os.environ, **env, "WAIT_PID": str(run.pid)}
+        )
+        time.sleep(0.5)
+        res = _start(tools, env, DRY_RUN="1")
+        assert f"workers already going (pids {worker.pid}): left as they are" in res.stdout
+        assert "worker 1" not in res.stdout
+        res = _start(tools, env, "--restart-workers", DRY_RUN="1")
+        assert f"stopping the workers {worker.pid}" in res.stdout and f"worker 1 after run {run.pid}" in res.stdout
+        assert _start(tools, env, "--bogus").returncode == 2
+    finally:
+        for p in (run, worker):
+            if p is not None:
+                p.kill()
+                p.wait()
+
+
+def test_end_session_keep_running_saves_and_leaves_the_runs_going_at_nice_19(tmp_path):
+    tools, env = _session_tree(tmp_path)
+    run_dir = tmp_path / "out" / "banana_pnp_v0" / "banana_pnp_v0" / "harc" / "s201"
+    run_dir.mkdir(parents=True)
+    (run_dir / "config.json").write_text("{}")
+    (run_dir / "metrics.jsonl").write_text('{"kind": "episode", "step": 10}\n')
+    run = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import time; time.sleep(60)",
+            "benchmarks/compare_hilserl.py",
+            "--out",
+            f"{env['FINAL_OUT']}/x",
+        ]
+    )
+    try:
+        res = subprocess.run(
+            ["bash", str(tools / "end_session.sh"), "--keep-running"],
+            env={**os.environ, **env, "SAVE_PY": sys.executable},
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert res.returncode == 0, res.stderr
+        assert run.poll() is None  # still going
+        assert os.getpriority(os.PRIO_PROCESS, run.pid) == 19
+        saved = tools.parent / "banana_pnp_v0" / "runs" / "banana_pnp_v0" / "harc" / "s201" / "metrics.jsonl"
+        assert saved.read_text() == '{"kind": "episode", "step": 10}\n'
+        bad = subprocess.run(["bash", str(tools / "end_session.sh"), "--keep"], capture_output=True, text=True)
+        assert bad.returncode == 2 and "unknown argument --keep" in bad.stderr
+    finally:
+        run.kill()
+        run.wait()

@@ -11,3 +11,4 @@ final_steps() {  # TASK -> env steps (issue #22 item 4: banana and pot 60k, bloc
 FINAL_EVAL_ARGS=(--eval-every 5000 --eval-episodes 20 --obs state --jobs 1)
 FINAL_TRAINER_ARGS=(--stop-at 0.9)  # the same stopping rule for every method
 PUBLISHED_ARGS=(--ensemble-size 2 --target-subset 0)  # HIL-SERL's published critics (part TASK-published)
+FINAL_COMMIT=f3cc8c6  # the defaults' commit: the final runs' worktree ($FINAL_WT) is pinned here

@@ -307,7 +307,7 @@ def test_start_session_restores_keeps_newer_files_and_starts_two_workers(tmp_pat
     assert (went_on / "metrics.jsonl").read_text() == "went on after the commit\n"  # the newer state is kept
     for i in (1, 2):  # each worker ran the plan and stopped at its gate (nice 19, in a session of its own)
         log = tmp_path / "logs" / f"worker{i}.log"
-        for _ in range(100):
+        for _ in range(300):  # up to 30 s on a busy machine
             if log.exists() and "stopping at gate closed" in log.read_text():
                 break
             time.sleep(0.1)

@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+import torch
 
 from harc_marl.runtime.metrics import read_jsonl
 from tests.agent_fixtures import SMALL_RUN_FLAGS
@@ -64,6 +65,56 @@ def test_sigint_checkpoints_says_how_to_resume_and_exits_130(tmp_path):
     assert resumed["env_steps"] == stopped["step"] + 20
     steps = [r["step"] for r in read_jsonl(out / "metrics.jsonl") if r["kind"] == "episode"]
     assert steps == sorted(steps)  # no episode logged twice
+
+
+def test_a_run_saved_while_going_then_killed_resumes_from_the_copy_to_the_same_run(tmp_path):
+    """The final comparison's session end (docs/results/final200/tools/end_session.sh --keep-running): a run
+    still going is copied as of its last checkpoint (save_runs.sh), then dies (SIGKILL); from the copy it
+    resumes to the run it would have been, log records and weights."""
+    import shutil
+
+    from harc_marl.data import checkpoint
+
+    tools = Path(__file__).resolve().parents[1] / "docs" / "results" / "screen_pipeline" / "tools"
+    flags = [*QUICK, "--steps", "360", "--checkpoint-every", "120", "--eval-every", "240", "--seed", "3"]
+    straight, live = tmp_path / "straight", tmp_path / "src" / "x" / "s3"
+    _run(straight, *flags)
+    cmd = [sys.executable, "-m", "trainers.harc", "--out", str(live), *flags]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=Path.cwd())
+    deadline = time.time() + 300
+    while time.time() < deadline:  # past its checkpoint at 240, on its way to the next
+        steps = [r["step"] for r in read_jsonl(live / "metrics.jsonl")] if (live / "metrics.jsonl").exists() else []
+        if steps and max(steps) > 250:
+            break
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGSTOP)  # the instant of the copy (a tiny run would finish while torch loads)
+    env = {**os.environ, "SAVE_PY": sys.executable}
+    saved = subprocess.run(
+        ["bash", str(tools / "save_runs.sh"), str(tmp_path / "src"), str(tmp_path / "saved")],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    proc.kill()
+    proc.communicate(timeout=60)
+    assert saved.returncode == 0, saved.stderr
+    assert proc.returncode == -signal.SIGKILL  # killed before it finished
+    copy = tmp_path / "saved" / "x" / "s3"
+    assert checkpoint.load(copy / "checkpoint.pt")["env_step"] in (240, 360)
+    shutil.rmtree(tmp_path / "src")  # the machine's own files are gone
+    _run(copy, "--resume", *flags)
+    a, b = checkpoint.load(straight / "checkpoint.pt"), checkpoint.load(copy / "checkpoint.pt")
+    for k, v in a["core"]["model"].items():
+        assert torch.equal(v, b["core"]["model"][k]), k
+
+    def records(run):
+        return [
+            {k: v for k, v in r.items() if "elapsed" not in k}
+            for r in read_jsonl(run / "metrics.jsonl")
+            if r["kind"] in ("episode", "eval")
+        ]
+
+    assert records(copy) == records(straight)
 
 
 def test_logs_without_a_checkpoint_are_never_appended_to(tmp_path):

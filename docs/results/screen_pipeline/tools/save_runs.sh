@@ -11,7 +11,25 @@ src=${1:-${SCREEN_OUT:-/work/screen_runs/pipeline}}
 dst=${2:-$(cd "$(dirname "$0")/.." && pwd)/runs}
 mkdir -p "$dst"
 py=${SAVE_PY:-$(git -C "$(dirname "$0")" rev-parse --show-toplevel)/.venv/bin/python}  # reads a checkpoint
-names='import sys, torch; b = torch.load(sys.argv[1], weights_only=True, map_location="cpu")["buffers"]; print(b["demo"], b["policy"])'
+copy_checkpoint='
+import shutil, sys, time
+from pathlib import Path
+import torch
+run, out = Path(sys.argv[1]), Path(sys.argv[2])
+for attempt in range(5):
+    for old in out.glob("*_buffer_*.npz"):  # left by an earlier attempt
+        old.unlink()
+    try:
+        with open(run / "checkpoint.pt", "rb") as f, open(out / "checkpoint.pt", "wb") as g:
+            shutil.copyfileobj(f, g)  # the file as it is now, whole, even if the run replaces it meanwhile
+        names = torch.load(out / "checkpoint.pt", weights_only=True, map_location="cpu")["buffers"]
+        for name in (names["demo"], names["policy"]):
+            shutil.copyfile(run / name, out / name)
+        sys.exit(0)
+    except FileNotFoundError:
+        time.sleep(1)
+sys.exit(f"save_runs.sh: no checkpoint of {run} with its buffers could be copied")
+'
 cp -n "$src/settings.json" "$dst/settings.json" 2>/dev/null || true
 find "$src" -path '*/s[0-9]*/config.json' | sort | while read -r cfg; do
   run=$(dirname "$cfg")
@@ -27,11 +45,8 @@ find "$src" -path '*/s[0-9]*/config.json' | sort | while read -r cfg; do
     echo "finished   $rel"
   elif [ -f "$run/checkpoint.pt" ]; then
     # the checkpoint, then the buffers it names (not the newest: a run still going may be writing the next
-    # ones); cp refuses a file replaced while it copies it (the run's next save), then it copies again
-    for _ in 1 2 3 4 5; do cp "$run/checkpoint.pt" "$out/" 2> /dev/null && break; sleep 2; done
-    [ -f "$out/checkpoint.pt" ] || { echo "save_runs.sh: could not copy $run/checkpoint.pt" >&2; exit 1; }
-    bufs=$("$py" -c "$names" "$out/checkpoint.pt") || { echo "save_runs.sh: $out/checkpoint.pt names no buffers" >&2; exit 1; }
-    for buf in $bufs; do cp "$run/$buf" "$out/"; done
+    # ones), once more if the run saved meanwhile (its last save drops the buffers of the one before)
+    "$py" -c "$copy_checkpoint" "$run" "$out" || exit 1
     [ -f "$run/demos.npz" ] && cp "$run/demos.npz" "$out/"
     echo "unfinished $rel (checkpoint kept for --resume)"
   else

@@ -266,6 +266,8 @@ VARIANTS: dict[str, Variant] = {
     # the switch penalty in the gripper critic's task head (docs/design.md §3.3): at lambda_g 0 HARC's gripper
     # otherwise never pays for a flip, where HIL-SERL's grasp DQN does (pot's final runs: HARC opens off the goal)
     "p_gpen": Variant(("harc",), ("--gripper-switch-penalty", "task"), "the switch penalty in the gripper's task head"),
+    # the default's grasp head steers neither actor (lambda_g 0): it only trains the shared encoder (issue 23)
+    "p_nograsp": Variant(("harc_no_grasp",), (), "the task head alone (no grasp head, r_grasp unused)"),
     # joint-critic forms against the partner mechanism (issue 23, docs/design.md §3.3): the paper's form
     # (joint critic, lambda_g 1 in both actors) with one change each, then all of them
     "j_paper": Variant(("harc_joint",), PAPER_LAMBDA, "the paper's joint critic, lambda_g 1"),

@@ -47,7 +47,16 @@ def _interval_text(limits: tuple[float, float, bool, bool]) -> str:
 
 
 # The methods by name (the table of their loss classes, labels and presets is harc_marl.agents.methods)
-METHODS = ("harc", "hilserl", "harc_no_hra", "harc_layernorm", "harc_joint", "harc_joint_no_hra", "harc_paper")
+METHODS = (
+    "harc",
+    "hilserl",
+    "harc_no_hra",
+    "harc_no_grasp",
+    "harc_layernorm",
+    "harc_joint",
+    "harc_joint_no_hra",
+    "harc_paper",
+)
 
 
 def critic_norm(agent: AgentConfig) -> str:

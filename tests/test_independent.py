@@ -1,5 +1,5 @@
-"""HARC's per-agent critics (`--method harc`; `harc_no_hra` is their one-head form): losses against
-independent numpy / loop computations."""
+"""HARC's per-agent critics (`--method harc`; `harc_no_hra` is their one-head form on r_task + r_grasp,
+`harc_no_grasp` their task head alone): losses against independent numpy / loop computations."""
 
 import numpy as np
 import pytest
@@ -9,7 +9,9 @@ from harc_marl.agents.core import to_torch
 from tests.agent_fixtures import hand_batch, softmax, tiny_core, to_np
 
 
-@pytest.mark.parametrize(("method", "penalty"), [("harc", "grasp"), ("harc_no_hra", "grasp"), ("harc", "task")])
+@pytest.mark.parametrize(
+    ("method", "penalty"), [("harc", "grasp"), ("harc_no_hra", "grasp"), ("harc_no_grasp", "grasp"), ("harc", "task")]
+)
 def test_independent_critic_losses_match_independent_computation(method, penalty):
     core = tiny_core(method=method, gripper_switch_penalty=penalty)  # "grasp", the default, is every method's
     cfg, spec = core.cfg, core.spec
@@ -28,7 +30,8 @@ def test_independent_critic_losses_match_independent_computation(method, penalty
         qc, qd = to_np(core.critics["arm"](z, b["a_c"])), to_np(core.critics["gripper"](z, empty))
         alpha_d = float(core.alpha_d())
     n, ens = len(b["a_d"]), cfg.ensemble_size
-    heads = ("task", "grasp") if method == "harc" else ("total",)
+    heads = {"harc": ("task", "grasp"), "harc_no_hra": ("total",), "harc_no_grasp": ("task",)}[method]
+    assert sorted(losses) == sorted(f"critic_{agent}_{h}" for agent in ("arm", "gripper") for h in heads)
     sums = {f"critic_{agent}_{h}": 0.0 for agent in ("arm", "gripper") for h in heads}
     for j in range(n):
         mask = 1.0 - float(b["terminated"][j])
@@ -38,6 +41,8 @@ def test_independent_critic_losses_match_independent_computation(method, penalty
         ]
         if method == "harc_no_hra":  # one head regresses the sum
             r = [r[0] + r[1]]
+        if method == "harc_no_grasp":  # the task head alone: r_grasp unused
+            r = r[:1]
         r_d = r  # the gripper critic's: with the penalty in its task head, P moves there from the grasp head
         if penalty == "task":
             r_d = [r[0] + float(b["switch_penalty"][j]), r[1] - float(b["switch_penalty"][j])]
@@ -85,7 +90,47 @@ def test_independent_actor_losses_use_own_critics_only():
     assert all(torch.equal(a, p) for a, p in zip(enc, core.encoder.parameters(), strict=True))
 
 
-@pytest.mark.parametrize("method", ["hilserl", "harc_joint", "harc_no_hra"])
+def test_harc_no_grasp_is_harc_at_lambda_g_0_without_the_grasp_head():
+    """With the task head's weights and everything else the same, harc_no_grasp's actor losses and task-head
+    critic losses are harc's to the bit: at lambda_g 0 the grasp head reaches the actors only through the
+    encoder it trains; and its critic step moves the encoder otherwise than harc's (the grasp head's pull)."""
+    full, lone = tiny_core(method="harc"), tiny_core(method="harc_no_grasp")
+    ens = full.cfg.ensemble_size
+    state = {}
+    for k, v in full.state_dict().items():
+        theirs = lone.state_dict()[k]
+        state[k] = v[:ens] if ("critics." in k and v.shape != theirs.shape) else v  # rows h * E + i: head 0 first
+    lone.load_state_dict(state)
+    b = to_torch(hand_batch(), full.device)
+    out = {}
+    for name, core in (("full", full), ("lone", lone)):
+        torch.manual_seed(3)
+        critic, _ = core.method.critic_loss(core, core.critic_batch(b))
+        torch.manual_seed(4)
+        actor, _ = core.method.actor_losses(core, core.actor_batch(b))
+        out[name] = (critic, actor)
+    for k in ("critic_arm_task", "critic_gripper_task"):
+        assert torch.equal(out["full"][0][k], out["lone"][0][k]), k
+    assert "critic_arm_grasp" not in out["lone"][0]
+    for k, v in out["full"][1].items():
+        assert torch.equal(v, out["lone"][1][k]), k
+    for core in (full, lone):
+        torch.manual_seed(5)
+        core.critic_step(b)
+    moved = [not torch.equal(a, c) for a, c in zip(full.encoder.parameters(), lone.encoder.parameters(), strict=True)]
+    assert any(moved)  # the grasp head's gradient reaches the shared encoder in harc, not here
+
+
+@pytest.mark.parametrize("flag", [{"grasp_value_coef": 0.5}, {"arm_grasp_value_coef": 0.5}, {"critic_trunk": "shared"}])
+def test_harc_no_grasp_refuses_what_only_a_grasp_head_reads(flag):
+    from harc_marl.agents.methods import apply_presets, make_method
+    from tests.agent_fixtures import tiny_config
+
+    with pytest.raises(ValueError, match="does not apply to method 'harc_no_grasp'"):
+        make_method(apply_presets(tiny_config(method="harc_no_grasp", **flag)))
+
+
+@pytest.mark.parametrize("method", ["hilserl", "harc_joint", "harc_no_hra", "harc_no_grasp"])
 def test_the_gripper_switch_penalty_head_is_refused_where_there_is_no_per_agent_two_head_critic(method):
     from harc_marl.agents.methods import apply_presets, make_method
     from tests.agent_fixtures import tiny_config

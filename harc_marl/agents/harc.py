@@ -1,6 +1,8 @@
 """HARC as `--method harc` runs it (docs/design.md §3.3): each actor has its own critic that sees only its
-own action (two heads; one with `decomposed=False`, the `harc_no_hra` ablation). The paper's one critic on
-the joint action is `harc_joint.JointHARC`.
+own action (two heads; one on r_task + r_grasp with `decomposed=False`, the `harc_no_hra` ablation; the
+task head alone with `grasp_head=False`, `harc_no_grasp`: at lambda_g 0, the default, the grasp head steers
+neither actor and only trains the shared encoder beside the task head). The paper's one critic on the joint
+action is `harc_joint.JointHARC`.
 
 Arm critic Q_c^k(s, a_c) (one output), gripper critic Q_d^k(s, d) (3 outputs, no arm action); both on
 the shared encoder's joint features z, both with task and grasp heads (DESIGN §3 with the joint
@@ -65,6 +67,8 @@ class HARC(HybridActors):
             a_next, _, p_next, logp_d_next, z_next = self._next_state(core, b)
             if self.decomposed:
                 rewards = torch.stack([b["r_task"], b.r_grasp])  # (2, B)
+            elif self.heads == ("task",):
+                rewards = b["r_task"][None]  # (1, B): the task head alone, r_grasp unused
             else:
                 rewards = (b["r_task"] + b.r_grasp)[None]  # (1, B): one head for the sum
             qc_next = core.target_critics["arm"](z_next, a_next, members=core.target_members())

@@ -21,6 +21,7 @@ from harc_marl.config import AgentConfig
 JOINT_CRITIC_ONLY = ("joint",)  # the joint critic's own options (harc_joint.JointOptions)
 PER_AGENT_ONLY = ("gripper_switch_penalty",)  # the gripper's own critic's choices (harc.HARC)
 ONE_HEAD_IGNORES = ("grasp_value_coef", "arm_grasp_value_coef", "critic_trunk", "gripper_switch_penalty")
+TASK_HEAD_IGNORES = ("grasp_reward_coef", "terminal_potential_zero")  # r_grasp's: the task head alone never reads it
 
 
 class HybridActors:
@@ -30,14 +31,20 @@ class HybridActors:
     own_choices: tuple[str, ...] = ()  # AgentConfig fields only this critic reads (the others ignore them)
     gripper_is_critic = False  # the gripper module is an actor trained by its own loss
 
-    def __init__(self, decomposed: bool = True):
-        self.decomposed = decomposed
-        self.heads = ("task", "grasp") if decomposed else ("total",)
+    def __init__(self, decomposed: bool = True, grasp_head: bool = True):
+        """`decomposed=False`: one head on r_task + r_grasp; `grasp_head=False`: the task head alone, on r_task
+        (r_grasp, the shaping and the switch penalty, unused)."""
+        if not (decomposed or grasp_head):
+            raise ValueError("one head on r_task + r_grasp (decomposed=False) has no grasp head to leave out")
+        self.decomposed = decomposed and grasp_head  # a task and a grasp head
+        self.heads = ("task", "grasp") if self.decomposed else ("total",) if grasp_head else ("task",)
         self.gripper_joint_obs = False
 
     @property
     def ignored_fields(self) -> tuple[str, ...]:
         out = PER_AGENT_ONLY if self.own_choices else JOINT_CRITIC_ONLY
+        if self.heads == ("task",):
+            out = (*out, *TASK_HEAD_IGNORES)
         return out if self.decomposed else tuple(dict.fromkeys((*out, *ONE_HEAD_IGNORES)))
 
     def configure(self, cfg: AgentConfig) -> None:

@@ -53,8 +53,10 @@ PAPER_CHOICES: tuple[tuple[str, Any], ...] = (
 METHOD_TABLE: dict[str, MethodInfo] = {
     "harc": MethodInfo(HARC, "HARC", "harc"),
     "hilserl": MethodInfo(HILSERL, "HIL-SERL", "hilserl", presets=(("norm", "layer"),)),
-    # ablations of HARC's default: one head on r_task + r_grasp; LayerNorm everywhere
+    # ablations of HARC's default: one head on r_task + r_grasp; the task head alone (at lambda_g 0 the grasp
+    # head steers neither actor, it only trains the shared encoder beside the task head); LayerNorm everywhere
     "harc_no_hra": MethodInfo(HARC, "HARC w/o HRA", "harc", (("decomposed", False),)),
+    "harc_no_grasp": MethodInfo(HARC, "HARC w/o grasp head", "harc", (("grasp_head", False),)),
     "harc_layernorm": MethodInfo(HARC, "HARC LayerNorm", "harc", presets=(("norm", "layer"),)),
     # the paper's centralized critic on the joint action, with HARC's other defaults, with one head, as the paper
     "harc_joint": MethodInfo(JointHARC, "HARC joint critic", "harc"),

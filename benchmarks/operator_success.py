@@ -100,6 +100,7 @@ def assisted_episodes(env_id: str, policy: str, rule: OperatorConfig, episodes: 
             return action
 
         info, n = run_episode(env, act, seed=seed + ep)
+        operator.end_episode(bool(info["is_success"]))  # as the trainer does: the floor schedules count it
         successes.append(float(info["is_success"]))
         shares.append(intervened[0] / n)
         steps.append(n)
@@ -129,6 +130,11 @@ def main(argv=None) -> list[dict]:
         "--loss-patience", nargs="*", type=int, default=[default.loss_patience], help="repair delays (steps)"
     )
     p.add_argument("--deadline", nargs="*", type=int, default=[default.deadline], help="end takeovers (0: none)")
+    p.add_argument(
+        "--success-floor", type=float, default=default.success_floor, help="below this share of the last 20 successes"
+    )
+    p.add_argument("--floor-patience", type=int, default=default.floor_patience, help="the patience below the floor")
+    p.add_argument("--floor-deadline", type=int, default=default.floor_deadline, help="the deadline below the floor")
     p.add_argument("--episodes", type=int, default=20, help="seeded episodes per setting (seeds 0..N-1)")
     p.add_argument(
         "--run", nargs="*", default=[], metavar="RUN_DIR", help="trained runs whose policies to measure (their envs)"
@@ -155,7 +161,14 @@ def main(argv=None) -> list[dict]:
         settings, measured
     ):
         rule = OperatorConfig(
-            patience=patience, takeover=takeover, release=release, loss_patience=loss_patience, deadline=deadline
+            patience=patience,
+            takeover=takeover,
+            release=release,
+            loss_patience=loss_patience,
+            deadline=deadline,
+            success_floor=args.success_floor,
+            floor_patience=args.floor_patience,
+            floor_deadline=args.floor_deadline,
         )
         r = assisted_episodes(env_id, policy, rule, args.episodes, run=run)
         rows.append({"env": env_id, "policy": policy, "release": release, **r})

@@ -600,6 +600,10 @@ def test_operator_success_measures_what_the_rule_alone_achieves(capsys):
     # the end-of-episode takeover: with a deadline of the whole episode the operator has every step
     whole = bench.assisted_episodes("tennis_ball_pnp_v0", "passive", OperatorConfig(deadline=10_000), 1)
     assert whole["deadline"] == 10_000 and whole["intervention_rate"] == 1.0 and whole["success_rate"] == 1.0
+    # a floor schedule counts each episode's outcome, as in training: the first episode starts below the floor
+    # (the operator has every step), the expert's success lifts the second above it (no deadline: no help)
+    floor = OperatorConfig(deadline=0, success_floor=0.5, floor_deadline=10_000)
+    assert bench.assisted_episodes("tennis_ball_pnp_v0", "expert", floor, 2)["intervention_rate"] == 0.5
     rows = [
         {"env": "t", "policy": "random", "release": "stage", "success_rate": 0.75},
         {"env": "t", "policy": "expert50", "release": "stage", "success_rate": 0.85},

@@ -220,6 +220,17 @@ def test_run_final_command_carries_the_budget_and_the_rule(tmp_path):
     assert bad.returncode == 2 and "unknown task no_such_v0" in bad.stderr
 
 
+def _save(src: Path, dst: Path) -> subprocess.CompletedProcess:
+    """save_runs.sh SRC DST, reading checkpoints with this interpreter."""
+    return subprocess.run(
+        ["bash", str(TOOLS.parents[1] / "screen_pipeline" / "tools" / "save_runs.sh"), str(src), str(dst)],
+        env={**os.environ, "SAVE_PY": sys.executable},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+
+
 def test_save_runs_keeps_the_buffers_the_checkpoint_names_beside_a_run_still_saving(tmp_path):
     import torch
 
@@ -235,13 +246,7 @@ def test_save_runs_keeps_the_buffers_the_checkpoint_names_beside_a_run_still_sav
         for kind in ("demo", "policy"):
             (run / f"{kind}_buffer_{step}.npz").write_text(step)
     dst = tmp_path / "dst"
-    res = subprocess.run(
-        ["bash", str(TOOLS.parents[1] / "screen_pipeline" / "tools" / "save_runs.sh"), str(tmp_path / "src"), str(dst)],
-        env={**os.environ, "SAVE_PY": sys.executable},
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    res = _save(tmp_path / "src", dst)
     assert res.returncode == 0, res.stderr
     saved = dst / "banana_pnp_v0" / "harc" / "s200"
     assert sorted(p.name for p in saved.iterdir()) == [
@@ -252,13 +257,7 @@ def test_save_runs_keeps_the_buffers_the_checkpoint_names_beside_a_run_still_sav
         "policy_buffer_000005000.npz",
     ]
     (run / "policy_buffer_000005000.npz").unlink()  # a checkpoint without its buffers is an error, not a save
-    res = subprocess.run(
-        ["bash", str(TOOLS.parents[1] / "screen_pipeline" / "tools" / "save_runs.sh"), str(tmp_path / "src"), str(dst)],
-        env={**os.environ, "SAVE_PY": sys.executable},
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    res = _save(tmp_path / "src", dst)
     assert res.returncode != 0
 
 

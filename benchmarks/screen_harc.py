@@ -2,6 +2,8 @@
 
     python benchmarks/screen_harc.py --variants all --seeds 3 --steps 12000 --jobs 2 --out runs/screen
     python benchmarks/screen_harc.py --summary-only --out runs/screen      # the table of what has run
+    python benchmarks/screen_harc.py --out runs/screen_pot --tasks pot_reset_v0 --contrast p_gpen,p_default
+                                                                            # a pre-registered reading, A vs B
 
 A variant is one or more methods with trainer flags (the table VARIANTS below; the flags are HARC's
 choices, so a variant's HIL-SERL runs without them); `base` is HIL-SERL and
@@ -470,6 +472,43 @@ def diagnostics_table(results: dict) -> str:
     )
 
 
+def contrast(
+    out: Path, a: str, b: str, task: str, seeds: list[int], statistic: str = "last_two", margin: float = 0.10
+) -> tuple[str, str]:
+    """The screenings' pre-registered reading of variant `a` against `b` (docs/results/*/README.md): per seed
+    `statistic` (`last_two`: the mean of the last two evaluations; `final`: the last one), then the verdict:
+    `a` **above** if its mean over the seeds is at least `margin` above `b`'s and it is higher on most seeds,
+    **below** if `margin` below, else no difference the seeds can show; withheld while a run is unfinished."""
+    rows, values = [], {a: [], b: []}
+    for s in seeds:
+        cells = []
+        for name in (a, b):
+            v = VARIANTS[name]
+            if len(v.methods) != 1:
+                raise ValueError(f"variant {name!r} runs {len(v.methods)} methods: a contrast needs one")
+            summary = run_summary(out / name / task / v.folder(v.methods[0]) / f"s{s}")
+            value = None
+            if summary is not None and summary["finished"]:
+                value = summary["last_two"] if statistic == "last_two" else summary["eval"]
+            values[name].append(value)
+            cells.append("unfinished" if value is None else f"{value:.3f}")
+        rows.append(f"| s{s} | {cells[0]} | {cells[1]} |")
+    head = f"| seed | `{a}` {statistic} | `{b}` {statistic} |\n|---|---|---|"
+    if any(v is None for vs in values.values() for v in vs):
+        return "\n".join([head, *rows]), "withheld: a run is unfinished"
+    mean_a, mean_b = float(np.mean(values[a])), float(np.mean(values[b]))
+    higher = sum(x > y for x, y in zip(values[a], values[b], strict=True))
+    rows.append(f"| mean | {mean_a:.3f} | {mean_b:.3f} |")
+    gap = mean_a - mean_b
+    if gap >= margin - 1e-9 and higher > len(seeds) / 2:
+        verdict = f"{a} above {b}: {gap:+.3f}, higher on {higher} of {len(seeds)} seeds"
+    elif gap <= -margin + 1e-9:
+        verdict = f"{a} below {b}: {gap:+.3f}, higher on {higher} of {len(seeds)} seeds"
+    else:
+        verdict = f"no difference {len(seeds)} seeds can show: {gap:+.3f}, {a} higher on {higher}"
+    return "\n".join([head, *rows]), verdict
+
+
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--variants", default="all", help=f"comma-separated, from {', '.join(VARIANTS)}, or all")
@@ -484,6 +523,13 @@ def main(argv=None) -> dict:
     p.add_argument("--jobs", type=int, default=2, help="runs at once, one process and one torch thread each")
     p.add_argument("--out", default="runs/screen", help="folder of the runs and the table")
     p.add_argument("--summary-only", action="store_true", help="only print and write the table")
+    p.add_argument(
+        "--contrast",
+        metavar="A,B",
+        help="only print the pre-registered reading of variant A against B on the first of --tasks (see contrast())",
+    )
+    p.add_argument("--statistic", default="last_two", choices=["last_two", "final"], help="what --contrast compares")
+    p.add_argument("--margin", type=float, default=0.10, help="how far apart --contrast's means must be")
     argv = list(sys.argv[1:] if argv is None else argv)
     cut = argv.index("--") if "--" in argv else len(argv)
     args, common_flags = p.parse_args(argv[:cut]), argv[cut + 1 :]
@@ -492,6 +538,13 @@ def main(argv=None) -> dict:
     if unknown:
         p.error(f"unknown variants {unknown}; known: {', '.join(VARIANTS)}")
     tasks, seeds, out = args.tasks.split(","), [int(s) for s in args.seeds.split(",")], Path(args.out)
+    if args.contrast:
+        pair = args.contrast.split(",")
+        if len(pair) != 2 or any(v not in VARIANTS for v in pair):
+            p.error(f"--contrast {args.contrast}: two known variants, A,B")
+        text, verdict = contrast(out, *pair, tasks[0], seeds, args.statistic, args.margin)
+        print(f"{text}\n\n{verdict}")
+        return {"verdict": verdict}
     budget = {**vars(args), "threads": 1}
     if not args.summary_only:
         same = ("steps", "eval_every", "eval_episodes", "num_demos", "obs", "image_size")

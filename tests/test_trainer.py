@@ -805,6 +805,35 @@ def test_the_screening_table_gives_every_evaluation_and_the_mean_of_the_last_two
     assert text.splitlines()[2].endswith("| - | - |")  # no outcome or failure counts in these records
 
 
+def test_the_screenings_contrast_reads_the_rule_written_before_the_runs(tmp_path):
+    screen = _benchmark("screen_harc")
+
+    def runs(variant, curves, finished=True):
+        for seed, curve in enumerate(curves):
+            v = screen.VARIANTS[variant]
+            run = tmp_path / variant / "pot_reset_v0" / v.folder(v.methods[0]) / f"s{seed}"
+            run.mkdir(parents=True, exist_ok=True)
+            rows = [{"kind": "eval", "step": 5000 * (i + 1), "success_rate": v} for i, v in enumerate(curve)]
+            (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+            if finished:
+                (run / "eval.json").write_text("{}")
+
+    runs("p_default", [[0.2, 0.4], [0.5, 0.5], [0.1, 0.3]])  # last two: 0.3, 0.5, 0.2 (mean 0.333)
+    runs("p_gpen", [[0.5, 0.5], [0.3, 0.5], [0.6, 0.8]])  # 0.5, 0.4, 0.7 (mean 0.533): +0.2, higher on 2 of 3
+    text, verdict = screen.contrast(tmp_path, "p_gpen", "p_default", "pot_reset_v0", [0, 1, 2])
+    assert verdict == "p_gpen above p_default: +0.200, higher on 2 of 3 seeds"
+    assert "| mean | 0.533 | 0.333 |" in text
+    assert screen.contrast(tmp_path, "p_default", "p_gpen", "pot_reset_v0", [0, 1, 2])[1].startswith(
+        "p_default below p_gpen: -0.200"
+    )
+    _, final = screen.contrast(tmp_path, "p_gpen", "p_default", "pot_reset_v0", [0, 1, 2], "final", 0.3)
+    assert final == "no difference 3 seeds can show: +0.200, p_gpen higher on 2"  # 0.5/0.5/0.8 vs 0.4/0.5/0.3
+    runs("p_nograsp", [[1.0, 1.0], [0.5, 0.5], [0.1, 0.3]])  # +0.233 on the mean, higher on 1 seed (2 ties)
+    assert screen.contrast(tmp_path, "p_nograsp", "p_default", "pot_reset_v0", [0, 1, 2])[1].startswith("no difference")
+    runs("n3_g1", [[0.5, 0.5]], finished=False)
+    assert screen.contrast(tmp_path, "n3_g1", "p_default", "pot_reset_v0", [0])[1] == "withheld: a run is unfinished"
+
+
 def test_the_screening_table_gives_the_assisted_training_success_per_5k_window(tmp_path):
     screen = _benchmark("screen_harc")
     run = tmp_path / "p_floor80" / "block_relocation_v0" / "harc" / "s0"

@@ -509,6 +509,36 @@ def contrast(
     return "\n".join([head, *rows]), verdict
 
 
+def operator_rule(
+    out: Path, variant: str, control: str, task: str, seed: int, floor: float = 0.80, slack: int = 3
+) -> tuple[str, str]:
+    """The pre-registered reading of an operator schedule (docs/results/screen_pipeline/README.md, "Block's
+    operator, once more"): met if the assisted training success is >= `floor` in every 5k window from 5k on
+    and the last evaluation grasps in no fewer episodes than the control's less `slack` (the episodes less
+    `outcome/never_grasped`); withheld while either run is unfinished."""
+    lines, got = [], {}
+    for name in (variant, control):
+        v = VARIANTS[name]
+        run = out / name / task / v.folder(v.methods[0]) / f"s{seed}"
+        summary = run_summary(run)
+        if summary is None or not summary["finished"]:
+            lines.append(f"{name}: unfinished")
+            continue
+        final = [r for r in read_jsonl(run / "metrics.jsonl") if r["kind"] == "eval"][-1]
+        grasps = final["eval_episodes"] - final["outcome/never_grasped"]
+        got[name] = (summary["train_windows"][1:], grasps)
+        lines.append(f"{name}: windows from 5k {_windows(summary['train_windows'][1:])}, grasps {grasps}")
+    if len(got) < 2:
+        return "\n".join(lines), "withheld: a run is unfinished"
+    windows, grasps = got[variant]
+    low = [w for w in windows if w is None or w < floor]
+    if low or grasps < got[control][1] - slack:
+        why = [f"{len(low)} windows below {floor:.2f}"] if low else []
+        why += [f"grasps {grasps} < {got[control][1]} - {slack}"] if grasps < got[control][1] - slack else []
+        return "\n".join(lines), f"not met: {'; '.join(why)}"
+    return "\n".join(lines), f"met: every window >= {floor:.2f}, grasps {grasps} >= {got[control][1]} - {slack}"
+
+
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--variants", default="all", help=f"comma-separated, from {', '.join(VARIANTS)}, or all")
@@ -530,6 +560,11 @@ def main(argv=None) -> dict:
     )
     p.add_argument("--statistic", default="last_two", choices=["last_two", "final"], help="what --contrast compares")
     p.add_argument("--margin", type=float, default=0.10, help="how far apart --contrast's means must be")
+    p.add_argument(
+        "--operator-rule",
+        metavar="V,CONTROL",
+        help="only print the operator schedule's reading of V against CONTROL (first task and seed; operator_rule())",
+    )
     argv = list(sys.argv[1:] if argv is None else argv)
     cut = argv.index("--") if "--" in argv else len(argv)
     args, common_flags = p.parse_args(argv[:cut]), argv[cut + 1 :]
@@ -543,6 +578,13 @@ def main(argv=None) -> dict:
         if len(pair) != 2 or any(v not in VARIANTS for v in pair):
             p.error(f"--contrast {args.contrast}: two known variants, A,B")
         text, verdict = contrast(out, *pair, tasks[0], seeds, args.statistic, args.margin)
+        print(f"{text}\n\n{verdict}")
+        return {"verdict": verdict}
+    if args.operator_rule:
+        pair = args.operator_rule.split(",")
+        if len(pair) != 2 or any(v not in VARIANTS for v in pair):
+            p.error(f"--operator-rule {args.operator_rule}: two known variants, V,CONTROL")
+        text, verdict = operator_rule(out, *pair, tasks[0], seeds[0])
         print(f"{text}\n\n{verdict}")
         return {"verdict": verdict}
     budget = {**vars(args), "threads": 1}

@@ -834,6 +834,28 @@ def test_the_screenings_contrast_reads_the_rule_written_before_the_runs(tmp_path
     assert screen.contrast(tmp_path, "n3_g1", "p_default", "pot_reset_v0", [0])[1] == "withheld: a run is unfinished"
 
 
+def test_the_operator_rule_reads_every_window_from_5k_and_the_grasps_against_the_control(tmp_path):
+    screen = _benchmark("screen_harc")
+
+    def run(variant, ends, never_grasped):
+        d = tmp_path / variant / "block_relocation_v0" / "harc" / "s0"
+        d.mkdir(parents=True, exist_ok=True)
+        rows = [{"kind": "episode", "step": t, "success": v, "intervention_rate": 0.5} for t, v in ends]
+        rows.append({"kind": "eval", "step": 15000, "success_rate": 0.0, "eval_episodes": 20})
+        rows[-1]["outcome/never_grasped"] = never_grasped
+        (d / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+        (d / "eval.json").write_text("{}")
+
+    run("p_e4b_dl100", [(4000, 0.0), (9000, 1.0), (14000, 1.0)], never_grasped=10)  # grasps 10
+    run("p_e4b_fdl150", [(4000, 0.0), (6000, 1.0), (9000, 1.0), (12000, 1.0)], never_grasped=12)  # grasps 8
+    args = (tmp_path, "p_e4b_fdl150", "p_e4b_dl100", "block_relocation_v0", 0)
+    assert screen.operator_rule(*args)[1] == "met: every window >= 0.80, grasps 8 >= 10 - 3"  # the first window aside
+    run("p_e4b_fdl150", [(4000, 1.0), (6000, 1.0), (9000, 0.5), (12000, 1.0)], never_grasped=14)
+    assert screen.operator_rule(*args)[1] == "not met: 1 windows below 0.80; grasps 6 < 10 - 3"
+    (tmp_path / "p_e4b_dl100" / "block_relocation_v0" / "harc" / "s0" / "eval.json").unlink()
+    assert screen.operator_rule(*args)[1] == "withheld: a run is unfinished"
+
+
 def test_the_screening_table_gives_the_assisted_training_success_per_5k_window(tmp_path):
     screen = _benchmark("screen_harc")
     run = tmp_path / "p_floor80" / "block_relocation_v0" / "harc" / "s0"

@@ -13,9 +13,10 @@
 #   ($FINAL_OUT, default /work/final_runs; $SCREEN_ROOT, default /work/screen_runs)
 set -u
 here=$(cd "$(dirname "$0")" && pwd)
+. "$here/settings.sh"
 out=${FINAL_OUT:-/work/final_runs}
 sroot=${SCREEN_ROOT:-/work/screen_runs}
-runs="benchmarks/(compare_hilserl.py .*--out $out/|screen_harc.py .*--out $sroot/)"
+runs=$(runs_pattern "$out" "$sroot")
 case ${1:-} in
   "") keep= ;;
   --keep-running) keep=1 ;;
@@ -41,7 +42,7 @@ for part in "$out"/*/; do
   part=$(basename "$part")
   bash "$save" "$out/$part" "$here/../$part/runs" || exit 1
 done
-for name in $(awk '$1 == "screen" {print $2}' "$here/../plan.txt" | sort -u); do
+for name in $(screen_folders "$here/../plan.txt"); do
   [ -d "$sroot/$name" ] || continue
   bash "$save" "$sroot/$name" "$here/../../$name/runs" || exit 1
   # the folder's demo sets too (~0.1 MB each): restored with the runs, a resumed run's screen_harc.py finds its

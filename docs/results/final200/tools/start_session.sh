@@ -56,7 +56,7 @@ for part in "$here"/../*/runs; do
   p=$(basename "$(dirname "$part")")
   if [ -n "$dry" ]; then say "restore $part -> $out/$p"; else bash "$restore" "$part" "$out/$p" > /dev/null; fi
 done
-for name in $(awk '$1 == "screen" {print $2}' "$here/../plan.txt" | sort -u); do
+for name in $(screen_folders "$here/../plan.txt"); do
   [ -d "$here/../../$name/runs" ] || continue
   if [ -n "$dry" ]; then
     say "restore docs/results/$name/runs -> $sroot/$name"
@@ -86,7 +86,7 @@ if [ -n "$workers" ]; then
   done
   exit 0
 fi
-runs=$(pgrep -f "benchmarks/(compare_hilserl.py .*--out $out/|screen_harc.py .*--out $sroot/)")
+runs=$(pgrep -f "$(runs_pattern "$out" "$sroot")")
 set -- $runs
 [ $# -le 2 ] || { say "more than two runs going ($(echo $runs)): start the workers by hand"; exit 1; }
 if [ -z "$dry" ]; then

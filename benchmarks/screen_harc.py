@@ -356,6 +356,7 @@ def run_summary(run: Path) -> dict | None:
         "minutes": final["elapsed_s"] / 60 if "elapsed_s" in final else None,
         "updates_per_s": learner.get("updates_per_s"),
         "eval": final.get("success_rate"),
+        "eval_episodes": final.get("eval_episodes"),
         "curve": [r.get("success_rate") for r in evals],  # every evaluation, arm sampled
         # the mean of the last two evaluations: one evaluation swings by up to 0.45 from the one 5k before
         "last_two": float(np.mean([r["success_rate"] for r in evals[-2:]])) if len(evals) >= 2 else None,
@@ -472,6 +473,14 @@ def diagnostics_table(results: dict) -> str:
     )
 
 
+def single_run(out: Path, name: str, task: str, seed: int) -> Path:
+    """The run folder of a one-method variant's (task, seed): what the pre-registered readings compare."""
+    v = VARIANTS[name]
+    if len(v.methods) != 1:
+        raise ValueError(f"variant {name!r} runs {len(v.methods)} methods: a reading needs one")
+    return out / name / task / v.folder(v.methods[0]) / f"s{seed}"
+
+
 def contrast(
     out: Path, a: str, b: str, task: str, seeds: list[int], statistic: str = "last_two", margin: float = 0.10
 ) -> tuple[str, str]:
@@ -483,10 +492,7 @@ def contrast(
     for s in seeds:
         cells = []
         for name in (a, b):
-            v = VARIANTS[name]
-            if len(v.methods) != 1:
-                raise ValueError(f"variant {name!r} runs {len(v.methods)} methods: a contrast needs one")
-            summary = run_summary(out / name / task / v.folder(v.methods[0]) / f"s{s}")
+            summary = run_summary(single_run(out, name, task, s))
             value = None
             if summary is not None and summary["finished"]:
                 value = summary["last_two"] if statistic == "last_two" else summary["eval"]
@@ -518,14 +524,11 @@ def operator_rule(
     `outcome/never_grasped`); withheld while either run is unfinished."""
     lines, got = [], {}
     for name in (variant, control):
-        v = VARIANTS[name]
-        run = out / name / task / v.folder(v.methods[0]) / f"s{seed}"
-        summary = run_summary(run)
+        summary = run_summary(single_run(out, name, task, seed))
         if summary is None or not summary["finished"]:
             lines.append(f"{name}: unfinished")
             continue
-        final = [r for r in read_jsonl(run / "metrics.jsonl") if r["kind"] == "eval"][-1]
-        grasps = final["eval_episodes"] - final["outcome/never_grasped"]
+        grasps = summary["eval_episodes"] - summary["outcomes"]["never_grasped"]
         got[name] = (summary["train_windows"][1:], grasps)
         lines.append(f"{name}: windows from 5k {_windows(summary['train_windows'][1:])}, grasps {grasps}")
     if len(got) < 2:
@@ -573,20 +576,17 @@ def main(argv=None) -> dict:
     if unknown:
         p.error(f"unknown variants {unknown}; known: {', '.join(VARIANTS)}")
     tasks, seeds, out = args.tasks.split(","), [int(s) for s in args.seeds.split(",")], Path(args.out)
-    if args.contrast:
-        pair = args.contrast.split(",")
-        if len(pair) != 2 or any(v not in VARIANTS for v in pair):
-            p.error(f"--contrast {args.contrast}: two known variants, A,B")
-        text, verdict = contrast(out, *pair, tasks[0], seeds, args.statistic, args.margin)
-        print(f"{text}\n\n{verdict}")
-        return {"verdict": verdict}
-    if args.operator_rule:
-        pair = args.operator_rule.split(",")
-        if len(pair) != 2 or any(v not in VARIANTS for v in pair):
-            p.error(f"--operator-rule {args.operator_rule}: two known variants, V,CONTROL")
-        text, verdict = operator_rule(out, *pair, tasks[0], seeds[0])
-        print(f"{text}\n\n{verdict}")
-        return {"verdict": verdict}
+    for flag, value, read in (
+        ("--contrast", args.contrast, lambda a, b: contrast(out, a, b, tasks[0], seeds, args.statistic, args.margin)),
+        ("--operator-rule", args.operator_rule, lambda a, b: operator_rule(out, a, b, tasks[0], seeds[0])),
+    ):
+        if value:  # a pre-registered reading of two variants' runs, nothing trained
+            pair = value.split(",")
+            if len(pair) != 2 or any(v not in VARIANTS for v in pair):
+                p.error(f"{flag} {value}: two known variants, A,B")
+            text, verdict = read(*pair)
+            print(f"{text}\n\n{verdict}")
+            return {"verdict": verdict}
     budget = {**vars(args), "threads": 1}
     if not args.summary_only:
         same = ("steps", "eval_every", "eval_episodes", "num_demos", "obs", "image_size")

@@ -13,9 +13,10 @@ from pathlib import Path
 TOOLS = Path(__file__).resolve().parents[1] / "docs" / "results" / "final200" / "tools"
 
 
-def _bash(script: str, *args: str, **env: str) -> subprocess.CompletedProcess:
+def _bash(script: str, *args: str, tools: Path = TOOLS, **env: str) -> subprocess.CompletedProcess:
+    """bash TOOLS/SCRIPT ARGS with `env` added to this process's environment."""
     return subprocess.run(
-        ["bash", str(TOOLS / script), *args],
+        ["bash", str(tools / script), *args],
         env={**os.environ, **env},
         capture_output=True,
         text=True,
@@ -222,12 +223,8 @@ def test_run_final_command_carries_the_budget_and_the_rule(tmp_path):
 
 def _save(src: Path, dst: Path) -> subprocess.CompletedProcess:
     """save_runs.sh SRC DST, reading checkpoints with this interpreter."""
-    return subprocess.run(
-        ["bash", str(TOOLS.parents[1] / "screen_pipeline" / "tools" / "save_runs.sh"), str(src), str(dst)],
-        env={**os.environ, "SAVE_PY": sys.executable},
-        capture_output=True,
-        text=True,
-        timeout=60,
+    return _bash(
+        "save_runs.sh", str(src), str(dst), tools=TOOLS.parents[1] / "screen_pipeline" / "tools", SAVE_PY=sys.executable
     )
 
 
@@ -287,13 +284,7 @@ def _session_tree(tmp_path: Path) -> tuple[Path, dict]:
 
 
 def _start(tools: Path, env: dict, *args: str, **extra: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        ["bash", str(tools / "start_session.sh"), *args],
-        env={**os.environ, **env, **extra},
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    return _bash("start_session.sh", *args, tools=tools, **env, **extra)
 
 
 def test_start_session_restores_keeps_newer_files_and_starts_two_workers(tmp_path):
@@ -369,19 +360,13 @@ def test_end_session_keep_running_saves_and_leaves_the_runs_going_at_nice_19(tmp
         ]
     )
     try:
-        res = subprocess.run(
-            ["bash", str(tools / "end_session.sh"), "--keep-running"],
-            env={**os.environ, **env, "SAVE_PY": sys.executable},
-            capture_output=True,
-            text=True,
-            timeout=60,
-        )
+        res = _bash("end_session.sh", "--keep-running", tools=tools, **env, SAVE_PY=sys.executable)
         assert res.returncode == 0, res.stderr
         assert run.poll() is None  # still going
         assert os.getpriority(os.PRIO_PROCESS, run.pid) == 19
         saved = tools.parent / "banana_pnp_v0" / "runs" / "banana_pnp_v0" / "harc" / "s201" / "metrics.jsonl"
         assert saved.read_text() == '{"kind": "episode", "step": 10}\n'
-        bad = subprocess.run(["bash", str(tools / "end_session.sh"), "--keep"], capture_output=True, text=True)
+        bad = _bash("end_session.sh", "--keep", tools=tools)
         assert bad.returncode == 2 and "unknown argument --keep" in bad.stderr
     finally:
         run.kill()

@@ -371,3 +371,47 @@ def test_end_session_keep_running_saves_and_leaves_the_runs_going_at_nice_19(tmp
     finally:
         run.kill()
         run.wait()
+
+
+def test_submission_size_weighs_commits_and_working_tree_against_the_limits(tmp_path):
+    repo = tmp_path / "repo"
+    tools = repo / "tools"
+    tools.mkdir(parents=True)
+    shutil.copy(TOOLS / "submission_size.sh", tools)
+
+    def git(*args: str) -> str:
+        return subprocess.run(["git", "-C", str(repo), *args], capture_output=True, text=True, check=True).stdout
+
+    git("init", "-q", "-b", "trunk")
+    git("add", "-A")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "landed")
+    git("checkout", "-q", "-b", "main")  # as a session's checkout is laid: the reflog's first entry is the base
+    base = git("rev-parse", "HEAD").strip()
+    blob = os.urandom(300_000)  # incompressible, as a checkpoint is
+    (repo / "checkpoint.pt").write_bytes(blob)
+    git("add", "-A")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "a run saved")
+    (repo / "checkpoint.pt").unlink()  # removed again, uncommitted: counted too (its old content is in the diff)
+    (repo / "new.bin").write_bytes(blob[:100_000])  # untracked: counted as if committed
+    index_before = (repo / ".git" / "index").read_bytes()
+
+    def size(*args: str, **env: str) -> subprocess.CompletedProcess:
+        return _bash("submission_size.sh", *args, tools=tools, **env)
+
+    res = size()
+    assert res.returncode == 0, res.stderr
+    assert f"since {base[:7]} (2 commits, the working tree included)" in res.stdout
+    diff_mib = float(res.stdout.split("diffs ")[1].split(" MiB")[0])
+    # base85 of the blob added, removed, and the new file: at least 1.25 x (300 + 300 + 100) kB
+    assert diff_mib * 1024 * 1024 >= 1.25 * 700_000
+    assert (repo / ".git" / "index").read_bytes() == index_before  # nothing staged
+    assert git("rev-list", "--count", "HEAD").strip() == "2"  # nothing committed
+    over = size(DIFF_LIMIT=str(900_000))
+    assert over.returncode == 1 and "above 90 % of a limit" in over.stderr
+    assert size(base).returncode == 0
+    git("checkout", "-q", "-b", "later", base)  # a branch made later: its own creation is its base
+    (repo / "new.bin").unlink()
+    assert "(0 commits" in size().stdout
+    git("checkout", "-q", "trunk")  # no such reflog entry: BASE must be given
+    res = size()
+    assert res.returncode == 2 and "no BASE" in res.stderr

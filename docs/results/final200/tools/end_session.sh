@@ -2,7 +2,8 @@
 # A session's end for the plan's runs (../README.md): copy them into the repository (save_runs.sh: a finished
 # run's logs, an unfinished one's checkpoint and buffers too): every final-comparison part to ../PART/runs,
 # every screening folder the plan names (`screen NAME ...`) to docs/results/NAME/runs, with its demo sets.
-# Commit afterwards.
+# Then it weighs what the stop would submit with all this committed (submission_size.sh; exit 1 above 90 % of
+# a limit: a stop over one is refused whole). Commit afterwards, once.
 #   end_session.sh                first stop the workers and interrupt the runs (each writes its checkpoint
 #                                 at the step it is at and exits): nothing runs on, nothing is lost
 #   end_session.sh --keep-running leave workers and runs going (at nice 19, below anything a later session or a
@@ -49,3 +50,8 @@ for name in $(screen_folders "$here/../plan.txt"); do
   # set and records none (two workers recording one set at once would write one temp file)
   if [ -d "$sroot/$name/demos" ]; then cp -rn "$sroot/$name/demos" "$here/../../$name/runs/"; fi
 done
+if git -C "$here" rev-parse --git-dir > /dev/null 2>&1; then
+  bash "$here/submission_size.sh"
+  [ $? = 1 ] && { echo "end_session.sh: saved, but too much to submit: see submission_size.sh" >&2; exit 1; }
+fi
+exit 0

@@ -268,6 +268,10 @@ VARIANTS: dict[str, Variant] = {
     # the switch penalty in the gripper critic's task head (docs/design.md §3.3): at lambda_g 0 HARC's gripper
     # otherwise never pays for a flip, where HIL-SERL's grasp DQN does (pot's final runs: HARC opens off the goal)
     "p_gpen": Variant(("harc",), ("--gripper-switch-penalty", "task"), "the switch penalty in the gripper's task head"),
+    # the gripper actor every critic step (4x the default's updates): at pot's releases the actor lags its
+    # critic, and more steps against a frozen critic close most of the gap (benchmarks/gripper_lag.py,
+    # docs/results/screen_pot/README.md)
+    "p_gup1": Variant(("harc",), ("--gripper-update-every", "1"), "the gripper actor every critic step"),
     # the default's grasp head steers neither actor (lambda_g 0): it only trains the shared encoder (issue 23)
     "p_nograsp": Variant(("harc_no_grasp",), (), "the task head alone (no grasp head, r_grasp unused)"),
     # joint-critic forms against the partner mechanism (issue 23, docs/design.md §3.3): the paper's form
@@ -316,6 +320,7 @@ DIAGNOSTICS = (
     ("diag/grasp_task_grad_ratio", "grasp/task action-gradient on a_c"),
     ("diag/flip_prob", "gripper flip prob"),
     ("diag/flip_rate_data", "flip rate (data)"),
+    ("diag/gripper_agree", "gripper's argmax = its critic's"),
     ("diag/gripper_entropy_in_target", "gamma alpha_d H(p') in the arm's target"),
     ("diag/partner_swap", "partner-swap gap"),
     ("value/grasp_advantage", "Q(close)-Q(stay) at demo grasps"),

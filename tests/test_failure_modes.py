@@ -1,6 +1,7 @@
 """How an evaluation episode failed (harc_marl/runtime/outcomes.py, docs/design.md §5), and
 benchmarks/failure_modes.py, which reads a run's episodes through the same trace."""
 
+import copy
 import math
 
 import numpy as np
@@ -186,3 +187,67 @@ def test_release_costs_says_whether_the_operator_took_over_later_in_the_episode(
     intervened = np.array([False, False, True, False, False, False])
     ended = np.array([False, False, False, True, False, True])
     assert costs.operator_followed(intervened, ended).tolist() == [True, True, False, False, False, False]
+
+
+def test_gripper_lag_agreement_reads_the_greedy_choices_against_the_critics():
+    lag = load_script("benchmarks/gripper_lag.py")
+
+    class Core:  # the temperature is all `agreement` reads of the core
+        @staticmethod
+        def alpha_d():
+            return torch.tensor(0.01)
+
+    values = torch.tensor(
+        [[0.03, 0.0, -1.0], [-0.02, 0.0, -1.0], [0.0, 0.5, 0.0], [0.2, 0.0, 0.0]]
+    )  # open, stay, close
+    probs = torch.tensor([[0.9, 0.1, 0.0], [0.8, 0.2, 0.0], [0.1, 0.9, 0.0], [0.1, 0.9, 0.0]])
+    closed = torch.tensor([True, True, False, True])
+    out = lag.agreement(Core, probs, values, closed)
+    assert out["agree"] == pytest.approx(0.5) and out["agree_closed"] == pytest.approx(1 / 3)
+    bands = {b["band"]: b for b in out["bands"]}
+    assert bands[(-0.05, -0.01)]["states"] == 1 and bands[(-0.05, -0.01)]["argmax_open"] == 1.0  # opens, stay preferred
+    assert bands[(0.01, 0.05)]["argmax_open"] == 1.0 and bands[(0.05, np.inf)]["argmax_open"] == 0.0
+    assert bands[(-0.05, -0.01)]["p_star_open"] == pytest.approx(float(torch.softmax(values[1] / 0.01, -1)[OPEN]))
+
+
+def test_gripper_lag_trains_a_copy_toward_its_critic_and_leaves_the_run_alone(tmp_path, capsys):
+    lag = load_script("benchmarks/gripper_lag.py")
+    flags = [
+        "--steps",
+        "60",
+        "--num-demos",
+        "1",
+        "--eval-every",
+        "0",
+        "--eval-episodes",
+        "1",
+        "--training-starts",
+        "20",
+    ]
+    run = tmp_path / "run"
+    harc_cli.main(["--out", str(run), *SMALL_RUN_FLAGS, *flags])
+    before = (run / "checkpoint.pt").read_bytes()
+    core = load_run(run).core.eval()
+    states = lag.buffer_states(run)
+    obs = {k: torch.as_tensor(np.concatenate([states["policy"][k], states["demo"][k]])) for k in states["policy"]}
+
+    def actor_loss(actor) -> float:  # the gripper's own loss over every stored state
+        with torch.no_grad():
+            f = core.features(obs)
+            logp = torch.log_softmax(actor(f.gripper), -1)
+            return float((logp.exp() * (core.alpha_d() * logp - core.method.gripper_values(core, f))).sum(-1).mean())
+
+    rng = np.random.default_rng(0)
+    trained = lag.distill(core, copy.deepcopy(core.gripper), lambda f: f.gripper, states, 200, 32, rng)
+    assert actor_loss(trained) < actor_loss(core.gripper)
+    out = lag.main([str(run), "--steps", "5", "--held-out", "10"])
+    assert {"run", "more_steps", "fresh_own_keys", "fresh_all_keys"} <= set(out)
+    assert all(0.0 <= out[k]["agree"] <= 1.0 for k in lag.ROWS)
+    assert "p*(open) by band" in capsys.readouterr().out
+    assert (run / "checkpoint.pt").read_bytes() == before  # the run is only read
+    with pytest.raises(SystemExit, match="--held-out"):
+        lag.main([str(run), "--held-out", "100000"])
+    baseline = tmp_path / "hilserl"
+    hilserl_cli.main(["--out", str(baseline), *SMALL_RUN_FLAGS, *flags])
+    with pytest.raises(SystemExit, match="acts greedily on its own critic"):
+        lag.main([str(baseline), "--steps", "1", "--held-out", "10"])

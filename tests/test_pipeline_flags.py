@@ -314,6 +314,22 @@ def test_diagnostics_are_logged_and_never_change_training(method):
         assert float(m["diag/grasp_task_grad_ratio"]) > 0
         assert "diag/partner_swap" in m and float(m["diag/partner_swap_abs"]) >= abs(float(m["diag/partner_swap"]))
         assert float(m["diag/gripper_entropy_in_target"]) > 0
+        assert 0.0 <= float(m["diag/gripper_agree"]) <= 1.0
+    else:  # its gripper is the argmax of its own critic: nothing to agree with
+        assert "diag/gripper_agree" not in m
+
+
+def test_gripper_agree_is_the_share_of_states_where_the_actor_picks_its_critics_argmax():
+    core = AgentCore(STATE_SPEC, tiny_config(method="harc", diagnostics_every=1))
+    b = hand_batch(seed=0)
+    with torch.no_grad():
+        feats = core.features(to_torch(b, core.device)["obs"])
+        values = core.method.gripper_values(core, feats)
+        core.gripper.net[-1].weight.zero_()  # the actor's logits: a constant preference for close
+        core.gripper.net[-1].bias.copy_(torch.tensor([0.0, 0.0, 1.0]))
+    expected = (values.argmax(-1) == 2).float().mean()
+    assert 0.0 < float(expected) < 1.0  # the critic picks close at some states only: the share is read, not a constant
+    assert float(core.diagnostics(to_torch(b, core.device))["diag/gripper_agree"]) == pytest.approx(float(expected))
 
 
 def test_partner_swap_compares_the_current_gripper_with_the_data_next_action():

@@ -221,10 +221,17 @@ class AgentCore(nn.Module):
 
     def diagnostics(self, b: dict) -> dict:
         """Cheap probes of one batch (DESIGN §5), no random draws: the gripper's probability of flipping its
-        commanded state and the data's flip rate, and the grasp head's pull on the arm vs the task head's."""
+        commanded state and the data's flip rate, whether the gripper actor's greedy choice is its critic's
+        (the argmax of the values it climbs; HIL-SERL's gripper is that argmax), and the grasp head's pull
+        on the arm vs the task head's."""
         with torch.no_grad():
             feats = self.features(b["obs"])
             out = {"diag/flip_rate_data": (b["switch_penalty"] != 0).float().mean()}
+            if not self.method.gripper_is_critic:
+                greedy = self.method.gripper_probs(self, feats).argmax(-1)
+                out["diag/gripper_agree"] = (
+                    (greedy == self.method.gripper_values(self, feats).argmax(-1)).float().mean()
+                )
             if self.spec.gripper_command:
                 closed = b["obs"]["proprio"][:, -1] > 0.5
                 flip = torch.where(closed, OPEN, CLOSE).long()[:, None]

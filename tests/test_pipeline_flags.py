@@ -320,6 +320,7 @@ def test_diagnostics_are_logged_and_never_change_training(method):
 
 
 def test_gripper_agree_is_the_share_of_states_where_the_actor_picks_its_critics_argmax():
+    torch.manual_seed(0)  # the networks' initialisation: a critic whose argmax differs across the batch
     core = AgentCore(STATE_SPEC, tiny_config(method="harc", diagnostics_every=1))
     b = hand_batch(seed=0)
     with torch.no_grad():

@@ -137,3 +137,36 @@ def test_the_gripper_switch_penalty_head_is_refused_where_there_is_no_per_agent_
 
     with pytest.raises(ValueError, match="gripper_switch_penalty='task' does not apply"):
         make_method(apply_presets(tiny_config(method=method, gripper_switch_penalty="task")))
+
+
+@pytest.mark.parametrize(("method", "coef"), [("harc", 0.0), ("harc", 0.3), ("harc_no_grasp", 0.0)])
+def test_a_gripper_only_step_is_the_full_steps_gripper_update_without_an_arm_sample(method, coef):
+    """`--gripper-update-every` below the arm's: a step for the gripper alone moves the gripper (and alpha_d)
+    exactly as the full losses filtered to the gripper's do, draws no random number and leaves the arm alone."""
+    import copy
+
+    flags = {"grasp_value_coef": coef} if method == "harc" else {}
+    alone = tiny_core(method=method, gripper_update_every=1, **flags)
+    full = copy.deepcopy(alone)
+    full.method.gripper_losses = lambda core, lb: None  # the path that computes every loss, then filters
+    b = to_torch(hand_batch(), alone.device)
+    arm_before = [p.detach().clone() for p in alone.arm_actor.parameters()]
+    torch.manual_seed(0)
+    m_alone = alone.actor_step(b, arm=False, gripper=True)
+    rng_alone = torch.get_rng_state()
+    torch.manual_seed(0)
+    m_full = full.actor_step(b, arm=False, gripper=True)
+    assert not torch.equal(rng_alone, torch.get_rng_state())  # the full losses sampled the arm; the step alone not
+    torch.manual_seed(0)
+    assert torch.equal(rng_alone, torch.get_rng_state())
+    for a, f in zip(alone.gripper.parameters(), full.gripper.parameters(), strict=True):
+        assert torch.equal(a, f)
+    assert torch.equal(alone.alpha_d.raw, full.alpha_d.raw) and torch.equal(alone.alpha_c.raw, full.alpha_c.raw)
+    assert all(torch.equal(p, q) for p, q in zip(alone.arm_actor.parameters(), arm_before, strict=True))
+    assert float(m_alone["loss/gripper"]) == float(m_full["loss/gripper"])
+    assert "loss/arm" not in m_alone and "entropy/arm" not in m_alone
+
+
+def test_the_joint_critics_gripper_step_computes_every_loss():
+    core = tiny_core(method="harc_joint")
+    assert core.method.gripper_losses(core, core.actor_batch(to_torch(hand_batch(), core.device))) is None

@@ -206,8 +206,12 @@ class AgentCore(nn.Module):
         return (gap * expert).sum() / expert.sum().clamp(min=1.0)
 
     def actor_step(self, b: dict, arm: bool = True, gripper: bool = True) -> dict:
-        """Update the actors and temperatures; `arm` / `gripper` pick which agent's losses are used."""
-        losses, metrics = self.actor_losses(self.actor_batch(b))
+        """Update the actors and temperatures; `arm` / `gripper` pick which agent's losses are used. A step
+        for the gripper alone computes only its losses where the method can (`Method.gripper_losses`: no
+        arm sample, so the random stream differs from a full step's), else every loss, keeping the gripper's."""
+        lb = self.actor_batch(b)
+        alone = None if arm else self.method.gripper_losses(self, lb)
+        losses, metrics = alone if alone is not None else self.actor_losses(lb)
         losses = {k: v for k, v in losses.items() if (gripper if k in self.GRIPPER_LOSSES else arm)}
         self._check(losses)
         opts = [o for o in (self.opt_arm, self.opt_gripper, self.opt_temp) if o is not None]

@@ -18,6 +18,7 @@ Actors: L_arm = alpha_c log pi_c - Q_mix_c(s, a_c); L_gripper = sum_d p(d) (alph
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F  # noqa: N812
 from torch import nn
 
 from harc_marl.agents.base import AgentSpec, frozen
@@ -128,10 +129,18 @@ class HARC(HybridActors):
         a_c, logp_c, p, logp_d = self._policies(core, b.obs)
         # a grasp head weighted 0 adds exactly 0 to a value and its gradient: it is not evaluated
         arm_heads = 1 if cfg.arm_grasp_value_coef == 0 else None
-        gripper_heads = 1 if cfg.grasp_value_coef == 0 else None
         with frozen(core.critics):
             q_arm = core.critics["arm"](z, a_c, arm_heads)  # the arm's own critic
             qc = self.q_mix(core, q_arm, cfg.arm_grasp_value_coef)[:, 0]
-        with torch.no_grad():  # the gripper climbs its own critic's values stop-grad (DESIGN §3.3): (B, 3)
-            qd = self.q_mix(core, core.critics["gripper"](z, self._no_action(z), gripper_heads))
-        return self.hybrid_actor_losses(core, logp_c, p, logp_d, qc, qd)
+        return self.hybrid_actor_losses(core, logp_c, p, logp_d, qc, self._gripper_climbs(core, z))
+
+    def _gripper_climbs(self, core, z: torch.Tensor) -> torch.Tensor:
+        """The values the gripper's objective climbs, its own critic's, stop-grad (DESIGN §3.3): (B, 3)."""
+        heads = 1 if core.cfg.grasp_value_coef == 0 else None
+        with torch.no_grad():
+            return self.q_mix(core, core.critics["gripper"](z, self._no_action(z), heads))
+
+    def gripper_losses(self, core, b: LossBatch):
+        """The gripper's losses alone (its own critic reads no a_c): no arm sample, no arm critic."""
+        logp_d = F.log_softmax(core.gripper(b.obs.gripper), dim=-1)
+        return self.gripper_objective(core, logp_d.exp(), logp_d, self._gripper_climbs(core, b.obs.z))

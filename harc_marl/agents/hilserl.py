@@ -107,6 +107,10 @@ class HILSERL:
         a_c, _ = core.arm_actor.sample(f.arm, deterministic=True)
         return core.critics["critic"](f.z, a_c)[0, :, :, 0].mean(dim=0)
 
+    def gripper_losses(self, core, b: LossBatch) -> None:
+        """None: its gripper is a critic, trained by the critic loss (it never has a step of its own)."""
+        return None
+
     def actor_losses(self, core, b: LossBatch):
         cfg = core.cfg
         a_c, logp_c = core.arm_actor.sample(b.obs.arm)

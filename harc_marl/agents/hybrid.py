@@ -123,26 +123,40 @@ class HybridActors:
             return agg[0]
         return agg[0] + coef * agg[1]
 
+    def gripper_losses(self, core, b: LossBatch) -> tuple[dict, dict] | None:
+        """None: the joint critic's gripper objective reads the arm's action (`harc.HARC` has its own)."""
+        return None
+
     @staticmethod
-    def hybrid_actor_losses(core, logp_c, p, logp_d, arm_value, gripper_values):
+    def gripper_objective(core, p, logp_d, gripper_values) -> tuple[dict, dict]:
+        """L_gripper and L_alpha_d of DESIGN §3.3 given the values the gripper climbs (B, 3), used stop-grad."""
+        alpha_d = core.alpha_d()
+        entropy_d = -(p * logp_d).sum(-1).mean().detach()
+        losses = {
+            "gripper": (p * (alpha_d.detach() * logp_d - gripper_values.detach())).sum(-1).mean(),
+            "alpha_d": alpha_d * (entropy_d - core.cfg.target_entropy_d),
+        }
+        return losses, {"alpha_d": alpha_d.detach(), "entropy/gripper": entropy_d}
+
+    @classmethod
+    def hybrid_actor_losses(cls, core, logp_c, p, logp_d, arm_value, gripper_values):
         """L_arm, L_gripper, L_alpha_c, L_alpha_d of DESIGN §3.3 given the values the actors climb.
 
         `arm_value` (B,) carries the gradient to a_c; `gripper_values` (B, 3) is used stop-grad.
         """
-        cfg = core.cfg
-        alpha_c, alpha_d = core.alpha_c(), core.alpha_d()
+        alpha_c = core.alpha_c()
         entropy_c = -logp_c.detach().mean()
-        entropy_d = -(p * logp_d).sum(-1).mean().detach()
+        gripper, gripper_metrics = cls.gripper_objective(core, p, logp_d, gripper_values)
         losses = {
             "arm": (alpha_c.detach() * logp_c - arm_value).mean(),
-            "gripper": (p * (alpha_d.detach() * logp_d - gripper_values.detach())).sum(-1).mean(),
-            "alpha_c": alpha_c * (entropy_c - cfg.target_entropy_c),
-            "alpha_d": alpha_d * (entropy_d - cfg.target_entropy_d),
+            "gripper": gripper["gripper"],
+            "alpha_c": alpha_c * (entropy_c - core.cfg.target_entropy_c),
+            "alpha_d": gripper["alpha_d"],
         }
         metrics = {
             "alpha_c": alpha_c.detach(),
-            "alpha_d": alpha_d.detach(),
+            "alpha_d": gripper_metrics["alpha_d"],
             "entropy/arm": entropy_c,
-            "entropy/gripper": entropy_d,
+            "entropy/gripper": gripper_metrics["entropy/gripper"],
         }
         return losses, metrics

@@ -112,8 +112,8 @@ class HARC(HybridActors):
         return rewards + moved
 
     def gripper_values(self, core, f: Features) -> torch.Tensor:
-        """The values the gripper actor climbs: its own critic's Q_mix(s, d) (B, 3)."""
-        return self.q_mix(core, core.critics["gripper"](f.z, self._no_action(f.z)))
+        """The values the gripper actor climbs: its own critic's Q_mix(s, d) (B, 3), no gradient."""
+        return self._gripper_climbs(core, f.z)
 
     def arm_head_values(self, core, f: Features, a_c: torch.Tensor) -> torch.Tensor:
         """Each head of the arm's own critic at a_c, the ensemble mean (H, B)."""

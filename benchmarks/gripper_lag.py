@@ -146,7 +146,7 @@ def main(argv=None) -> dict:
     p.add_argument("run", type=Path, help=f"run directory holding {CKPT} and the buffers it names")
     p.add_argument("--steps", type=int, default=2000, help="actor steps against the frozen critic")
     p.add_argument("--held-out", type=int, default=4000, help="policy states read, never trained on")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the held-out draw, the batches and the fresh actors")
     p.add_argument("--no-fresh", action="store_true", help="leave out the fresh actors")
     a = p.parse_args(argv)
     if a.steps < 0:

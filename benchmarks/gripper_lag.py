@@ -73,7 +73,6 @@ def distill(core, actor: torch.nn.Module, inputs, train: dict, steps: int, batch
     """`steps` Adam steps of the gripper's own loss against the frozen critic and encoder; each batch half
     policy (`train["policy"]`) and half demo states. `inputs(features)` is what the actor reads."""
     opt = torch.optim.Adam(actor.parameters(), lr=core.cfg.gripper_lr)
-    alpha = core.alpha_d().detach()
     half = batch // 2
     for _ in range(steps):
         obs = {}
@@ -85,7 +84,7 @@ def distill(core, actor: torch.nn.Module, inputs, train: dict, steps: int, batch
             f = core.features({k: torch.as_tensor(np.concatenate(v)) for k, v in obs.items()})
             q = core.method.gripper_values(core, f)
         logp = F.log_softmax(actor(inputs(f)), dim=-1)
-        loss = (logp.exp() * (alpha * logp - q)).sum(-1).mean()
+        loss = core.method.gripper_objective(core, logp.exp(), logp, q)[0]["gripper"]  # the trainer's own loss
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()

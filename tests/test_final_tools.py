@@ -307,6 +307,31 @@ def test_start_session_restores_keeps_newer_files_and_starts_two_workers(tmp_pat
     assert (empty / "banana_pnp_v0" / "banana_pnp_v0" / "harc" / "s200" / "metrics.jsonl").read_text() == "committed\n"
 
 
+def test_start_session_records_the_sessions_base_once(tmp_path):
+    """A plain start records HEAD (submission_size.sh's default BASE); a restart of the workers and a dry run
+    later in the session leave the record as it is."""
+    tools, env = _session_tree(tmp_path)
+    repo = tmp_path / "repo"
+
+    def git(*args: str) -> str:
+        return subprocess.run(
+            ["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t", *args],
+            capture_output=True, text=True, check=True,
+        ).stdout.strip()
+
+    git("init", "-q", "-b", "main")
+    git("add", "-A")
+    git("commit", "-q", "-m", "landed")
+    start = git("rev-parse", "HEAD")
+    assert _start(tools, env).returncode == 0
+    record = repo / ".git" / "harc_session_base"
+    assert record.read_text().strip() == start
+    git("commit", "-q", "--allow-empty", "-m", "a session's commit")
+    assert _start(tools, env, "--restart-workers").returncode == 0
+    assert _start(tools, env, DRY_RUN="1").returncode == 0
+    assert record.read_text().strip() == start
+
+
 def test_start_session_leaves_live_workers_alone_and_new_ones_wait_for_runs_going(tmp_path):
     tools, env = _session_tree(tmp_path)
     # a run the last session left going (its command line as run_plan.sh starts it) and no worker
@@ -409,9 +434,14 @@ def test_submission_size_weighs_commits_and_working_tree_against_the_limits(tmp_
     over = size(DIFF_LIMIT=str(900_000))
     assert over.returncode == 1 and "above 90 % of a limit" in over.stderr
     assert size(base).returncode == 0
+    record = repo / ".git" / "harc_session_base"  # start_session.sh's record of the session's start
+    record.write_text(git("rev-parse", "HEAD"))  # a machine kept from the last session: its reflog says base
+    assert "(1 commits" in size().stdout  # only the working tree since the record
+    assert f"since {base[:7]} (2 commits" in size(base).stdout  # BASE given wins over the record
     git("checkout", "-q", "-b", "later", base)  # a branch made later: its own creation is its base
     (repo / "new.bin").unlink()
-    assert "(0 commits" in size().stdout
+    assert "(0 commits" in size().stdout  # the record is no ancestor of this HEAD: not used
+    record.unlink()
     git("checkout", "-q", "trunk")  # no such reflog entry: BASE must be given
     res = size()
     assert res.returncode == 2 and "no BASE" in res.stderr

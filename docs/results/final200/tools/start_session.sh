@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # A session's start for the plan's runs (../README.md), in whatever state the last session left this machine
-# (after `bash scripts/setup.sh` in the repository, whose .venv runs the check in 1):
+# (after `bash scripts/setup.sh` in the repository, whose .venv runs the check in 1; run it plainly once, at
+# the session's start, before any commit: it records HEAD as the session's base, 0 below):
 #  1. the pinned interpreter (final_venv.sh) and the worktree at $FINAL_COMMIT, each made where missing (a
 #     fresh machine), then checked bit for bit against the pinned libraries (venv_fingerprint.py);
 #  2. the committed runs copied back where they resume (restore_runs.sh keeps every file already there, so
@@ -30,6 +31,11 @@ case ${1:-} in
   *) echo "start_session.sh: unknown argument $1 (--restart-workers or none)" >&2; exit 2 ;;
 esac
 say() { echo "start_session.sh: $*"; }
+# 0. where this session starts: HEAD, for submission_size.sh's default BASE (a machine kept from the last
+#    session keeps its branch and reflog, so the reflog's first entry is an earlier session's start)
+if [ -z "$dry" ] && [ "$restart" = 0 ] && [ -n "$repo" ]; then
+  git -C "$repo" rev-parse HEAD > "$(git -C "$repo" rev-parse --absolute-git-dir)/harc_session_base"
+fi
 made=
 if [ ! -x "$venv/bin/python" ]; then
   say "making the pinned interpreter $venv"

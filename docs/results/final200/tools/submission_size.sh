@@ -9,13 +9,20 @@
 #           landed: 185 MB (stop 47: two runs' checkpoints replaced) and 191 MB (stop 46) by this figure.
 # A checkpoint with its buffers is ~45 MB a run (~57 MB of diff to add it, as much again to remove it), so
 # commit each run's checkpoint once a session, at its end, and run this before stopping.
-#   submission_size.sh [BASE]   BASE: the commit the session's checkout was laid at (default: the first
-#                               entry of the branch's reflog, where the checkout created it)
+#   submission_size.sh [BASE]   BASE: the commit the session's checkout was laid at (default: the HEAD that
+#                               start_session.sh recorded at the session's start, where it is an ancestor of
+#                               HEAD; else the first entry of the branch's reflog, where the checkout created
+#                               it: on a machine kept from the last session that is the last session's start)
 # The repository weighed is the one this script is in. Exit 1 when either figure is above $SIZE_MARGIN (default 0.9) of its limit, 2 when there is no BASE.
 # ($PACK_LIMIT, $DIFF_LIMIT in bytes: the limits, 512 and 256 MiB unless set, for tests.)
 set -euo pipefail
 cd "$(dirname "$0")" && cd "$(git rev-parse --show-toplevel)"  # the repository this script is in
-base=${1:-$(git reflog show --format='%H %gs' "$(git symbolic-ref -q --short HEAD || echo HEAD)" 2>/dev/null |
+recorded=$(git rev-parse --absolute-git-dir)/harc_session_base
+base=${1:-}
+if [ -z "$base" ] && [ -s "$recorded" ] && git merge-base --is-ancestor "$(cat "$recorded")" HEAD 2> /dev/null; then
+  base=$(cat "$recorded")
+fi
+base=${base:-$(git reflog show --format='%H %gs' "$(git symbolic-ref -q --short HEAD || echo HEAD)" 2>/dev/null |
   awk '$2 " " $3 " " $4 == "branch: Created from" {h = $1} END {print h}')}
 [ -n "$base" ] || { echo "submission_size.sh: no BASE (the session's first commit) given or in the reflog" >&2; exit 2; }
 base=$(git rev-parse --verify "$base^{commit}")

@@ -1,10 +1,11 @@
 """One process's learner iterations/s: the default agent of whichever `harc_marl` this interpreter imports,
-on synthetic batches of 256 (docs/design.md §7). `learner_throughput.py --against REV` runs it once per
+on synthetic batches of 256 (`--batch`; docs/design.md §7). `learner_throughput.py --against REV` runs it once per
 checkout, alternately, so another commit's learner is timed beside this one's on the same load.
 
     PYTHONPATH=CHECKOUT python benchmarks/learner_rate.py --mode state --steps 20
 
-Prints one JSON line: {"iterations_per_s", "harc_marl" (the package file it timed), ...}. It reads only
+Prints one JSON line: {"iterations_per_s", "cpu_ms_per_iteration" (the process's own CPU time, less
+sensitive to what runs beside it than the wall clock), "harc_marl" (the package file it timed), ...}. It reads only
 what every commit's agent has had (`AgentCore(spec, AgentConfig(...), device).update(sample)`), and its
 batches carry the union of the batch keys, so an older checkout takes them as they are. `--critics v8`
 (the default) times the critics every commit before config version 9 ran by default (E 2, the target's
@@ -94,6 +95,9 @@ def main(argv=None) -> dict:
     p.add_argument("--warmup", type=int, default=5, help="iterations before the measurement")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     p.add_argument(
+        "--batch", type=int, default=256, help="transitions per batch (a small one leaves the per-iteration fixed cost)"
+    )
+    p.add_argument(
         "--critics", default="v8", choices=["v8", "default"], help="v8: E 2, min of all, float32 (the same math)"
     )
     args = p.parse_args(argv)
@@ -108,7 +112,9 @@ def main(argv=None) -> dict:
     rng = np.random.default_rng(0)
     shapes, arm_keys, gripper_keys = MODE_LAYOUTS[args.mode]
     core = AgentCore(AgentSpec(shapes, arm_keys, gripper_keys), AgentConfig(**critic_pins(args.critics)), "cpu")
-    batches = [make_batch(shapes, 256, rng) for _ in range(3)]
+    if args.batch < 1:
+        p.error(f"--batch must be >= 1, got {args.batch}")
+    batches = [make_batch(shapes, args.batch, rng) for _ in range(3)]
     calls = [0]
 
     def sample():
@@ -117,11 +123,13 @@ def main(argv=None) -> dict:
 
     for _ in range(args.warmup):
         core.update(sample)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for _ in range(args.steps):
         core.update(sample)
     out = {
         "iterations_per_s": args.steps / (time.perf_counter() - start),
+        "cpu_ms_per_iteration": 1e3 * (time.process_time() - cpu) / args.steps,  # this process's CPU time only
+        "batch": args.batch,
         "harc_marl": harc_marl.__file__,
         "mode": args.mode,
         "steps": args.steps,

@@ -973,6 +973,10 @@ def test_learner_rate_times_the_same_critics_in_every_checkout():
     assert (pinned["critics"], pinned["ensemble_size"]) == ("v8", 2)
     assert own["ensemble_size"] == AgentConfig().ensemble_size == 4
     assert rate.critic_pins("v8") == {"ensemble_size": 2, "target_subset": 0, "critic_matmul": "float32"}
+    small = rate.main(["--mode", "state", "--steps", "1", "--warmup", "0", "--batch", "8"])
+    assert (small["batch"], pinned["batch"]) == (8, 256) and small["cpu_ms_per_iteration"] > 0
+    with pytest.raises(SystemExit):
+        rate.main(["--batch", "0"])
 
 
 def test_a_run_stopped_by_the_rule_is_held_in_the_evaluation_mean(tmp_path):

@@ -316,7 +316,9 @@ def test_start_session_records_the_sessions_base_once(tmp_path):
     def git(*args: str) -> str:
         return subprocess.run(
             ["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t", *args],
-            capture_output=True, text=True, check=True,
+            capture_output=True,
+            text=True,
+            check=True,
         ).stdout.strip()
 
     git("init", "-q", "-b", "main")

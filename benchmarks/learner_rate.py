@@ -101,6 +101,8 @@ def main(argv=None) -> dict:
         "--critics", default="v8", choices=["v8", "default"], help="v8: E 2, min of all, float32 (the same math)"
     )
     args = p.parse_args(argv)
+    if args.batch < 1:
+        p.error(f"--batch must be >= 1, got {args.batch}")
     import torch
 
     import harc_marl
@@ -112,8 +114,6 @@ def main(argv=None) -> dict:
     rng = np.random.default_rng(0)
     shapes, arm_keys, gripper_keys = MODE_LAYOUTS[args.mode]
     core = AgentCore(AgentSpec(shapes, arm_keys, gripper_keys), AgentConfig(**critic_pins(args.critics)), "cpu")
-    if args.batch < 1:
-        p.error(f"--batch must be >= 1, got {args.batch}")
     batches = [make_batch(shapes, args.batch, rng) for _ in range(3)]
     calls = [0]
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from harc_marl.agents import Policy
+from harc_marl.agents import Policy, nets
 from harc_marl.agents.augment import random_shift
 from harc_marl.agents.core import NonFiniteLossError, to_torch
 from tests.agent_fixtures import PIXEL_SPEC, STATE_SPEC, hand_batch, tiny_config, tiny_core
@@ -251,6 +251,25 @@ def test_critic_matmul_bfloat16_rounds_only_the_hidden_matmuls():
     assert torch.allclose(sub, mlp(x)[:2])
     with pytest.raises(ValueError, match="critic matmul dtype"):
         nets.set_matmul_dtype(mlp, "float16")
+
+
+def test_low_bmm_without_a_bf16_kernel_gives_the_kernels_outputs(monkeypatch):
+    """On a CPU without a bfloat16 matmul kernel the rounded inputs are multiplied in float32 and the
+    result rounded: the native kernel's outputs but for one ulp where the order of the sums differs."""
+    g = torch.Generator().manual_seed(1)
+    a = torch.randn(3, 64, 96, generator=g).to(torch.bfloat16)
+    b = torch.randn(3, 96, 32, generator=g).to(torch.bfloat16)
+    native = torch.bmm(a, b)
+    monkeypatch.setattr(nets, "NATIVE_BF16_CPU", False)
+    emulated = nets.low_bmm(a, b)
+    assert emulated.dtype == torch.bfloat16 and emulated.shape == native.shape
+    exact = torch.bmm(a.double(), b.double())
+    assert (emulated.double() - exact).abs().max() <= 2 * (native.double() - exact).abs().max() + 1e-12
+    ulp = native.double().abs() * 2.0**-7  # bfloat16's spacing: at most one ulp apart
+    assert ((emulated.double() - native.double()).abs() <= ulp + 1e-12).all()
+    assert (emulated != native).float().mean() < 0.02
+    monkeypatch.setattr(nets, "NATIVE_BF16_CPU", True)
+    assert torch.equal(nets.low_bmm(a, b), native)
 
 
 def test_compiled_cores_of_every_method_in_one_process_trace_every_critic_call(monkeypatch):

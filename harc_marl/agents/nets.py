@@ -245,6 +245,25 @@ class EnsembleLinear(nn.Module):
         return torch.baddbmm(b, x, w)
 
 
+def _native_bf16_cpu() -> bool:
+    """Whether this CPU has a bfloat16 matmul kernel (AVX-512 BF16 or AMX); without one torch's bf16 bmm
+    is ~87x slower than float32 (an AVX2 EPYC, docs/design.md §7)."""
+    cpu = torch.cpu
+    return any(getattr(cpu, f, lambda: True)() for f in ("_is_avx512_bf16_supported", "_is_amx_tile_supported"))
+
+
+NATIVE_BF16_CPU = _native_bf16_cpu()
+
+
+def low_bmm(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """a @ b for a, b already rounded to a low dtype, the result in it: the native kernel where there is
+    one; on a CPU without (`NATIVE_BF16_CPU`), float32 products of the same rounded inputs, rounded to the
+    low dtype: the kernel's outputs but for the order of the sums (docs/design.md §7), at float32's cost."""
+    if a.device.type != "cpu" or NATIVE_BF16_CPU:
+        return torch.bmm(a, b)
+    return torch.bmm(a.float(), b.float()).to(a.dtype)
+
+
 class _LowPrecisionBmm(torch.autograd.Function):
     """x @ w + b with x, w (and, in the backward, the output's gradient) rounded to a lower dtype and
     each product returned in x's dtype: the forward and both backward matmuls at the low dtype's rate.
@@ -256,14 +275,14 @@ class _LowPrecisionBmm(torch.autograd.Function):
         xl, wl = x.to(low), w.to(low)
         ctx.save_for_backward(xl, wl)
         ctx.out_dtype = x.dtype
-        return torch.bmm(xl, wl).to(x.dtype).add_(b)
+        return low_bmm(xl, wl).to(x.dtype).add_(b)
 
     @staticmethod
     def backward(ctx, g: torch.Tensor):
         xl, wl = ctx.saved_tensors
         gl, dt = g.to(xl.dtype), ctx.out_dtype
-        dx = torch.bmm(gl, wl.transpose(1, 2).contiguous()).to(dt) if ctx.needs_input_grad[0] else None
-        dw = torch.bmm(xl.transpose(1, 2), gl).to(dt) if ctx.needs_input_grad[1] else None
+        dx = low_bmm(gl, wl.transpose(1, 2).contiguous()).to(dt) if ctx.needs_input_grad[0] else None
+        dw = low_bmm(xl.transpose(1, 2), gl).to(dt) if ctx.needs_input_grad[1] else None
         db = g.sum(1, keepdim=True) if ctx.needs_input_grad[2] else None
         return dx, dw, db, None
 

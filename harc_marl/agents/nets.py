@@ -364,9 +364,10 @@ MATMUL_DTYPES = {"float32": None, "bfloat16": torch.bfloat16}
 def set_matmul_dtype(module: nn.Module, name: str) -> None:
     """The hidden layers' matmuls of every `EnsembleMLP` in `module` in `name` (docs/design.md §7):
     "bfloat16" rounds their inputs (activations, weights; gradients in the backward) to bfloat16 and
-    returns the products in float32, ~5x the float32 matmul rate on this machine's AVX-512 BF16 CPU
-    (and tensor cores on a GPU). Parameters, the optimizer, normalization, activations and each MLP's
-    output layer (the values themselves) stay float32. "float32": torch's float32 matmuls."""
+    returns the products in float32, ~5x the float32 matmul rate on an AVX-512 BF16 CPU (and tensor
+    cores on a GPU; on a CPU without a bf16 kernel, `low_bmm`'s float32 fallback). Parameters, the
+    optimizer, normalization, activations and each MLP's output layer (the values themselves) stay
+    float32. "float32": torch's float32 matmuls."""
     if name not in MATMUL_DTYPES:
         raise ValueError(f"critic matmul dtype must be one of {sorted(MATMUL_DTYPES)}, got {name!r}")
     for m in module.modules():

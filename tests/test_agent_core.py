@@ -261,7 +261,11 @@ def test_low_bmm_without_a_bf16_kernel_gives_the_kernels_outputs(monkeypatch):
     b = torch.randn(3, 96, 32, generator=g).to(torch.bfloat16)
     native = torch.bmm(a, b)
     monkeypatch.setattr(nets, "NATIVE_BF16_CPU", False)
+    bmm, dtypes = torch.bmm, []
+    monkeypatch.setattr(torch, "bmm", lambda x, y: dtypes.append((x.dtype, y.dtype)) or bmm(x, y))
     emulated = nets.low_bmm(a, b)
+    assert dtypes == [(torch.float32, torch.float32)]  # no bfloat16 kernel is called
+    monkeypatch.setattr(torch, "bmm", bmm)
     assert emulated.dtype == torch.bfloat16 and emulated.shape == native.shape
     exact = torch.bmm(a.double(), b.double())
     assert (emulated.double() - exact).abs().max() <= 2 * (native.double() - exact).abs().max() + 1e-12

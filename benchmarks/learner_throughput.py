@@ -4,7 +4,8 @@ Both sides run the *same* HARC update (same losses, schedule, batch) in the same
 on the current device. The reference is what one would write first: one `nn.Sequential` per ensemble
 member called in a Python loop, fp32, default memory format. The optimized side is the library's
 default agent (vectorized ensemble: one batched matmul per layer for all heads x members), plus, for
-pixel inputs, bfloat16 autocast with channels-last convolutions, and optionally `torch.compile`.
+pixel inputs on a GPU or a CPU with a bf16 kernel, bfloat16 autocast with channels-last convolutions
+(without a kernel they stay float32: autocast is ~7x slower there), and optionally `torch.compile`.
 
     python benchmarks/learner_throughput.py [--modes state pixels64 pixels128] [--compile] [--device auto]
 
@@ -52,7 +53,7 @@ from torch import nn
 from harc_marl.agents import AgentCore, AgentSpec
 from harc_marl.agents.core import resolve_device
 from harc_marl.agents.methods import apply_presets
-from harc_marl.agents.nets import mlp
+from harc_marl.agents.nets import NATIVE_BF16_CPU, mlp
 from harc_marl.cli import HelpFormatter, load_script
 from harc_marl.config import METHODS, AgentConfig
 
@@ -102,8 +103,14 @@ def reference_core(spec: AgentSpec, device) -> AgentCore:
     return core
 
 
+def conv_bf16(spec: AgentSpec, device) -> bool:
+    """The conv encoders in bfloat16 autocast where it pays: images, on a GPU or a CPU with a bf16 kernel
+    (without one the convolutions run ~7x slower than float32, docs/design.md §7)."""
+    return bool(spec.image_keys) and (torch.device(device).type != "cpu" or NATIVE_BF16_CPU)
+
+
 def optimized_core(spec: AgentSpec, device, compile_: bool, fused_adam: bool = True) -> AgentCore:
-    cfg = AgentConfig(bf16_autocast=bool(spec.image_keys), compile=compile_, fused_adam=fused_adam)
+    cfg = AgentConfig(bf16_autocast=conv_bf16(spec, device), compile=compile_, fused_adam=fused_adam)
     return AgentCore(spec, cfg, device)
 
 
@@ -315,7 +322,7 @@ def method_table(
         spec = MODES[mode]
         n, batches = workload(mode, args.steps, device, rng)
         cores = {
-            m: AgentCore(spec, apply_presets(dataclasses.replace(cfg, bf16_autocast=bool(spec.image_keys))), device)
+            m: AgentCore(spec, apply_presets(dataclasses.replace(cfg, bf16_autocast=conv_bf16(spec, device))), device)
             for m, cfg in configs.items()
         }
         for core in cores.values():

@@ -156,7 +156,10 @@ class AgentConfig:
         advanced=True,
     )
     bf16_autocast: bool = _f(
-        False, "bfloat16 autocast + channels-last for the conv encoders (fast on AMX CPUs, GPUs)", advanced=True
+        False,
+        "bfloat16 autocast + channels-last for the conv encoders (fast on AMX CPUs, GPUs; ~7x slower on a CPU "
+        "without a bf16 kernel)",
+        advanced=True,
     )
     critic_matmul: str = _f(
         "float32",

@@ -1,6 +1,7 @@
 """Gradient flow, target update, update schedule, decentralized inputs (DESIGN §3.1, §3.4)."""
 
 import copy
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -274,6 +275,32 @@ def test_low_bmm_without_a_bf16_kernel_gives_the_kernels_outputs(monkeypatch):
     assert (emulated != native).float().mean() < 0.02
     monkeypatch.setattr(nets, "NATIVE_BF16_CPU", True)
     assert torch.equal(nets.low_bmm(a, b), native)
+
+
+def test_conv_autocast_warns_on_a_cpu_without_a_bf16_kernel(monkeypatch):
+    """bf16_autocast on such a CPU runs the convolutions ~7x slower (benchmarks/bf16_kernels.py): the core
+    says so; with a kernel, or without images, it is silent."""
+    import warnings
+
+    monkeypatch.setattr(nets, "NATIVE_BF16_CPU", False)
+    with pytest.warns(RuntimeWarning, match="bf16_autocast on a CPU without a bfloat16 kernel"):
+        tiny_core(PIXEL_SPEC, bf16_autocast=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tiny_core(STATE_SPEC, bf16_autocast=True)
+        tiny_core(PIXEL_SPEC, bf16_autocast=False)
+        monkeypatch.setattr(nets, "NATIVE_BF16_CPU", True)
+        tiny_core(PIXEL_SPEC, bf16_autocast=True)
+
+
+def test_bf16_kernels_benchmark_times_every_row():
+    from harc_marl.cli import load_script
+
+    rec = load_script(Path(__file__).parent.parent / "benchmarks" / "bf16_kernels.py").main(
+        ["--batch", "4", "--image-size", "16", "--repeats", "1"]
+    )
+    rows = ("bmm_float32", "bmm_bfloat16", "low_bmm", "conv_float32", "conv_autocast")
+    assert all(rec[k] > 0 for k in rows) and rec["native_bf16_cpu"] == nets.NATIVE_BF16_CPU
 
 
 def test_compiled_cores_of_every_method_in_one_process_trace_every_critic_call(monkeypatch):

@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import copy
 import functools
+import warnings
 
 import torch
 from torch import nn
 
+from harc_marl.agents import nets
 from harc_marl.agents.augment import random_shift
 from harc_marl.agents.base import CLOSE, OPEN, AgentSpec, NonFiniteLossError, frozen, resolve_device, to_torch
 from harc_marl.agents.batch import Features, LossBatch
@@ -49,6 +51,13 @@ class AgentCore(nn.Module):
         )
         self.device = torch.device(device)
         self.to(self.device)
+        if cfg.bf16_autocast and spec.image_keys and self.device.type == "cpu" and not nets.NATIVE_BF16_CPU:
+            warnings.warn(
+                "bf16_autocast on a CPU without a bfloat16 kernel (no AVX-512 BF16 or AMX): its convolutions run "
+                "~7x slower than float32 here (docs/design.md §7); leave it off on this machine",
+                RuntimeWarning,
+                stacklevel=2,
+            )
         self._online = list(self.encoder.parameters()) + list(self.critics.parameters())
         self._target = list(self.target_encoder.parameters()) + list(self.target_critics.parameters())
         if self.target_gripper is not None:

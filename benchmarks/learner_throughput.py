@@ -53,7 +53,7 @@ from torch import nn
 from harc_marl.agents import AgentCore, AgentSpec
 from harc_marl.agents.core import resolve_device
 from harc_marl.agents.methods import apply_presets
-from harc_marl.agents.nets import NATIVE_BF16_CPU, mlp
+from harc_marl.agents.nets import has_bf16_kernel, mlp
 from harc_marl.cli import HelpFormatter, load_script
 from harc_marl.config import METHODS, AgentConfig
 
@@ -106,7 +106,7 @@ def reference_core(spec: AgentSpec, device) -> AgentCore:
 def conv_bf16(spec: AgentSpec, device) -> bool:
     """The conv encoders in bfloat16 autocast where it pays: images, on a GPU or a CPU with a bf16 kernel
     (without one the convolutions run ~7x slower than float32, docs/design.md §7)."""
-    return bool(spec.image_keys) and (torch.device(device).type != "cpu" or NATIVE_BF16_CPU)
+    return bool(spec.image_keys) and has_bf16_kernel(device)
 
 
 def optimized_core(spec: AgentSpec, device, compile_: bool, fused_adam: bool = True) -> AgentCore:

@@ -51,7 +51,7 @@ class AgentCore(nn.Module):
         )
         self.device = torch.device(device)
         self.to(self.device)
-        if cfg.bf16_autocast and spec.image_keys and self.device.type == "cpu" and not nets.NATIVE_BF16_CPU:
+        if cfg.bf16_autocast and spec.image_keys and not nets.has_bf16_kernel(self.device):
             warnings.warn(
                 "bf16_autocast on a CPU without a bfloat16 kernel (no AVX-512 BF16 or AMX): its convolutions run "
                 "~7x slower than float32 here (docs/design.md §7); leave it off on this machine",

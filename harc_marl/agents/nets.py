@@ -255,11 +255,16 @@ def _native_bf16_cpu() -> bool:
 NATIVE_BF16_CPU = _native_bf16_cpu()
 
 
+def has_bf16_kernel(device: torch.device | str) -> bool:
+    """Whether bfloat16 math runs at its own rate on `device`: any GPU, a CPU only with `NATIVE_BF16_CPU`."""
+    return torch.device(device).type != "cpu" or NATIVE_BF16_CPU
+
+
 def low_bmm(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """a @ b for a, b already rounded to a low dtype, the result in it: the native kernel where there is
     one; on a CPU without (`NATIVE_BF16_CPU`), float32 products of the same rounded inputs, rounded to the
     low dtype: the kernel's outputs but for the order of the sums (docs/design.md §7), at float32's cost."""
-    if a.device.type != "cpu" or NATIVE_BF16_CPU:
+    if has_bf16_kernel(a.device):
         return torch.bmm(a, b)
     return torch.bmm(a.float(), b.float()).to(a.dtype)
 

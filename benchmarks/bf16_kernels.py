@@ -41,10 +41,12 @@ def best_ms(fns: dict[str, Callable[[], object]], repeats: int, device: torch.de
 
 
 def main(argv: list[str] | None = None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--batch", type=int, default=256)
-    ap.add_argument("--image-size", type=int, default=64)
-    ap.add_argument("--repeats", type=int, default=4)
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
+    )
+    ap.add_argument("--batch", type=int, default=256, help="rows per matmul and images per encoder pass")
+    ap.add_argument("--image-size", type=int, default=64, help="square image side in pixels")
+    ap.add_argument("--repeats", type=int, default=4, help="timed repeats; the best one is printed")
     ap.add_argument("--device", default="cpu", help="cpu, cuda or auto")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (the trainer's default: 1)")
     args = ap.parse_args(argv)

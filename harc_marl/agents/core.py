@@ -14,12 +14,11 @@ import warnings
 import torch
 from torch import nn
 
-from harc_marl.agents import nets
 from harc_marl.agents.augment import random_shift
 from harc_marl.agents.base import CLOSE, OPEN, AgentSpec, NonFiniteLossError, frozen, resolve_device, to_torch
 from harc_marl.agents.batch import Features, LossBatch
 from harc_marl.agents.methods import make_method
-from harc_marl.agents.nets import ObservationEncoder, Temperature, set_matmul_dtype
+from harc_marl.agents.nets import ObservationEncoder, Temperature, has_bf16_kernel, set_matmul_dtype
 from harc_marl.agents.policy import build_actor_side
 from harc_marl.config import AgentConfig
 
@@ -51,7 +50,7 @@ class AgentCore(nn.Module):
         )
         self.device = torch.device(device)
         self.to(self.device)
-        if cfg.bf16_autocast and spec.image_keys and not nets.has_bf16_kernel(self.device):
+        if cfg.bf16_autocast and spec.image_keys and not has_bf16_kernel(self.device):
             warnings.warn(
                 "bf16_autocast on a CPU without a bfloat16 kernel (no AVX-512 BF16 or AMX): its convolutions run "
                 "~7x slower than float32 here (docs/design.md §7); leave it off on this machine",

@@ -15,7 +15,7 @@ from harc_marl.config import OperatorConfig
 from harc_marl.data import checkpoint
 from harc_marl.data.demos import DemoWriter, load_demos, read_header
 from harc_marl.data.replay import MixedSampler, ReplayBuffer
-from harc_marl.hil.operator import ScriptedOperator, with_task_defaults
+from harc_marl.hil.operator import ScriptedOperator, task_defaults_for, with_task_defaults
 from harc_marl.runtime.loop import InProcessTransport, Learner
 from harc_marl.runtime.outcomes import FAILURES, OUTCOMES, episode_outcome
 from tests.agent_fixtures import SMALL_RUN_FLAGS, STATE_SPEC, tiny_core
@@ -337,6 +337,18 @@ def test_operator_defaults_come_from_the_task():
     with pytest.raises(ValueError, match="names no default"):
         with_task_defaults(OperatorConfig(), {})
     env.close()
+
+
+def test_only_the_scripted_operator_takes_the_tasks_schedule_so_a_run_without_one_resumes(tmp_path):
+    run = tmp_path / "none"
+    flags = ["--env", "block_relocation_v0", "--operator", "none", "--eval-every", "0", "--eval-episodes", "1"]
+    _run(run, "--steps", "20", "--training-starts", "10", *flags)
+    saved = json.loads((run / "config.json").read_text())["operator"]
+    assert saved["deadline"] == 0  # block's 100 is the scripted operator's; a run without one has no schedule
+    harc_cli.main(["--out", str(run), "--resume", "--steps", "30", "--no-progress", "--threads", "1"])
+    assert checkpoint.load(run / "checkpoint.pt")["env_step"] == 30
+    assert task_defaults_for("scripted", {"patience": 10, "deadline": 100})["deadline"] == 100
+    assert "deadline" not in task_defaults_for("keyboard", {"patience": 10, "deadline": 100})
 
 
 def test_intervened_transitions_go_to_both_buffers_and_are_counted():

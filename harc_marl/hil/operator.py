@@ -243,6 +243,16 @@ class ScriptedOperator:
 
 # the rule's fields whose 0 means the task's default (floor_patience 0 means the patience that default gives)
 TASK_DEFAULT_FIELDS = ("patience", "takeover", "loss_patience")
+# the scripted operator's schedule whose -1 means the task's default; an operator without a schedule has none
+SCHEDULE_FIELDS = ("deadline",)
+
+
+def task_defaults_for(operator: str, defaults: dict) -> dict:
+    """The task's operator `defaults` as they apply to `operator`: only `scripted` follows a schedule, so
+    for the others the task's `SCHEDULE_FIELDS` are left out (they resolve to 0, none)."""
+    if operator == "scripted":
+        return dict(defaults)
+    return {k: v for k, v in defaults.items() if k not in SCHEDULE_FIELDS}
 
 
 def with_task_defaults(cfg: OperatorConfig, defaults: dict) -> OperatorConfig:

@@ -29,7 +29,7 @@ from harc_marl.data import checkpoint
 from harc_marl.data.demos import load_demos
 from harc_marl.data.replay import MixedSampler, ReplayBuffer
 from harc_marl.data.safe_io import write_json_atomic
-from harc_marl.hil.operator import make_operator, with_task_defaults
+from harc_marl.hil.operator import make_operator, task_defaults_for, with_task_defaults
 from harc_marl.runtime.collectors import InProcessCollector, RayCollector
 from harc_marl.runtime.distributed import ActorFailedError, RayNodeDiedError
 from harc_marl.runtime.loop import ActorWorker, InProcessTransport, Learner
@@ -236,7 +236,8 @@ class Trainer:
         self.policy.seed(t.seed + 1)
         self.transport = InProcessTransport()
         # the operator's 0 fields take the task's defaults; config.json records the numbers used
-        cfg.operator = with_task_defaults(cfg.operator, getattr(self.env, "operator_defaults", {}))
+        defaults = task_defaults_for(t.operator, getattr(self.env, "operator_defaults", {}))
+        cfg.operator = with_task_defaults(cfg.operator, defaults)
         operator = make_operator(t.operator, cfg.operator, make_expert, self.env)
         self.actor = ActorWorker(self.env, self.policy, operator, self.transport, seed=t.seed)
         sampler = MixedSampler(

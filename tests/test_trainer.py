@@ -10,6 +10,7 @@ import pytest
 import torch
 
 import envs
+from harc_marl.agents import nets
 from harc_marl.cli import load_script
 from harc_marl.config import OperatorConfig
 from harc_marl.data import checkpoint
@@ -164,6 +165,8 @@ def test_resume_is_exact(tmp_path, demo_file):
         assert r["packages"]["torch"] == metadata.version("torch")
         assert r["packages"]["mujoco"] == metadata.version("mujoco")
         assert r["machine"]["torch_threads"] == 1 and r["machine"]["device"] == "cpu"
+        assert r["machine"]["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
+        assert r["machine"]["bf16_kernel"] is nets.NATIVE_BF16_CPU  # on a CPU: native only with AVX-512 BF16 / AMX
     head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True, text=True)
     if head.returncode == 0:  # a checkout: the commit it ran
         assert starts[0]["harc_marl"]["commit"] == head.stdout.strip()

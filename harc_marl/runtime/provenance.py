@@ -1,7 +1,8 @@
 """What a run ran on (docs/design.md §5): one JSON line per start, fresh or `--resume`, in the run's
 `provenance.jsonl` — the env step it started from, the libraries that set its numbers, harc_marl's version
-and git commit, the machine. A run that spans sessions may change machine or libraries at a resume, and
-its numbers then differ from an unbroken run's at float rounding; this file says where that can be."""
+and git commit, the machine (its CPU's kernel set and bfloat16 path too). A run that spans sessions may
+change machine or libraries at a resume, and its numbers then differ from an unbroken run's at float
+rounding; this file says where that can be."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from pathlib import Path
 import torch
 
 import harc_marl
+from harc_marl.agents.nets import has_bf16_kernel
 
 # the distributions whose versions can change a run's numbers (simulation, learner, arrays, env API)
 PACKAGES = ("torch", "numpy", "mujoco", "dm-control", "pettingzoo", "gymnasium")
@@ -66,6 +68,10 @@ def provenance(env_step: int, device: torch.device | str) -> dict:
             "platform": platform.platform(),
             "cpu": _cpu(),
             "torch_threads": torch.get_num_threads(),
+            # the CPU kernels torch dispatches to (its float32 sums' order, "AVX512" or "AVX2"), and whether a
+            # bfloat16 matmul runs natively or as float32 products of the rounded inputs (nets.low_bmm)
+            "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+            "bf16_kernel": has_bf16_kernel(device),
             "device": str(device),
             "cuda": torch.cuda.get_device_name(0) if torch.device(device).type == "cuda" else None,
         },

@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from harc_marl.data import checkpoint
@@ -158,6 +159,26 @@ def test_pool_drops_a_dead_actors_partial_episode_and_counts_it(fake_ray):
     assert pool.counts["dropped_transitions"] == 2 and "died" in pool.history[0]["reason"]
     episodes = pool.collect()  # the replacement starts at seq 0 of its own
     assert [e.steps for e in episodes] == [3]
+
+
+def test_pool_keeps_no_view_of_rays_object_store_past_the_poll(fake_ray):
+    """`ray.get` gives arrays as read-only views of Ray's shared-memory store; the release of one after the raylet
+    died ends the process (exit 1) before the node check can name the cause, so the pool files copies: every view
+    is released inside the poll (distributed.owned)."""
+    store = np.arange(12, dtype=np.float32)
+    store.flags.writeable = False
+    chunks = episode_chunks(0, 2, steps=4)[:3]  # episode 0 whole, half of episode 1 (staged)
+    for chunk in chunks:
+        chunk["messages"] = [
+            (m[0], {**m[1], "obs": store[m[1]["i"] : m[1]["i"] + 4]}, m[2]) if m[0] == "step" else m
+            for m in chunk["messages"]
+        ]
+    pool = _pool(fake_ray, {0: [FakeActor(None, chunks, fake_ray)]})
+    pool.start({}, 0)
+    (episode,) = pool.collect()
+    kept = [m[1]["obs"] for m in (*episode.messages, *pool.slots[0].staging) if m[0] == "step"]
+    assert len(kept) == 6 and [float(a[0]) for a in kept] == [0, 1, 2, 3, 0, 1]
+    assert not any(np.shares_memory(a, store) for a in kept)
 
 
 def _one_actor_pool_with_a_node(fake_ray) -> tuple[ActorPool, FakeActor, dict]:
@@ -350,7 +371,8 @@ def test_when_ray_itself_fails_the_run_says_so_writes_a_checkpoint_and_resumes(t
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 1, err[-3000:]
     lines = [line for line in err.splitlines() if "Ray failed" in line]
-    assert len(lines) == 1 and f"raylet (pid {raylets[0]}) exited" in lines[0] and "--resume" in lines[0]
+    assert len(lines) == 1, err[-3000:]
+    assert f"raylet (pid {raylets[0]}) exited" in lines[0] and "--resume" in lines[0], lines[0]
     step = checkpoint.load(out / "checkpoint.pt")["env_step"]
     assert 150 < step < 1200 and f"checkpoint of env step {step} written" in lines[0]
     assert read_jsonl(out / "metrics.jsonl")[-1]["kind"] == "error"

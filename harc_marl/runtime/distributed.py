@@ -25,7 +25,8 @@ checkpoints and logs and talks to every actor with one call, never blocking on i
 - Ray itself failing (its node gone: the raylet process killed, or the cluster marking the node dead) is
   checked before every poll and weight publication, and again when a Ray call fails (the node can go between
   the check and the call): `RayNodeDiedError` names the cause, and the trainer writes its checkpoint and stops
-  without another Ray call (which could end the process).
+  without another Ray call (which could end the process). Each answer is copied out of Ray's object store as
+  it arrives (`owned`): a view of that store released after the raylet died ends the process in Ray's own code.
 
 Ray is imported lazily: `pip install "harc-marl[ray]"`; without it `require_ray` says so.
 """
@@ -33,6 +34,7 @@ Ray is imported lazily: `pip install "harc-marl[ray]"`; without it `require_ray`
 from __future__ import annotations
 
 import contextlib
+import copy
 import dataclasses
 import functools
 import hashlib
@@ -224,6 +226,15 @@ class RayNodeDiedError(RuntimeError):
     """Ray itself failed: the node of this learner's Ray is gone (its raylet process exited, or the cluster
     marked it dead). No actor can be replaced and the next Ray call may end this process, so the trainer
     makes none: it writes its checkpoint and stops (a `--resume` starts a new Ray)."""
+
+
+def owned(answer):
+    """`answer` with its arrays copied out of Ray's shared-memory object store. `ray.get` returns numpy arrays
+    as read-only views of that store; releasing the last view of one (whenever the replay buffer or the staging
+    of an episode lets it go) writes to the raylet's socket, and once the raylet is gone Ray ends this process
+    there ("the connection to the plasma store is failed", exit 1) before `check_node` can name the cause and a
+    checkpoint be written. Copied at once, every view is released inside the poll, right after that check."""
+    return copy.deepcopy(answer)
 
 
 def process_alive(pid: int) -> bool:
@@ -427,7 +438,7 @@ class ActorPool:
                 continue
             ref, slot.pending, slot.answered = slot.pending, None, time.monotonic()
             try:
-                answer = ray.get(ref)
+                answer = owned(ray.get(ref))
             except ray.exceptions.RayActorError as err:
                 self.check_node(after=err)  # every actor dies with the node: not theirs to be replaced
                 self._replace(slot, f"actor died ({type(err).__name__})")

@@ -300,8 +300,8 @@ VARIANTS: dict[str, Variant] = {
         "data's next a_d, executed a_c, no gripper entropy",
     ),
     # from the seven forms' diagnostics on seed 0 (docs/results/screen_tennis/README.md): the grasp head breaks
-    # its bound -Phi(s) wherever the targets weigh p', and steers the arm harder than the task head. The two
-    # ideas apart: the joint critic with the grasp value in no objective, and in the gripper's only
+    # its bound -Phi(s) in six of them, and steers the arm harder than the task head. The two ideas apart: the
+    # joint critic with the grasp value in no objective, and in the gripper's only
     "j_g0": Variant(("harc_joint",), (), "the joint critic at its defaults: lambda_g 0 in both actors"),
     "j_arm0": Variant(
         ("harc_joint",),
